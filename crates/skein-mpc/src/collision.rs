@@ -1,0 +1,172 @@
+//! On-demand collision constraints (poster steps 1-2), with a continuous-time guarantee.
+//!
+//! For each neighbour, our previous plan and the neighbour's latest shared plan are compared
+//! on a dense grid over the horizon. Only a neighbour predicted to come closer than
+//! `r_plan + detect_margin` gets constraints. The horizon is cut at every knot of the three
+//! trajectories involved (our new plan, our previous plan, the neighbour's plan), so that on
+//! each piece all are single polynomials. On each piece the two drones are split by a plane
+//! that moves with the midpoint of their previous predictions, with normal `n` along their
+//! current separation (turned by the right-hand-rule angle); each drone keeps every Bezier
+//! control point of its new plan at least `r_plan / 2` on its own side. Both drones compute
+//! the same plane from the same shared data (with opposite sign), so when both meet their
+//! constraints the new plans are at least `r_plan` apart at every instant, by the
+//! convex-hull property, however much each changes its plan. The current separation is
+//! used for `n` because it is always well defined, whereas the predicted separation can
+//! pass through zero when the previous plans overlap (and then points anywhere).
+//! Rows share one slack variable per neighbour.
+
+use nalgebra::DMatrix;
+use skein_spline::{SplineError, bezier_map};
+use skein_types::{DroneId, Vec3, ellipsoidal_distance};
+
+use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon};
+
+/// One linear collision row: `sum_l e[l] (w . P_l) + slack >= rhs`.
+#[derive(Debug, Clone)]
+pub(crate) struct CollisionRow {
+    /// Bezier extraction coefficients over our control points.
+    pub e: Vec<f64>,
+    /// Scaled plane normal `diag(1, 1, 1/z_scale) n`.
+    pub w: Vec3,
+    /// `r_plan / 2 + w . c_m`, `c_m` the Bezier point of the midpoint trajectory.
+    pub rhs: f64,
+}
+
+/// The constraints against one neighbour in conflict.
+#[derive(Debug, Clone)]
+pub(crate) struct Conflict {
+    /// The neighbour.
+    pub id: DroneId,
+    /// Smallest predicted (ellipsoidal) distance found by the check (m).
+    pub predicted_min_m: f64,
+    /// Rows, all sharing one slack variable.
+    pub rows: Vec<CollisionRow>,
+}
+
+/// Samples per round step for the dense conflict check.
+const CHECK_SAMPLES_PER_STEP: usize = 10;
+
+/// A trajectory known over the horizon, as a function of local time `s` from the round.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Track<'a> {
+    /// A shared plan; `offset_s` = round time minus plan start (s).
+    Plan { plan: &'a Plan, offset_s: f64 },
+    /// Constant-velocity extrapolation of a state (no plan yet).
+    ConstVel { pos_world: Vec3, vel_world: Vec3 },
+}
+
+impl Track<'_> {
+    /// A plan seen from a round at `t_ns`.
+    pub fn of_plan(plan: &Plan, t_ns: u64) -> Track<'_> {
+        Track::Plan { plan, offset_s: (t_ns as f64 - plan.t0_ns as f64) * 1e-9 }
+    }
+
+    /// Position at local time `s` (s).
+    pub fn position(&self, s: f64) -> Vec3 {
+        match self {
+            Track::Plan { plan, offset_s } => plan.position_local(s + offset_s),
+            Track::ConstVel { pos_world, vel_world } => pos_world + vel_world * s,
+        }
+    }
+
+    /// Local times where the trajectory changes polynomial piece.
+    fn breakpoints(&self) -> Vec<f64> {
+        match self {
+            Track::Plan { plan, offset_s } => plan.breakpoints_s().iter().map(|b| b - offset_s).collect(),
+            Track::ConstVel { .. } => Vec::new(),
+        }
+    }
+}
+
+/// Find the neighbours in conflict with `own_prev` (our previous trajectory) and build
+/// their constraint rows for a round at `t_ns`.
+pub(crate) fn conflicts(
+    h: &Horizon,
+    p: &DmpcParams,
+    me: DroneId,
+    t_ns: u64,
+    own_prev: &Track<'_>,
+    neighbours: &[Neighbour<'_>],
+) -> Result<Vec<Conflict>, SplineError> {
+    let t_end = p.horizon_s();
+    let n_grid = CHECK_SAMPLES_PER_STEP * p.horizon_steps;
+    let grid: Vec<f64> = (0..=n_grid).map(|i| t_end * i as f64 / n_grid as f64).collect();
+    let own: Vec<Vec3> = grid.iter().map(|&s| own_prev.position(s)).collect();
+    let r_detect = p.r_plan_m() + p.detect_margin_m;
+    // Relative positions change by at most 2 v_max T over the horizon.
+    let reach = 2.0 * t_end * p.vel_max_mps.norm() * (1.0 / p.z_scale).max(1.0);
+    let mut out = Vec::new();
+    for nb in neighbours.iter().filter(|nb| nb.id != me) {
+        let theirs = Track::of_plan(nb.plan, t_ns);
+        if ellipsoidal_distance(&(own[0] - theirs.position(0.0)), p.z_scale) > r_detect + reach + 0.5 {
+            continue;
+        }
+        let predicted_min_m = grid
+            .iter()
+            .zip(&own)
+            .map(|(&s, o)| ellipsoidal_distance(&(o - theirs.position(s)), p.z_scale))
+            .fold(f64::INFINITY, f64::min);
+        if predicted_min_m >= r_detect {
+            continue;
+        }
+        let normal = separating_normal(p, (me, nb.id), own[0] - theirs.position(0.0));
+        let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
+        let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
+        let mut rows = Vec::new();
+        for win in cuts.windows(2) {
+            piece_rows(h, p, w, (win[0], win[1]), own_prev, &theirs, &mut rows)?;
+        }
+        out.push(Conflict { id: nb.id, predicted_min_m, rows });
+    }
+    Ok(out)
+}
+
+/// Sorted, de-duplicated cut points in `[0, t_end]`: our knots and the neighbour's.
+fn piece_bounds(h: &Horizon, t_end: f64, theirs: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut cuts: Vec<f64> = h.knots.breakpoints();
+    cuts.extend(theirs.filter(|&b| b > 0.0 && b < t_end));
+    cuts.sort_by(f64::total_cmp);
+    cuts.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    cuts
+}
+
+/// Rows for one piece `[a, b]`, plane normal `w` (scaled).
+fn piece_rows(
+    h: &Horizon,
+    p: &DmpcParams,
+    w: Vec3,
+    (a, b): (f64, f64),
+    own_prev: &Track<'_>,
+    theirs: &Track<'_>,
+    rows: &mut Vec<CollisionRow>,
+) -> Result<(), SplineError> {
+    let e: DMatrix<f64> = bezier_map(&h.knots, a, b)?;
+    let deg = p.degree;
+    let mid: Vec<Vec3> = (0..=deg)
+        .map(|m| a + (b - a) * m as f64 / deg as f64)
+        .map(|s| (own_prev.position(s) + theirs.position(s)) * 0.5)
+        .collect();
+    for m in 0..=deg {
+        let bezier_mid: Vec3 = (0..=deg).fold(Vec3::zeros(), |acc, r| acc + mid[r] * h.colloc_inv[(m, r)]);
+        rows.push(CollisionRow {
+            e: e.row(m).iter().copied().collect(),
+            w,
+            rhs: 0.5 * p.r_plan_m() + w.dot(&bezier_mid),
+        });
+    }
+    Ok(())
+}
+
+/// Unit normal (scaled space) along the current separation `d_world` (from them to us),
+/// turned about +z by the right-hand-rule angle. Antisymmetric: the neighbour gets `-n`.
+fn separating_normal(p: &DmpcParams, (me, them): (DroneId, DroneId), d_world: Vec3) -> Vec3 {
+    let d = Vec3::new(d_world.x, d_world.y, d_world.z / p.z_scale);
+    let n = if d.norm() > 1e-9 {
+        d.normalize()
+    } else {
+        // Coincident drones: a fixed, antisymmetric choice so both agree.
+        Vec3::new(if me < them { 1.0 } else { -1.0 }, 0.0, 0.0)
+    };
+    let (s, c) = p.right_hand_deg.to_radians().sin_cos();
+    Vec3::new(c * n.x - s * n.y, s * n.x + c * n.y, n.z)
+}

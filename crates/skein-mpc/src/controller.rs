@@ -1,0 +1,215 @@
+//! The per-drone controller: one call to [`DmpcController::step`] per round.
+
+use skein_spline::{Knots, Spline3};
+use skein_types::{DroneId, State, Vec3, s_to_ns};
+
+use crate::{
+    DmpcParams, ParamError, Plan,
+    collision::{self, Track},
+    horizon::Horizon,
+    qp::{self, QpStatus},
+};
+
+/// A neighbour's latest plan as received over the bus.
+#[derive(Debug, Clone, Copy)]
+pub struct Neighbour<'a> {
+    /// Who shared it.
+    pub id: DroneId,
+    /// The shared plan (possibly several rounds old).
+    pub plan: &'a Plan,
+}
+
+/// Inputs of one round.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInput<'a> {
+    /// Round time (ns): the new plan starts here.
+    pub t_ns: u64,
+    /// Estimated state of the drone at `t_ns`.
+    pub measured: State,
+    /// Neighbours' plans (entries with our own id are ignored).
+    pub neighbours: &'a [Neighbour<'a>],
+}
+
+/// What the controller did when the QP gave no usable solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FallbackAction {
+    /// Kept following the previous plan (it still covers the next round).
+    KeepPrevious,
+    /// Started braking to rest at the acceleration limits.
+    Brake,
+}
+
+/// Outcome of a round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// A new optimal plan.
+    Optimal,
+    /// A new plan, solved to clarabel's reduced accuracy.
+    ReducedAccuracy,
+    /// No usable solution: the QP status and the fallback taken.
+    Fallback {
+        /// Why the QP failed.
+        status: QpStatus,
+        /// What was done instead.
+        action: FallbackAction,
+    },
+}
+
+/// Collision constraints added against one neighbour in a round.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActiveConstraint {
+    /// The neighbour.
+    pub neighbour: DroneId,
+    /// Smallest distance predicted by the check (m, ellipsoidal metric).
+    pub predicted_min_m: f64,
+    /// Slack used (m).
+    pub slack_m: f64,
+}
+
+/// Result of one round.
+#[derive(Debug, Clone)]
+pub struct StepOutput {
+    /// The plan to follow from `t_ns` and to share.
+    pub plan: Plan,
+    /// How it was obtained.
+    pub outcome: Outcome,
+    /// Neighbours that got collision constraints this round.
+    pub constraints: Vec<ActiveConstraint>,
+    /// Largest slack used (m); 0 when every collision constraint holds.
+    pub max_slack_m: f64,
+    /// Interior-point iterations of the solve.
+    pub iterations: u32,
+    /// True when the initial state came from the measurement (the drone had drifted from
+    /// its plan, or there was none) rather than from the previous plan.
+    pub reset: bool,
+}
+
+/// Errors of [`DmpcController`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// Invalid parameters.
+    #[error("invalid MPC parameter {0}")]
+    Params(#[from] ParamError),
+    /// The spline machinery rejected the configuration.
+    #[error("spline setup: {0}")]
+    Spline(#[from] skein_spline::SplineError),
+    /// The state estimate is not finite and there is no plan to fall back on.
+    #[error("non-finite state estimate and no previous plan")]
+    NonFiniteState,
+}
+
+/// Point-to-point DMPC controller of one drone.
+#[derive(Debug, Clone)]
+pub struct DmpcController {
+    id: DroneId,
+    params: DmpcParams,
+    horizon: Horizon,
+    goal_world: Vec3,
+    prev: Option<Plan>,
+}
+
+impl DmpcController {
+    /// Controller for drone `id` flying to `goal_world`.
+    pub fn new(id: DroneId, params: DmpcParams, goal_world: Vec3) -> Result<Self, StepError> {
+        params.validate()?;
+        let horizon = Horizon::new(&params)?;
+        Ok(Self { id, params, horizon, goal_world, prev: None })
+    }
+
+    /// The drone this controller flies.
+    pub fn id(&self) -> DroneId {
+        self.id
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &DmpcParams {
+        &self.params
+    }
+
+    /// Current goal (m).
+    pub fn goal_world(&self) -> Vec3 {
+        self.goal_world
+    }
+
+    /// Change the goal; the next round plans towards it.
+    pub fn set_goal(&mut self, goal_world: Vec3) {
+        self.goal_world = goal_world;
+    }
+
+    /// The last plan returned by [`Self::step`].
+    pub fn plan(&self) -> Option<&Plan> {
+        self.prev.as_ref()
+    }
+
+    /// Run one round: check conflicts, solve, and return the new plan.
+    pub fn step(&mut self, input: &StepInput<'_>) -> Result<StepOutput, StepError> {
+        let t = input.t_ns;
+        let (x0, reset) = self.initial_state(t, &input.measured)?;
+        let own_prev = match self.prev.as_ref() {
+            Some(plan) if !reset => Track::of_plan(plan, t),
+            _ => Track::ConstVel { pos_world: x0.pos_world, vel_world: x0.vel_world },
+        };
+        let conflicts = collision::conflicts(&self.horizon, &self.params, self.id, t, &own_prev, input.neighbours)?;
+        let sol = qp::solve(&self.horizon, &self.params, &x0, &self.goal_world, &conflicts);
+        let max_slack_m = sol.slacks.iter().copied().fold(0.0, f64::max);
+        let constraints = conflicts
+            .iter()
+            .enumerate()
+            .map(|(i, c)| ActiveConstraint {
+                neighbour: c.id,
+                predicted_min_m: c.predicted_min_m,
+                slack_m: sol.slacks.get(i).copied().unwrap_or(0.0),
+            })
+            .collect();
+        let (plan, outcome) = match self.plan_from(t, &sol.ctrl, sol.status) {
+            Some(plan) => {
+                let outcome = if sol.status == QpStatus::Solved { Outcome::Optimal } else { Outcome::ReducedAccuracy };
+                (plan, outcome)
+            }
+            None => self.fallback(t, &x0, sol.status),
+        };
+        self.prev = Some(plan.clone());
+        Ok(StepOutput { plan, outcome, constraints, max_slack_m, iterations: sol.iterations, reset })
+    }
+
+    /// Start from the previous plan while the drone tracks it; otherwise from the estimate.
+    fn initial_state(&self, t: u64, measured: &State) -> Result<(State, bool), StepError> {
+        let planned = self.prev.as_ref().map(|p| p.sample(t));
+        match (planned, measured.is_finite()) {
+            (Some(s), true) => {
+                let close = (s.pos_world - measured.pos_world).norm() <= self.params.replan_pos_m
+                    && (s.vel_world - measured.vel_world).norm() <= self.params.replan_vel_mps;
+                if close {
+                    Ok((State { pos_world: s.pos_world, vel_world: s.vel_world }, false))
+                } else {
+                    Ok((*measured, true))
+                }
+            }
+            (Some(s), false) => Ok((State { pos_world: s.pos_world, vel_world: s.vel_world }, false)),
+            (None, true) => Ok((*measured, true)),
+            (None, false) => Err(StepError::NonFiniteState),
+        }
+    }
+
+    fn plan_from(&self, t: u64, ctrl: &[Vec<f64>; 3], status: QpStatus) -> Option<Plan> {
+        if !status.is_usable() {
+            return None;
+        }
+        let pts = (0..self.horizon.n).map(|l| Vec3::new(ctrl[0][l], ctrl[1][l], ctrl[2][l])).collect();
+        let knots: Knots = self.horizon.knots.clone();
+        Spline3::new(knots, pts).ok().and_then(|s| Plan::from_spline(t, s).ok())
+    }
+
+    fn fallback(&self, t: u64, x0: &State, status: QpStatus) -> (Plan, Outcome) {
+        let next_round = t + s_to_ns(self.params.h_s);
+        match &self.prev {
+            Some(prev) if prev.end_ns() >= next_round => {
+                (prev.clone(), Outcome::Fallback { status, action: FallbackAction::KeepPrevious })
+            }
+            _ => (
+                Plan::brake(t, x0.pos_world, x0.vel_world, self.params.acc_max_mps2),
+                Outcome::Fallback { status, action: FallbackAction::Brake },
+            ),
+        }
+    }
+}

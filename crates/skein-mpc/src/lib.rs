@@ -1,0 +1,22 @@
+//! Per-drone distributed MPC, pure and synchronous.
+//!
+//! [`DmpcController`] implements the poster's synchronous DMPC for point-to-point
+//! transitions: each round it (1) checks the neighbours' plans shared in an earlier round
+//! against its own previous plan, (2) adds soft collision constraints only for neighbours
+//! predicted to conflict, (3) solves one QP with clarabel over the control points of a
+//! clamped B-spline and returns the new [`Plan`] for the runtime to apply and share.
+//! No clock, no I/O: time comes in as `t_ns`. See `docs/dmpc.md` for the formulation.
+
+mod collision;
+mod controller;
+mod horizon;
+mod params;
+mod plan;
+mod qp;
+
+pub use controller::{
+    ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, StepError, StepInput, StepOutput,
+};
+pub use params::{DmpcParams, ParamError, SolverParams};
+pub use plan::{Plan, PlanSample};
+pub use qp::QpStatus;

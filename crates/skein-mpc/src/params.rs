@@ -1,0 +1,208 @@
+//! Tuning parameters of the point-to-point DMPC (poster Table 1 plus the safety choices).
+
+use skein_types::Vec3;
+
+/// Parameters of [`crate::DmpcController`]. Defaults are the poster's Table 1 where it has
+/// a value, and the documented choices of `docs/dmpc.md` where it does not.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DmpcParams {
+    /// Sampling time h (s): one control round.
+    pub h_s: f64,
+    /// Prediction horizon N_p (steps of `h_s`).
+    pub horizon_steps: usize,
+    /// Degree p of the position B-spline (the input spline has degree p - 2).
+    pub degree: usize,
+    /// Number N of control points of the position B-spline.
+    pub n_ctrl: usize,
+    /// Diagonal of Q_p, weight of the goal-tracking error at each step (1/m^2).
+    pub q_pos: Vec3,
+    /// Diagonal of R: the input energy term is `q_a * integral of u^T R u dt`.
+    pub r_acc: Vec3,
+    /// Scalar q_a of the energy term (the poster leaves it unlisted).
+    pub q_acc: f64,
+    /// Weight of the squared velocity at the end of the horizon (s^2/m^2): makes each plan
+    /// brake within its horizon instead of overshooting the goal (not in the poster).
+    pub q_vel_end: f64,
+    /// Quadratic slack weight eta (poster: 100).
+    pub eta: f64,
+    /// Linear (exact-penalty) slack weight: makes slack zero whenever the constraints
+    /// can be met, which eta alone does not.
+    pub slack_linear: f64,
+    /// Safety distance r_min (m): no two drones closer than this.
+    pub r_min_m: f64,
+    /// Planning margin added to r_min for the constraints (m), covering tracking error.
+    pub margin_m: f64,
+    /// A neighbour is in conflict when its predicted distance to our previous plan falls
+    /// below r_min + margin + this (m).
+    pub detect_margin_m: f64,
+    /// Ellipsoid z scale: distance is measured as ||diag(1, 1, 1/z_scale) d||; 1 = sphere.
+    pub z_scale: f64,
+    /// Per-axis acceleration bound (m/s^2), enforced on the input spline's control points.
+    pub acc_max_mps2: Vec3,
+    /// Per-axis velocity bound (m/s), enforced on the velocity spline's control points.
+    pub vel_max_mps: Vec3,
+    /// Workspace lower corner (m).
+    pub workspace_min: Vec3,
+    /// Workspace upper corner (m).
+    pub workspace_max: Vec3,
+    /// Right-hand rule: collision-constraint normals are turned by this angle about +z
+    /// (degrees), so that drones meeting head-on both pass on their right.
+    pub right_hand_deg: f64,
+    /// Replanning starts from the previous plan unless the measured position is further
+    /// than this from it (m) ...
+    pub replan_pos_m: f64,
+    /// ... or the measured velocity further than this (m/s).
+    pub replan_vel_mps: f64,
+    /// QP solver settings.
+    pub solver: SolverParams,
+}
+
+/// Settings handed to clarabel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverParams {
+    /// Absolute and relative duality-gap and feasibility tolerance.
+    pub tol: f64,
+    /// Iteration limit. There is no time limit: outcomes must not depend on machine load.
+    pub max_iter: u32,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        Self { tol: 1e-6, max_iter: 50 }
+    }
+}
+
+impl Default for DmpcParams {
+    fn default() -> Self {
+        Self {
+            h_s: 0.2,
+            horizon_steps: 5,
+            degree: 3,
+            n_ctrl: 5,
+            q_pos: Vec3::new(100.0, 100.0, 100.0),
+            r_acc: Vec3::new(50.0, 50.0, 200.0),
+            q_acc: 0.1,
+            q_vel_end: 0.0,
+            eta: 100.0,
+            slack_linear: 1e4,
+            r_min_m: 0.2,
+            margin_m: 0.05,
+            detect_margin_m: 0.3,
+            z_scale: 1.0,
+            acc_max_mps2: Vec3::new(2.0, 2.0, 2.0),
+            vel_max_mps: Vec3::new(1.5, 1.5, 1.5),
+            workspace_min: Vec3::new(-2.0, -2.0, 0.2),
+            workspace_max: Vec3::new(2.0, 2.0, 2.0),
+            right_hand_deg: 20.0,
+            replan_pos_m: 0.1,
+            replan_vel_mps: 0.3,
+            solver: SolverParams::default(),
+        }
+    }
+}
+
+/// A parameter that fails validation: the field and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct ParamError {
+    /// Field name as in the config (`mpc.<field>`).
+    pub field: &'static str,
+    /// What is wrong.
+    pub reason: String,
+}
+
+fn err(field: &'static str, reason: impl Into<String>) -> ParamError {
+    ParamError { field, reason: reason.into() }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), ParamError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and > 0, got {v}"))) }
+}
+
+fn non_negative(field: &'static str, v: f64) -> Result<(), ParamError> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and >= 0, got {v}"))) }
+}
+
+impl DmpcParams {
+    /// Horizon length T = N_p h (s).
+    pub fn horizon_s(&self) -> f64 {
+        self.h_s * self.horizon_steps as f64
+    }
+
+    /// Radius the constraints plan for: r_min + margin (m).
+    pub fn r_plan_m(&self) -> f64 {
+        self.r_min_m + self.margin_m
+    }
+
+    /// Check every parameter; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive("h_s", self.h_s)?;
+        if self.horizon_steps == 0 {
+            return Err(err("horizon_steps", "must be >= 1"));
+        }
+        if self.degree < 2 {
+            return Err(err("degree", "must be >= 2: the input is the second derivative"));
+        }
+        if self.n_ctrl < self.degree + 1 {
+            return Err(err("n_ctrl", format!("must be >= degree + 1 = {}", self.degree + 1)));
+        }
+        for (field, v) in [("q_pos", self.q_pos), ("r_acc", self.r_acc)] {
+            v.iter().try_for_each(|x| non_negative(field, *x))?;
+        }
+        if self.r_acc.iter().all(|&x| x == 0.0) && self.q_pos.iter().all(|&x| x == 0.0) {
+            return Err(err("q_pos", "q_pos and r_acc are all zero: nothing to optimise"));
+        }
+        non_negative("q_acc", self.q_acc)?;
+        non_negative("q_vel_end", self.q_vel_end)?;
+        positive("eta", self.eta)?;
+        non_negative("slack_linear", self.slack_linear)?;
+        positive("r_min_m", self.r_min_m)?;
+        non_negative("margin_m", self.margin_m)?;
+        non_negative("detect_margin_m", self.detect_margin_m)?;
+        positive("z_scale", self.z_scale)?;
+        self.acc_max_mps2.iter().try_for_each(|x| positive("acc_max_mps2", *x))?;
+        self.vel_max_mps.iter().try_for_each(|x| positive("vel_max_mps", *x))?;
+        for d in 0..3 {
+            let (lo, hi) = (self.workspace_min[d], self.workspace_max[d]);
+            if !(lo.is_finite() && hi.is_finite() && hi > lo) {
+                return Err(err("workspace", format!("axis {d}: need min < max, got [{lo}, {hi}]")));
+            }
+        }
+        if !(self.right_hand_deg.is_finite() && self.right_hand_deg.abs() < 60.0) {
+            return Err(err("right_hand_deg", "must be within (-60, 60) degrees"));
+        }
+        positive("replan_pos_m", self.replan_pos_m)?;
+        positive("replan_vel_mps", self.replan_vel_mps)?;
+        positive("solver.tol", self.solver.tol)?;
+        if self.solver.max_iter == 0 {
+            return Err(err("solver.max_iter", "must be >= 1"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_follow_table_1() {
+        let p = DmpcParams::default();
+        p.validate().unwrap();
+        assert_eq!((p.h_s, p.degree, p.n_ctrl, p.horizon_steps, p.r_min_m, p.eta), (0.2, 3, 5, 5, 0.2, 100.0));
+        assert_eq!(p.q_pos, Vec3::new(100.0, 100.0, 100.0));
+        assert_eq!(p.r_acc, Vec3::new(50.0, 50.0, 200.0));
+    }
+
+    #[test]
+    fn bad_values_name_their_field() {
+        let mut p = DmpcParams { h_s: -0.1, ..DmpcParams::default() };
+        assert_eq!(p.validate().unwrap_err().field, "h_s");
+        p.h_s = 0.2;
+        p.n_ctrl = 3;
+        assert_eq!(p.validate().unwrap_err().field, "n_ctrl");
+        p.n_ctrl = 5;
+        p.workspace_max.z = 0.0;
+        assert_eq!(p.validate().unwrap_err().field, "workspace");
+    }
+}

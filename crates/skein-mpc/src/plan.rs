@@ -1,0 +1,170 @@
+//! Plans: the time-stamped trajectory a controller commits to and shares with neighbours.
+
+use skein_spline::Spline3;
+use skein_types::{NonFinite, Setpoint, Vec3, s_to_ns};
+
+/// A drone's planned trajectory, starting at `t0_ns`; it holds its end point after its end.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Start time of the plan on the station clock (ns).
+    pub t0_ns: u64,
+    traj: Trajectory,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Trajectory {
+    /// Position spline and its derivative curves.
+    Spline { pos: Spline3, vel: Spline3, acc: Spline3 },
+    /// Straight-line braking at constant deceleration until rest.
+    Brake { p0: Vec3, v0: Vec3, acc: Vec3, t_stop_s: f64 },
+}
+
+/// Position, velocity and acceleration of a plan at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanSample {
+    /// Position (m).
+    pub pos_world: Vec3,
+    /// Velocity (m/s).
+    pub vel_world: Vec3,
+    /// Acceleration (m/s^2).
+    pub acc_world: Vec3,
+}
+
+impl Plan {
+    /// A plan following the position spline `pos` (local time 0 at `t0_ns`).
+    pub fn from_spline(t0_ns: u64, pos: Spline3) -> Result<Self, skein_spline::SplineError> {
+        let vel = pos.derivative()?;
+        let acc = vel.derivative()?;
+        Ok(Self { t0_ns, traj: Trajectory::Spline { pos, vel, acc } })
+    }
+
+    /// A plan that brakes from `(p0, v0)` along the velocity with per-axis deceleration
+    /// at most `acc_max_mps2`, then holds the stop point.
+    pub fn brake(t0_ns: u64, p0: Vec3, v0: Vec3, acc_max_mps2: Vec3) -> Self {
+        let speed = v0.norm();
+        if speed < 1e-9 || !speed.is_finite() {
+            let p0 = if p0.iter().all(|v| v.is_finite()) { p0 } else { Vec3::zeros() };
+            return Self {
+                t0_ns,
+                traj: Trajectory::Brake { p0, v0: Vec3::zeros(), acc: Vec3::zeros(), t_stop_s: 0.0 },
+            };
+        }
+        let dir = v0 / speed;
+        // Largest deceleration along `dir` that respects every axis limit.
+        let decel = (0..3)
+            .filter(|&d| dir[d].abs() > 1e-12)
+            .map(|d| acc_max_mps2[d] / dir[d].abs())
+            .fold(f64::INFINITY, f64::min);
+        let t_stop_s = speed / decel;
+        Self { t0_ns, traj: Trajectory::Brake { p0, v0, acc: -dir * decel, t_stop_s } }
+    }
+
+    /// Local time (s) of `t_ns`, clamped at 0.
+    fn local_s(&self, t_ns: u64) -> f64 {
+        t_ns.saturating_sub(self.t0_ns) as f64 * 1e-9
+    }
+
+    /// Duration of the plan (s); after it the plan holds its end point.
+    pub fn duration_s(&self) -> f64 {
+        match &self.traj {
+            Trajectory::Spline { pos, .. } => pos.knots().t_end(),
+            Trajectory::Brake { t_stop_s, .. } => *t_stop_s,
+        }
+    }
+
+    /// End time of the plan (ns).
+    pub fn end_ns(&self) -> u64 {
+        self.t0_ns + s_to_ns(self.duration_s())
+    }
+
+    /// True when this plan is a braking manoeuvre (a fallback), not an optimised spline.
+    pub fn is_brake(&self) -> bool {
+        matches!(self.traj, Trajectory::Brake { .. })
+    }
+
+    /// Control points of the position spline, if the plan is one.
+    pub fn spline(&self) -> Option<&Spline3> {
+        match &self.traj {
+            Trajectory::Spline { pos, .. } => Some(pos),
+            Trajectory::Brake { .. } => None,
+        }
+    }
+
+    /// Sample at `t_ns` (before `t0_ns`: the start; after the end: hold at rest).
+    pub fn sample(&self, t_ns: u64) -> PlanSample {
+        self.sample_local(self.local_s(t_ns))
+    }
+
+    /// Sample at local time `s` seconds after `t0_ns`.
+    pub fn sample_local(&self, s: f64) -> PlanSample {
+        let s = s.max(0.0);
+        match &self.traj {
+            Trajectory::Spline { pos, vel, acc } => {
+                let end = pos.knots().t_end();
+                if s >= end {
+                    let z = Vec3::zeros();
+                    return PlanSample { pos_world: pos.eval(end), vel_world: z, acc_world: z };
+                }
+                PlanSample { pos_world: pos.eval(s), vel_world: vel.eval(s), acc_world: acc.eval(s) }
+            }
+            Trajectory::Brake { p0, v0, acc, t_stop_s } => {
+                let t = s.min(*t_stop_s);
+                let moving = s < *t_stop_s;
+                PlanSample {
+                    pos_world: p0 + v0 * t + acc * (0.5 * t * t),
+                    vel_world: if moving { v0 + acc * t } else { Vec3::zeros() },
+                    acc_world: if moving { *acc } else { Vec3::zeros() },
+                }
+            }
+        }
+    }
+
+    /// Position at local time `s` (s).
+    pub fn position_local(&self, s: f64) -> Vec3 {
+        self.sample_local(s).pos_world
+    }
+
+    /// Local times (s) where the trajectory changes polynomial piece, end included.
+    pub fn breakpoints_s(&self) -> Vec<f64> {
+        match &self.traj {
+            Trajectory::Spline { pos, .. } => pos.knots().breakpoints(),
+            Trajectory::Brake { t_stop_s, .. } => vec![0.0, *t_stop_s],
+        }
+    }
+
+    /// The setpoint to stream at `t_ns` (yaw held at 0). Errors only if the plan is not
+    /// finite, which the controller never produces; the streamer then keeps the last one.
+    pub fn setpoint(&self, t_ns: u64) -> Result<Setpoint, NonFinite> {
+        let s = self.sample(t_ns);
+        Setpoint::new(s.pos_world, s.vel_world, s.acc_world, 0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn brake_stops_within_limits_and_holds() {
+        let p = Plan::brake(1_000, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.5, 0.0), Vec3::new(1.0, 1.0, 1.0));
+        let s0 = p.sample(1_000);
+        assert_eq!(s0.vel_world, Vec3::new(1.0, 0.5, 0.0));
+        assert!(s0.acc_world.x.abs() <= 1.0 + 1e-12 && s0.acc_world.y.abs() <= 1.0 + 1e-12);
+        let end = p.sample(p.end_ns() + 10);
+        assert_eq!(end.vel_world, Vec3::zeros());
+        let later = p.sample(p.end_ns() + 1_000_000_000);
+        assert!((later.pos_world - end.pos_world).norm() < 1e-12);
+        // distance v^2 / (2 a) along the direction of motion
+        let a = p.sample(1_000).acc_world.norm();
+        let d = 1.25 / (2.0 * a);
+        assert!(((end.pos_world - s0.pos_world).norm() - d).abs() < 1e-6);
+    }
+
+    #[test]
+    fn brake_from_rest_and_from_garbage_is_finite() {
+        let p = Plan::brake(0, Vec3::new(1.0, 2.0, 3.0), Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0));
+        assert_eq!(p.sample(5).pos_world, Vec3::new(1.0, 2.0, 3.0));
+        let p = Plan::brake(0, Vec3::new(f64::NAN, 0.0, 0.0), Vec3::new(f64::NAN, 0.0, 0.0), Vec3::new(1.0, 1.0, 1.0));
+        assert!(p.setpoint(0).is_ok());
+    }
+}
