@@ -1,1 +1,67 @@
-fn main() {}
+//! One controller step (conflict check + QP build + clarabel solve) at the poster's size:
+//! 10 drones on a circle swapping antipodally, measured at a round with active conflicts.
+//! Run: `cargo bench -p skein-mpc --bench qp_solve`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use skein_mpc::{DmpcController, DmpcParams, Neighbour, Plan, StepInput};
+use skein_types::{DroneId, State, Vec3, s_to_ns};
+
+/// Fly the ideal swarm to `rounds` and return the controllers and shared plans.
+fn swarm_at(rounds: u64) -> (Vec<DmpcController>, Vec<Plan>, Vec<State>) {
+    let p = DmpcParams::default();
+    let n = 10;
+    let pts: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / n as f64;
+            Vec3::new(1.5 * a.cos(), 1.5 * a.sin(), 1.0)
+        })
+        .collect();
+    let mut ctrls: Vec<_> =
+        (0..n).map(|i| DmpcController::new(DroneId(i as u32), p.clone(), pts[(i + n / 2) % n]).unwrap()).collect();
+    let mut states: Vec<State> = pts.iter().map(|p| State::at_rest(*p)).collect();
+    let mut plans: Vec<Plan> = Vec::new();
+    for k in 0..rounds {
+        let t = k * s_to_ns(p.h_s);
+        let nbs: Vec<Neighbour> =
+            plans.iter().enumerate().map(|(i, plan)| Neighbour { id: DroneId(i as u32), plan }).collect();
+        let outs: Vec<_> = ctrls
+            .iter_mut()
+            .zip(&states)
+            .map(|(c, s)| c.step(&StepInput { t_ns: t, measured: *s, neighbours: &nbs }).unwrap())
+            .collect();
+        plans = outs.into_iter().map(|o| o.plan).collect();
+        states = plans
+            .iter()
+            .map(|pl| {
+                let s = pl.sample(t + s_to_ns(p.h_s));
+                State { pos_world: s.pos_world, vel_world: s.vel_world }
+            })
+            .collect();
+    }
+    (ctrls, plans, states)
+}
+
+fn bench(c: &mut Criterion) {
+    let rounds = 8;
+    let (ctrls, plans, states) = swarm_at(rounds);
+    let t = rounds * s_to_ns(0.2);
+    let nbs: Vec<Neighbour> =
+        plans.iter().enumerate().map(|(i, plan)| Neighbour { id: DroneId(i as u32), plan }).collect();
+    let mut g = c.benchmark_group("dmpc_step");
+    g.bench_function("poster_10_drones_with_conflicts", |b| {
+        b.iter(|| {
+            let mut ctrl = ctrls[0].clone();
+            ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &nbs }).unwrap()
+        })
+    });
+    g.bench_function("poster_no_neighbours", |b| {
+        b.iter(|| {
+            let mut ctrl = ctrls[0].clone();
+            ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &[] }).unwrap()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

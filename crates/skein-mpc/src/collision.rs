@@ -7,15 +7,15 @@
 //! each piece all are single polynomials. On each piece the two drones are split by a plane
 //! that moves with the midpoint of their previous predictions, with normal `n` along their
 //! current separation (turned by the right-hand-rule angle); each drone keeps every Bezier
-//! control point of its new plan at least `r_plan / 2` on its own side. Both drones compute
-//! the same plane from the same shared data (with opposite sign), so when both meet their
-//! constraints the new plans are at least `r_plan` apart at every instant, by the
-//! convex-hull property, however much each changes its plan. The current separation is
+//! control point of its new plan, relative to the midpoint's, at least `r_plan / 2` on its
+//! own side. Both
+//! drones compute the same plane from the same shared data (with opposite sign), so when
+//! both meet their constraints the new plans are at least `r_plan` apart at every instant,
+//! by the convex-hull property, however much each changes its plan. The current separation is
 //! used for `n` because it is always well defined, whereas the predicted separation can
 //! pass through zero when the previous plans overlap (and then points anywhere).
 //! Rows share one slack variable per neighbour.
 
-use nalgebra::DMatrix;
 use skein_spline::{SplineError, bezier_map};
 use skein_types::{DroneId, Vec3, ellipsoidal_distance};
 
@@ -24,11 +24,11 @@ use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon};
 /// One linear collision row: `sum_l e[l] (w . P_l) + slack >= rhs`.
 #[derive(Debug, Clone)]
 pub(crate) struct CollisionRow {
-    /// Bezier extraction coefficients over our control points.
+    /// Bezier extraction coefficients over our control points (a row of a span's `E`).
     pub e: Vec<f64>,
     /// Scaled plane normal `diag(1, 1, 1/z_scale) n`.
     pub w: Vec3,
-    /// `r_plan / 2 + w . c_m`, `c_m` the Bezier point of the midpoint trajectory.
+    /// `r_plan / 2 + w . M_m`, `M_m` the matching Bezier point of the midpoint.
     pub rhs: f64,
 }
 
@@ -113,8 +113,11 @@ pub(crate) fn conflicts(
         let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
         let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
         let mut rows = Vec::new();
-        for win in cuts.windows(2) {
-            piece_rows(h, p, w, (win[0], win[1]), own_prev, &theirs, &mut rows)?;
+        let half = 0.5 * p.r_plan_m();
+        for c in cuts.windows(2) {
+            let e = bezier_map(&h.knots, c[0], c[1])?;
+            let mid = midpoint_bezier(h, p.degree, w, (c[0], c[1]), own_prev, &theirs);
+            rows.extend(mid.iter().enumerate().map(|(m, c)| CollisionRow { e: row(&e, m), w, rhs: half + c }));
         }
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }
@@ -130,31 +133,25 @@ fn piece_bounds(h: &Horizon, t_end: f64, theirs: impl Iterator<Item = f64>) -> V
     cuts
 }
 
-/// Rows for one piece `[a, b]`, plane normal `w` (scaled).
-fn piece_rows(
+/// `w . M_m` for the Bezier points `M_m` of the midpoint of the two tracks on `[a, b]`
+/// (a single polynomial there, as `[a, b]` crosses no knot of either).
+fn midpoint_bezier(
     h: &Horizon,
-    p: &DmpcParams,
+    deg: usize,
     w: Vec3,
     (a, b): (f64, f64),
-    own_prev: &Track<'_>,
+    own: &Track<'_>,
     theirs: &Track<'_>,
-    rows: &mut Vec<CollisionRow>,
-) -> Result<(), SplineError> {
-    let e: DMatrix<f64> = bezier_map(&h.knots, a, b)?;
-    let deg = p.degree;
-    let mid: Vec<Vec3> = (0..=deg)
+) -> Vec<f64> {
+    let samples: Vec<f64> = (0..=deg)
         .map(|m| a + (b - a) * m as f64 / deg as f64)
-        .map(|s| (own_prev.position(s) + theirs.position(s)) * 0.5)
+        .map(|s| w.dot(&((own.position(s) + theirs.position(s)) * 0.5)))
         .collect();
-    for m in 0..=deg {
-        let bezier_mid: Vec3 = (0..=deg).fold(Vec3::zeros(), |acc, r| acc + mid[r] * h.colloc_inv[(m, r)]);
-        rows.push(CollisionRow {
-            e: e.row(m).iter().copied().collect(),
-            w,
-            rhs: 0.5 * p.r_plan_m() + w.dot(&bezier_mid),
-        });
-    }
-    Ok(())
+    (0..=deg).map(|m| (0..=deg).map(|r| h.colloc_inv[(m, r)] * samples[r]).sum()).collect()
+}
+
+fn row(e: &nalgebra::DMatrix<f64>, m: usize) -> Vec<f64> {
+    e.row(m).iter().copied().collect()
 }
 
 /// Unit normal (scaled space) along the current separation `d_world` (from them to us),

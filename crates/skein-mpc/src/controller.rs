@@ -213,3 +213,71 @@ impl DmpcController {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Neighbour, SolverParams};
+
+    /// Ten drones swapping across a circle, flown with perfect tracking; calls `f` with
+    /// each controller's inputs at each round before stepping it.
+    fn circle_rounds(rounds: u64, mut f: impl FnMut(&DmpcController, &StepInput<'_>)) {
+        let p = DmpcParams::default();
+        let n = 10;
+        let pts: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                Vec3::new(1.5 * a.cos(), 1.5 * a.sin(), 1.0)
+            })
+            .collect();
+        let mut ctrls: Vec<_> =
+            (0..n).map(|i| DmpcController::new(DroneId(i as u32), p.clone(), pts[(i + 5) % n]).unwrap()).collect();
+        let mut states: Vec<State> = pts.iter().map(|p| State::at_rest(*p)).collect();
+        let mut plans: Vec<Plan> = vec![];
+        for k in 0..rounds {
+            let t = k * s_to_ns(p.h_s);
+            let nbs: Vec<Neighbour> =
+                plans.iter().enumerate().map(|(i, plan)| Neighbour { id: DroneId(i as u32), plan }).collect();
+            let mut outs = Vec::new();
+            for (c, s) in ctrls.iter_mut().zip(&states) {
+                let input = StepInput { t_ns: t, measured: *s, neighbours: &nbs };
+                f(c, &input);
+                outs.push(c.step(&input).unwrap());
+            }
+            plans = outs.into_iter().map(|o| o.plan).collect();
+            states = plans
+                .iter()
+                .map(|pl| {
+                    let s = pl.sample(t + s_to_ns(p.h_s));
+                    State { pos_world: s.pos_world, vel_world: s.vel_world }
+                })
+                .collect();
+        }
+    }
+
+    #[test]
+    fn tuned_solver_settings_keep_plans_within_a_tenth_of_a_millimetre() {
+        let (mut worst, mut solved) = (0.0f64, 0);
+        circle_rounds(30, |c, input| {
+            let (x0, reset) = c.initial_state(input.t_ns, &input.measured).unwrap();
+            let own = match c.prev.as_ref() {
+                Some(plan) if !reset => Track::of_plan(plan, input.t_ns),
+                _ => Track::ConstVel { pos_world: x0.pos_world, vel_world: x0.vel_world },
+            };
+            let conf = collision::conflicts(&c.horizon, &c.params, c.id, input.t_ns, &own, input.neighbours).unwrap();
+            let tuned = qp::solve(&c.horizon, &c.params, &x0, &c.goal_world, &conf);
+            let reference_params = DmpcParams { solver: SolverParams::reference(), ..c.params.clone() };
+            let reference = qp::solve(&c.horizon, &reference_params, &x0, &c.goal_world, &conf);
+            assert_eq!(reference.status, QpStatus::Solved);
+            assert!(tuned.status.is_usable(), "tuned settings failed: {:?}", tuned.status);
+            for d in 0..3 {
+                for (a, b) in tuned.ctrl[d].iter().zip(&reference.ctrl[d]) {
+                    worst = worst.max((a - b).abs());
+                }
+            }
+            solved += 1;
+        });
+        assert!(solved > 100);
+        assert!(worst < 1e-4, "largest control-point difference {worst} m");
+    }
+}

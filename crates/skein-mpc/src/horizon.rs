@@ -26,6 +26,13 @@ pub(crate) struct Horizon {
     pub energy: DMatrix<f64>,
     /// `c c^T` with `c` the column of `M_1` giving the end velocity.
     pub vel_end_outer: DMatrix<f64>,
+    /// Greville abscissae: a constant-velocity line has control points `P_0 + v0 xi_l`.
+    pub greville: Vec<f64>,
+    /// `sum_m |beta_lm|`: `|P_l - P_0 - v0 xi_l| <= a_max * this` when every input
+    /// control point is within `+-a_max` (per axis).
+    pub pos_reach: Vec<f64>,
+    /// Same for velocity control points: `|P^(1)_j - v0| <= a_max * vel_reach[j]`.
+    pub vel_reach: Vec<f64>,
     /// Inverse Bernstein collocation at `u_m = m / p`: samples -> Bezier points.
     pub colloc_inv: DMatrix<f64>,
 }
@@ -52,6 +59,7 @@ impl Horizon {
                 }
             }
         }
+        let (greville, pos_reach, vel_reach) = reach(&knots, &m1, &m2)?;
         let c = m1.column(m1.ncols() - 1);
         let vel_end_outer = c * c.transpose();
         let deg = p.degree;
@@ -59,11 +67,74 @@ impl Horizon {
         let colloc_inv = colloc
             .try_inverse()
             .ok_or_else(|| SplineError::InvalidArgument("singular Bernstein collocation".into()))?;
-        Ok(Self { knots, n, p1_gain, m1, m2, track_outer, track_sum, energy, vel_end_outer, colloc_inv })
+        Ok(Self {
+            knots,
+            n,
+            p1_gain,
+            m1,
+            m2,
+            track_outer,
+            track_sum,
+            energy,
+            vel_end_outer,
+            greville,
+            pos_reach,
+            vel_reach,
+            colloc_inv,
+        })
     }
 
     /// Number of free control points per axis (all but the two pinned by the state).
     pub fn n_free(&self) -> usize {
         self.n - 2
+    }
+}
+
+/// Greville abscissae and the reach of position and velocity control points under unit
+/// input bounds, from the inverse of the input map restricted to the free control points.
+fn reach(knots: &Knots, m1: &DMatrix<f64>, m2: &DMatrix<f64>) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>), SplineError> {
+    let (n, p, k) = (knots.n_ctrl(), knots.degree(), knots.as_slice());
+    let greville = (0..n).map(|l| k[l + 1..=l + p].iter().sum::<f64>() / p as f64).collect();
+    // With P_0 = P_1 = 0, input control points a = M2_free^T x, so x = (M2_free^T)^-1 a.
+    let m2_free_t = m2.rows(2, n - 2).transpose();
+    let inv = m2_free_t.try_inverse().ok_or_else(|| SplineError::InvalidArgument("singular input map".into()))?;
+    let mut pos_reach = vec![0.0; n];
+    for l in 2..n {
+        pos_reach[l] = inv.row(l - 2).iter().map(|v| v.abs()).sum();
+    }
+    let vel_of_a = m1.rows(2, n - 2).transpose() * &inv;
+    let vel_reach = (0..m1.ncols()).map(|j| vel_of_a.row(j).iter().map(|v| v.abs()).sum()).collect();
+    Ok((greville, pos_reach, vel_reach))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reach_bounds_hold_for_extreme_inputs() {
+        let p = DmpcParams::default();
+        let h = Horizon::new(&p).unwrap();
+        let n = h.n;
+        // Random-sign extreme inputs: compute control points and check the bounds.
+        for mask in 0..(1u32 << (n - 2)) {
+            let a: Vec<f64> = (0..n - 2).map(|m| if mask >> m & 1 == 1 { 1.0 } else { -1.0 }).collect();
+            let (p0, v0) = (0.3, -0.7);
+            let m2f = h.m2.rows(2, n - 2).transpose();
+            let fixed = [p0, p0 + h.p1_gain * v0];
+            // a = M2_fixed^T f + M2_free^T x
+            let rhs: Vec<f64> =
+                (0..n - 2).map(|j| a[j] - (h.m2[(0, j)] * fixed[0] + h.m2[(1, j)] * fixed[1])).collect();
+            let x = m2f.lu().solve(&nalgebra::DVector::from_vec(rhs)).unwrap();
+            let ctrl: Vec<f64> = fixed.iter().copied().chain(x.iter().copied()).collect();
+            for l in 2..n {
+                let dev = ctrl[l] - p0 - v0 * h.greville[l];
+                assert!(dev.abs() <= h.pos_reach[l] + 1e-9, "l={l}: {dev} > {}", h.pos_reach[l]);
+            }
+            for j in 0..h.m1.ncols() {
+                let v: f64 = (0..n).map(|l| h.m1[(l, j)] * ctrl[l]).sum();
+                assert!((v - v0).abs() <= h.vel_reach[j] + 1e-9);
+            }
+        }
     }
 }

@@ -64,11 +64,22 @@ pub struct SolverParams {
     pub tol: f64,
     /// Iteration limit. There is no time limit: outcomes must not depend on machine load.
     pub max_iter: u32,
+    /// Iterative refinement of each KKT solve (clarabel's default: on). Off, with the
+    /// tolerance at 1e-7, a solve is about 25 % faster and plans still agree with
+    /// clarabel's defaults to 1e-4 m (test in `controller.rs`).
+    pub refine: bool,
+}
+
+impl SolverParams {
+    /// Clarabel's own defaults (tolerance 1e-8, 200 iterations, refinement on).
+    pub fn reference() -> Self {
+        Self { tol: 1e-8, max_iter: 200, refine: true }
+    }
 }
 
 impl Default for SolverParams {
     fn default() -> Self {
-        Self { tol: 1e-6, max_iter: 50 }
+        Self { tol: 1e-7, max_iter: 50, refine: false }
     }
 }
 
@@ -89,7 +100,7 @@ impl Default for DmpcParams {
             margin_m: 0.05,
             detect_margin_m: 0.3,
             z_scale: 1.0,
-            acc_max_mps2: Vec3::new(2.0, 2.0, 2.0),
+            acc_max_mps2: Vec3::new(2.0, 2.0, 1.0),
             vel_max_mps: Vec3::new(1.5, 1.5, 1.5),
             workspace_min: Vec3::new(-2.0, -2.0, 0.2),
             workspace_max: Vec3::new(2.0, 2.0, 2.0),

@@ -119,9 +119,12 @@ impl Plan {
         }
     }
 
-    /// Position at local time `s` (s).
+    /// Position at local time `s` (s); cheaper than a full sample.
     pub fn position_local(&self, s: f64) -> Vec3 {
-        self.sample_local(s).pos_world
+        match &self.traj {
+            Trajectory::Spline { pos, .. } => pos.eval(s.max(0.0)),
+            Trajectory::Brake { .. } => self.sample_local(s).pos_world,
+        }
     }
 
     /// Local times (s) where the trajectory changes polynomial piece, end included.

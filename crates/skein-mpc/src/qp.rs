@@ -177,14 +177,22 @@ fn axis_terms(
         bld.boxed(&coefs, c0, -a_max, a_max);
     }
     // Velocity control point 0 is v0 itself; tolerate an initial overspeed while braking.
+    // Rows the input bounds already imply are left out: they cannot bind.
     let v_max = p.vel_max_mps[d].max(v0.abs());
     for j in 1..h.m1.ncols() {
-        let (coefs, c0) = split(&h.m1, j);
         let bound = if j == 1 { v_max } else { p.vel_max_mps[d] };
-        bld.boxed(&coefs, c0, -bound, bound);
+        if v0.abs() + a_max * h.vel_reach[j] > bound {
+            let (coefs, c0) = split(&h.m1, j);
+            bld.boxed(&coefs, c0, -bound, bound);
+        }
     }
+    let (lo, hi) = (p.workspace_min[d], p.workspace_max[d]);
     for l in 2..n {
-        bld.boxed(&[(var(d, l), 1.0)], 0.0, p.workspace_min[d], p.workspace_max[d]);
+        let centre = fixed[0] + v0 * h.greville[l];
+        let reach = a_max * h.pos_reach[l];
+        if centre - reach < lo || centre + reach > hi {
+            bld.boxed(&[(var(d, l), 1.0)], 0.0, lo, hi);
+        }
     }
 }
 
@@ -197,6 +205,7 @@ fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3
         .tol_gap_abs(p.solver.tol)
         .tol_gap_rel(p.solver.tol)
         .tol_feas(p.solver.tol)
+        .iterative_refinement_enable(p.solver.refine)
         .build();
     let Ok(settings) = settings else { return failed(QpStatus::SetupError) };
     let a = to_csc(bld.b.len(), bld.a_cols.clone());

@@ -4,6 +4,9 @@ use nalgebra::DMatrix;
 
 use crate::{SplineError, gauss_legendre};
 
+/// Largest supported degree (basis evaluation uses fixed-size stack buffers).
+pub const MAX_DEGREE: usize = 7;
+
 /// A clamped (open) knot vector for B-splines of a given degree.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Knots {
@@ -32,6 +35,9 @@ impl Knots {
 
     /// Knot vector from explicit knots; checks ordering and clamping.
     pub fn new(degree: usize, knots: Vec<f64>) -> Result<Self, SplineError> {
+        if degree > MAX_DEGREE {
+            return Err(SplineError::InvalidArgument(format!("degree {degree} exceeds {MAX_DEGREE}")));
+        }
         if knots.len() < 2 * (degree + 1) {
             return Err(SplineError::InvalidKnots(format!(
                 "{} knots for degree {degree}, need at least {}",
@@ -114,25 +120,30 @@ impl Knots {
     /// The `p + 1` basis functions that are non-zero on span `mu`, evaluated at `t`
     /// (Cox-de Boor recursion, "The NURBS Book" A2.2). Entry `r` is `B_{mu-p+r}(t)`.
     pub fn nonzero_basis(&self, mu: usize, t: f64) -> Vec<f64> {
+        let mut out = [0.0; MAX_DEGREE + 1];
+        self.nonzero_basis_into(mu, t, &mut out);
+        out[..=self.degree].to_vec()
+    }
+
+    /// [`Self::nonzero_basis`] without allocation: fills `out[..=p]`.
+    pub fn nonzero_basis_into(&self, mu: usize, t: f64, out: &mut [f64; MAX_DEGREE + 1]) {
         let p = self.degree;
         let k = &self.knots;
-        let mut n = vec![0.0; p + 1];
-        let mut left = vec![0.0; p + 1];
-        let mut right = vec![0.0; p + 1];
-        n[0] = 1.0;
+        let mut left = [0.0; MAX_DEGREE + 1];
+        let mut right = [0.0; MAX_DEGREE + 1];
+        out[0] = 1.0;
         for j in 1..=p {
             left[j] = t - k[mu + 1 - j];
             right[j] = k[mu + j] - t;
             let mut saved = 0.0;
             for r in 0..j {
                 let denom = right[r + 1] + left[j - r];
-                let temp = if denom == 0.0 { 0.0 } else { n[r] / denom };
-                n[r] = saved + right[r + 1] * temp;
+                let temp = if denom == 0.0 { 0.0 } else { out[r] / denom };
+                out[r] = saved + right[r + 1] * temp;
                 saved = left[j - r] * temp;
             }
-            n[j] = saved;
+            out[j] = saved;
         }
-        n
     }
 
     /// All `n_ctrl` basis function values at `t` (zeros outside the local support).

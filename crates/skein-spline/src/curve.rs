@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 
-use crate::{Knots, SplineError, derivative_map};
+use crate::{Knots, MAX_DEGREE, SplineError, derivative_map};
 
 /// A B-spline curve with 3-D control points, e.g. a position trajectory in the world frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,11 +38,9 @@ impl Spline3 {
         let t = t.clamp(self.knots.t_start(), self.knots.t_end());
         let p = self.knots.degree();
         let mu = self.knots.span(t);
-        self.knots
-            .nonzero_basis(mu, t)
-            .iter()
-            .enumerate()
-            .fold(Vector3::zeros(), |acc, (r, b)| acc + self.ctrl[mu - p + r] * *b)
+        let mut b = [0.0; MAX_DEGREE + 1];
+        self.knots.nonzero_basis_into(mu, t, &mut b);
+        (0..=p).fold(Vector3::zeros(), |acc, r| acc + self.ctrl[mu - p + r] * b[r])
     }
 
     /// The derivative curve (degree `p - 1`).

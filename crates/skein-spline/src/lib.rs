@@ -9,7 +9,7 @@ mod basis;
 mod curve;
 mod quadrature;
 
-pub use basis::{Knots, bernstein, bezier_map, derivative_map, gram};
+pub use basis::{Knots, MAX_DEGREE, bernstein, bezier_map, derivative_map, gram};
 pub use curve::Spline3;
 pub use quadrature::gauss_legendre;
 
