@@ -1,1 +1,57 @@
-//! x
+//! Software-in-the-loop plant driver.
+//!
+//! [`Sitl`] hosts simulated Crazyflies and stands in for the radio, the mocap system and the
+//! wall clock at once: [`Sitl::link`] gives each drone a [`skein_link::Link`],
+//! [`Sitl::mocap`] a [`skein_mocap::MocapSource`] of noisy poses, and [`Sitl::clock`] a
+//! [`skein_types::Clock`] whose `sleep_until` advances the physics (at `physics_hz`, 500 Hz by
+//! default), so a flight runs as fast as the computer allows and is deterministic for a seed.
+
+mod crazyflie;
+mod seams;
+mod world;
+
+pub use crazyflie::{CrazyflieSim, OnboardGains};
+pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
+pub use world::SitlWorld;
+
+use serde::Deserialize;
+
+/// The simulated mocap system: frame rate (Hz) and position noise (m, standard deviation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MocapSim {
+    /// Frames per second.
+    pub rate_hz: f64,
+    /// Position noise (m).
+    pub noise_m: f64,
+}
+
+/// SITL settings (`[sitl]` in a config).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SitlConfig {
+    /// Physics integration rate (Hz), at least 500.
+    pub physics_hz: f64,
+    /// Standard deviation of the gust force on each drone (N), a first-order Gauss-Markov process.
+    pub gust_n: f64,
+    /// Correlation time of gusts (s).
+    pub gust_tau_s: f64,
+    /// Largest tilt the onboard controller commands (degrees).
+    pub tilt_max_deg: f64,
+}
+
+impl Default for SitlConfig {
+    fn default() -> Self {
+        Self { physics_hz: 500.0, gust_n: 0.002, gust_tau_s: 1.0, tilt_max_deg: 25.0 }
+    }
+}
+
+impl SitlConfig {
+    /// Check the settings; the error names the field.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let check = |name: &'static str, ok: bool, why: &str| if ok { Ok(()) } else { Err((name, why.to_string())) };
+        check("physics_hz", self.physics_hz.is_finite() && self.physics_hz >= 500.0, "must be >= 500")?;
+        check("gust_n", self.gust_n.is_finite() && self.gust_n >= 0.0, "must be >= 0")?;
+        check("gust_tau_s", self.gust_tau_s.is_finite() && self.gust_tau_s > 0.0, "must be > 0")?;
+        check("tilt_max_deg", self.tilt_max_deg > 0.0 && self.tilt_max_deg < 60.0, "must be in (0, 60)")
+    }
+}

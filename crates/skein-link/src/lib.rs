@@ -1,1 +1,76 @@
-//! placeholder
+//! The `Link` seam: how the station talks to one drone.
+//!
+//! A link is chosen by the drone's URI in the config. Every implementation (the in-process
+//! SITL link today; CRTP and MAVLink transports behind the same trait) is non-blocking:
+//! `send` queues or writes without waiting, `poll` drains what has arrived. The station
+//! cannot tell SITL from hardware except by the URI.
+
+mod uri;
+
+pub use uri::{LinkUri, UriError};
+
+use skein_types::Setpoint;
+
+/// A command from the station to a drone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    /// Track this full-state setpoint (position, velocity and acceleration feed-forward).
+    Setpoint(Setpoint),
+    /// Stop streaming setpoints: the drone's own high-level commander takes over.
+    NotifyStop,
+    /// Cut the motors now.
+    EmergencyStop,
+}
+
+/// Something a drone reported.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Telemetry {
+    /// The drone's own state estimate.
+    State {
+        /// Time the report was received (ns).
+        t_ns: u64,
+        /// The estimate.
+        state: skein_types::State,
+    },
+    /// Battery voltage (V).
+    Battery {
+        /// Time the report was received (ns).
+        t_ns: u64,
+        /// Voltage (V).
+        volts: f64,
+    },
+}
+
+/// Per-link counters, exposed to the supervisor and the log.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Packets handed to the transport.
+    pub sent: u64,
+    /// Packets the drone acknowledged (transports without acks count delivered ones).
+    pub acked: u64,
+    /// Packets known lost.
+    pub lost: u64,
+    /// Packets received from the drone.
+    pub received: u64,
+}
+
+/// Errors of a link.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinkError {
+    /// The link is closed (drone gone, or shut down).
+    #[error("link closed")]
+    Closed,
+    /// The transport failed.
+    #[error("transport error: {0}")]
+    Transport(String),
+}
+
+/// One drone's link. Implementations must not block.
+pub trait Link: Send {
+    /// Send a command at station time `t_ns`.
+    fn send(&mut self, t_ns: u64, cmd: &Command) -> Result<(), LinkError>;
+    /// Append the telemetry received since the last call to `out`.
+    fn poll(&mut self, out: &mut Vec<Telemetry>) -> Result<(), LinkError>;
+    /// Counters so far.
+    fn stats(&self) -> LinkStats;
+}

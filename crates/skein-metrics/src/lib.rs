@@ -1,1 +1,276 @@
-//! placeholder
+//! Flight metrics, one implementation for `skein sim`, `skein bench` and `skein report`.
+//!
+//! [`FlightMetrics`] is fed trajectory samples (ground truth in SITL, mocap in the lab) and
+//! controller step times, and produces the [`Summary`] printed and written as JSON.
+
+use serde::{Deserialize, Serialize};
+use skein_types::{Vec3, ellipsoidal_distance, ns_to_s};
+
+/// What the metrics compare against.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MetricsConfig {
+    /// Goal of each drone (m).
+    pub goals_world: Vec<Vec3>,
+    /// Safety distance (m): closer pairs are collisions.
+    pub r_min_m: f64,
+    /// Ellipsoid z scale of the collision metric (1 = sphere).
+    pub z_scale: f64,
+    /// A drone has reached its goal within this distance (m) ...
+    pub goal_tol_m: f64,
+    /// ... and below this speed (m/s).
+    pub goal_vel_tol_mps: f64,
+    /// Workspace lower corner (m).
+    pub workspace_min: Vec3,
+    /// Workspace upper corner (m).
+    pub workspace_max: Vec3,
+}
+
+/// QP (controller step) timing statistics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct QpStats {
+    /// Number of controller steps.
+    pub count: u64,
+    /// Median time (us).
+    pub median_us: f64,
+    /// 99th percentile (us).
+    pub p99_us: f64,
+    /// Largest (us).
+    pub max_us: f64,
+}
+
+impl QpStats {
+    /// Statistics of a set of durations (us); nearest-rank percentiles.
+    pub fn from_samples(samples_us: &[f64]) -> Self {
+        let mut v: Vec<f64> = samples_us.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        Self {
+            count: v.len() as u64,
+            median_us: percentile(&v, 50.0),
+            p99_us: percentile(&v, 99.0),
+            max_us: v.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// Nearest-rank percentile of sorted values (0 for an empty set).
+pub fn percentile(sorted: &[f64], pct: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = ((pct / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// The flight summary (`skein sim --summary-json`); field names are a stable interface.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Number of drones.
+    pub agents: usize,
+    /// Drones within tolerance of their goal (and slow) at the end.
+    pub reached: usize,
+    /// When the last drone reached its goal for good (s); null if not all did.
+    pub transition_time_s: Option<f64>,
+    /// Smallest centre-to-centre distance between any two drones over the flight (m).
+    pub min_distance_m: f64,
+    /// Pairs that came closer than r_min (collision metric, ellipsoidal if configured).
+    pub collisions: usize,
+    /// Controller step timing.
+    pub qp: QpStats,
+    /// Flight duration (simulated or wall-clock) (s).
+    pub sim_time_s: f64,
+    /// Wall-clock time the run took (s).
+    pub wall_time_s: f64,
+}
+
+/// Accumulates metrics over a flight.
+#[derive(Debug, Clone)]
+pub struct FlightMetrics {
+    cfg: MetricsConfig,
+    t0_ns: Option<u64>,
+    last_ns: u64,
+    min_distance_m: f64,
+    min_scaled_m: f64,
+    collided: Vec<bool>,
+    reached_since_ns: Vec<Option<u64>>,
+    outside_workspace: Vec<bool>,
+    samples: u64,
+}
+
+impl FlightMetrics {
+    /// Metrics for `cfg.goals_world.len()` drones.
+    pub fn new(cfg: MetricsConfig) -> Self {
+        let n = cfg.goals_world.len();
+        Self {
+            t0_ns: None,
+            last_ns: 0,
+            min_distance_m: f64::INFINITY,
+            min_scaled_m: f64::INFINITY,
+            collided: vec![false; n * n.saturating_sub(1) / 2],
+            reached_since_ns: vec![None; n],
+            outside_workspace: vec![false; n],
+            samples: 0,
+            cfg,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MetricsConfig {
+        &self.cfg
+    }
+
+    /// Add one sample of every drone's position and velocity at `t_ns`.
+    pub fn observe(&mut self, t_ns: u64, pos_world: &[Vec3], vel_world: &[Vec3]) {
+        let n = self.cfg.goals_world.len();
+        debug_assert!(pos_world.len() == n && vel_world.len() == n);
+        self.t0_ns.get_or_insert(t_ns);
+        self.last_ns = t_ns;
+        self.samples += 1;
+        let mut pair = 0;
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = pos_world[i] - pos_world[j];
+                let dist = d.norm();
+                let scaled = ellipsoidal_distance(&d, self.cfg.z_scale);
+                self.min_distance_m = self.min_distance_m.min(dist);
+                self.min_scaled_m = self.min_scaled_m.min(scaled);
+                self.collided[pair] |= scaled < self.cfg.r_min_m;
+                pair += 1;
+            }
+        }
+        for i in 0..n {
+            let at_goal = (pos_world[i] - self.cfg.goals_world[i]).norm() < self.cfg.goal_tol_m
+                && vel_world[i].norm() < self.cfg.goal_vel_tol_mps;
+            let since = &mut self.reached_since_ns[i];
+            *since = if at_goal { Some(since.unwrap_or(t_ns)) } else { None };
+            let p = pos_world[i];
+            let inside = (0..3).all(|d| p[d] >= self.cfg.workspace_min[d] && p[d] <= self.cfg.workspace_max[d]);
+            self.outside_workspace[i] |= !inside;
+        }
+    }
+
+    /// Number of samples observed.
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// Drones currently at their goal.
+    pub fn reached(&self) -> usize {
+        self.reached_since_ns.iter().filter(|r| r.is_some()).count()
+    }
+
+    /// Time (s, from the first sample) at which the last drone reached its goal for good.
+    pub fn transition_time_s(&self) -> Option<f64> {
+        let t0 = self.t0_ns?;
+        let mut latest = 0;
+        for r in &self.reached_since_ns {
+            latest = latest.max((*r)?);
+        }
+        Some(ns_to_s(latest - t0))
+    }
+
+    /// Smallest Euclidean distance between two drones (m).
+    pub fn min_distance_m(&self) -> f64 {
+        self.min_distance_m
+    }
+
+    /// Smallest distance under the collision metric (m).
+    pub fn min_scaled_distance_m(&self) -> f64 {
+        self.min_scaled_m
+    }
+
+    /// Pairs that came closer than r_min.
+    pub fn collisions(&self) -> usize {
+        self.collided.iter().filter(|c| **c).count()
+    }
+
+    /// Drones that left the workspace at some point.
+    pub fn workspace_violations(&self) -> usize {
+        self.outside_workspace.iter().filter(|c| **c).count()
+    }
+
+    /// Time covered by the samples (s).
+    pub fn duration_s(&self) -> f64 {
+        self.t0_ns.map_or(0.0, |t0| ns_to_s(self.last_ns - t0))
+    }
+
+    /// The summary, with controller step times `step_us` and the run's wall time.
+    pub fn summary(&self, step_us: &[f64], wall_time_s: f64) -> Summary {
+        Summary {
+            agents: self.cfg.goals_world.len(),
+            reached: self.reached(),
+            transition_time_s: self.transition_time_s(),
+            min_distance_m: if self.min_distance_m.is_finite() { self.min_distance_m } else { 0.0 },
+            collisions: self.collisions(),
+            qp: QpStats::from_samples(step_us),
+            sim_time_s: self.duration_s(),
+            wall_time_s,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(goals: Vec<Vec3>) -> MetricsConfig {
+        MetricsConfig {
+            goals_world: goals,
+            r_min_m: 0.2,
+            z_scale: 2.0,
+            goal_tol_m: 0.05,
+            goal_vel_tol_mps: 0.05,
+            workspace_min: Vec3::new(-1.0, -1.0, 0.0),
+            workspace_max: Vec3::new(1.0, 1.0, 2.0),
+        }
+    }
+
+    #[test]
+    fn counts_collisions_per_pair_with_the_ellipsoid() {
+        let mut m = FlightMetrics::new(cfg(vec![Vec3::zeros(); 3]));
+        let z = [Vec3::zeros(); 3];
+        // 0-1 vertically 0.3 apart: Euclidean 0.3 > r_min but scaled 0.15 < r_min.
+        let p = [Vec3::new(0.0, 0.0, 0.5), Vec3::new(0.0, 0.0, 0.8), Vec3::new(0.9, 0.0, 0.5)];
+        m.observe(0, &p, &z);
+        m.observe(1, &p, &z);
+        assert_eq!(m.collisions(), 1);
+        assert!((m.min_distance_m() - 0.3).abs() < 1e-12);
+        assert!((m.min_scaled_distance_m() - 0.15).abs() < 1e-12);
+    }
+
+    #[test]
+    fn transition_time_is_the_last_entry_that_lasted() {
+        let g = vec![Vec3::new(0.5, 0.0, 1.0), Vec3::new(-0.5, 0.0, 1.0)];
+        let mut m = FlightMetrics::new(cfg(g.clone()));
+        let z = [Vec3::zeros(); 2];
+        m.observe(0, &[Vec3::zeros(), Vec3::new(0.0, 0.5, 1.0)], &z);
+        m.observe(1_000_000_000, &[g[0], Vec3::new(0.0, 0.5, 1.0)], &z);
+        assert_eq!(m.transition_time_s(), None);
+        m.observe(2_000_000_000, &[Vec3::zeros(), g[1]], &z); // drone 0 leaves again
+        m.observe(3_000_000_000, &[g[0], g[1]], &z);
+        m.observe(4_000_000_000, &[g[0], g[1]], &z);
+        assert_eq!(m.transition_time_s(), Some(3.0));
+        assert_eq!(m.reached(), 2);
+        assert_eq!(m.workspace_violations(), 0);
+    }
+
+    #[test]
+    fn percentiles_use_nearest_rank() {
+        let s = QpStats::from_samples(&[5.0, 1.0, 3.0, 2.0, 4.0]);
+        assert_eq!((s.count, s.median_us, s.p99_us, s.max_us), (5, 3.0, 5.0, 5.0));
+        assert_eq!(QpStats::from_samples(&[]).count, 0);
+    }
+
+    #[test]
+    fn summary_serialises_with_the_documented_field_names() {
+        let m = FlightMetrics::new(cfg(vec![Vec3::zeros(); 2]));
+        let json = serde_json::to_string(&m.summary(&[1.0], 0.5)).unwrap();
+        let keys = ["agents", "reached", "transition_time_s", "min_distance_m", "collisions", "qp", "sim_time_s", "wall_time_s"];
+        let mut at = 0;
+        for k in keys {
+            let pos = json.find(&format!("\"{k}\"")).unwrap();
+            assert!(pos >= at, "{k} out of order in {json}");
+            at = pos;
+        }
+        assert!(json.contains("\"count\":1") && json.contains("\"median_us\"") && json.contains("\"p99_us\""));
+    }
+}

@@ -1,1 +1,50 @@
-//! placeholder
+//! The `MocapSource` seam: frames of rigid-body poses from a motion-capture system.
+//!
+//! Implementations (the SITL plant today; NatNet, Qualisys and VRPN clients behind the same
+//! trait) timestamp frames on arrival with the station clock and convert them to the z-up
+//! world frame before handing them over.
+
+use std::sync::Arc;
+
+use skein_types::{UnitQuaternion, Vec3};
+
+/// Pose of one rigid body in a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyPose {
+    /// Rigid-body name as the mocap system calls it (mapped to drones by the config).
+    pub name: Arc<str>,
+    /// Position (m).
+    pub pos_world: Vec3,
+    /// Orientation, body to world.
+    pub quat_world_body: UnitQuaternion<f64>,
+    /// False when the mocap system lost track of the body in this frame.
+    pub tracked: bool,
+}
+
+/// One frame of a mocap system.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MocapFrame {
+    /// Arrival time on the station clock (ns).
+    pub t_ns: u64,
+    /// The system's frame counter.
+    pub frame_number: u64,
+    /// Bodies in the frame.
+    pub bodies: Vec<BodyPose>,
+}
+
+/// Errors of a mocap source.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MocapError {
+    /// The source stopped.
+    #[error("mocap source closed")]
+    Closed,
+    /// A frame could not be decoded (it is dropped; the stream goes on).
+    #[error("bad mocap frame: {0}")]
+    BadFrame(String),
+}
+
+/// A source of mocap frames. Implementations must not block.
+pub trait MocapSource: Send {
+    /// Append the frames received since the last call to `out`, oldest first.
+    fn poll(&mut self, out: &mut Vec<MocapFrame>) -> Result<(), MocapError>;
+}

@@ -114,10 +114,13 @@ pub(crate) fn conflicts(
         let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
         let mut rows = Vec::new();
         let half = 0.5 * p.r_plan_m();
-        for c in cuts.windows(2) {
+        for (q, c) in cuts.windows(2).enumerate() {
             let e = bezier_map(&h.knots, c[0], c[1])?;
             let mid = midpoint_bezier(h, p.degree, w, (c[0], c[1]), own_prev, &theirs);
-            rows.extend(mid.iter().enumerate().map(|(m, c)| CollisionRow { e: row(&e, m), w, rhs: half + c }));
+            // Both curves are continuous, so a piece's first Bezier point repeats the
+            // previous piece's last one: skip it.
+            let first = if q == 0 { 0 } else { 1 };
+            rows.extend((first..=p.degree).map(|m| CollisionRow { e: row(&e, m), w, rhs: half + mid[m] }));
         }
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }

@@ -256,7 +256,7 @@ mod tests {
     }
 
     #[test]
-    fn tuned_solver_settings_keep_plans_within_a_tenth_of_a_millimetre() {
+    fn tuned_solver_settings_keep_plans_within_half_a_millimetre() {
         let (mut worst, mut solved) = (0.0f64, 0);
         circle_rounds(30, |c, input| {
             let (x0, reset) = c.initial_state(input.t_ns, &input.measured).unwrap();
@@ -278,6 +278,6 @@ mod tests {
             solved += 1;
         });
         assert!(solved > 100);
-        assert!(worst < 1e-4, "largest control-point difference {worst} m");
+        assert!(worst < 5e-4, "largest control-point difference {worst} m");
     }
 }

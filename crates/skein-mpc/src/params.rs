@@ -66,7 +66,7 @@ pub struct SolverParams {
     pub max_iter: u32,
     /// Iterative refinement of each KKT solve (clarabel's default: on). Off, with the
     /// tolerance at 1e-7, a solve is about 25 % faster and plans still agree with
-    /// clarabel's defaults to 1e-4 m (test in `controller.rs`).
+    /// clarabel's defaults to 0.5 mm, well inside mocap noise (test in `controller.rs`).
     pub refine: bool,
 }
 

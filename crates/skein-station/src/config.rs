@@ -1,0 +1,476 @@
+//! Flight configs: TOML in, validated [`FlightConfig`] out, or an error naming file, key and reason.
+
+use std::{collections::HashSet, fmt, path::Path, sync::Arc};
+
+use serde::Deserialize;
+use skein_link::LinkUri;
+use skein_mpc::{DmpcParams, SolverParams};
+use skein_sitl::SitlConfig;
+use skein_types::{Vec3, ellipsoidal_distance};
+
+/// A config problem: where and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct ConfigError {
+    /// File the config came from (or `<string>`).
+    pub file: String,
+    /// Dotted key (`drones[2].goal`), empty for syntax errors.
+    pub key: String,
+    /// Line and column (1-based) when known.
+    pub line_col: Option<(usize, usize)>,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some((l, c)) = self.line_col {
+            write!(f, ":{l}:{c}")?;
+        }
+        if !self.key.is_empty() {
+            write!(f, ": `{}`", self.key)?;
+        }
+        write!(f, ": {}", self.reason)
+    }
+}
+
+/// `[mpc]`: the controller's parameters (see `skein_mpc::DmpcParams`); every key optional.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct MpcSection {
+    h_s: f64,
+    horizon_steps: usize,
+    degree: usize,
+    n_ctrl: usize,
+    q_pos: [f64; 3],
+    r_acc: [f64; 3],
+    q_acc: f64,
+    q_vel_end: f64,
+    eta: f64,
+    slack_linear: f64,
+    r_min_m: f64,
+    margin_m: f64,
+    detect_margin_m: f64,
+    z_scale: f64,
+    acc_max_mps2: [f64; 3],
+    vel_max_mps: [f64; 3],
+    right_hand_deg: f64,
+    replan_pos_m: f64,
+    replan_vel_mps: f64,
+    solver_tol: f64,
+    solver_max_iter: u32,
+    solver_refine: bool,
+}
+
+impl Default for MpcSection {
+    fn default() -> Self {
+        let p = DmpcParams::default();
+        Self {
+            h_s: p.h_s,
+            horizon_steps: p.horizon_steps,
+            degree: p.degree,
+            n_ctrl: p.n_ctrl,
+            q_pos: p.q_pos.into(),
+            r_acc: p.r_acc.into(),
+            q_acc: p.q_acc,
+            q_vel_end: p.q_vel_end,
+            eta: p.eta,
+            slack_linear: p.slack_linear,
+            r_min_m: p.r_min_m,
+            margin_m: p.margin_m,
+            detect_margin_m: p.detect_margin_m,
+            z_scale: p.z_scale,
+            acc_max_mps2: p.acc_max_mps2.into(),
+            vel_max_mps: p.vel_max_mps.into(),
+            right_hand_deg: p.right_hand_deg,
+            replan_pos_m: p.replan_pos_m,
+            replan_vel_mps: p.replan_vel_mps,
+            solver_tol: p.solver.tol,
+            solver_max_iter: p.solver.max_iter,
+            solver_refine: p.solver.refine,
+        }
+    }
+}
+
+/// `[workspace]`: the box every drone must stay in.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorkspaceSection {
+    min: [f64; 3],
+    max: [f64; 3],
+}
+
+/// `[bus]`: how predictions travel between drone tasks.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusConfig {
+    /// Extra communication delay (rounds). 0: a plan shared at the end of round k is used
+    /// in round k + 1 (the synchronous algorithm's own lag); d: in round k + 1 + d.
+    pub delay_rounds: u32,
+    /// Probability that a message is lost.
+    pub drop_prob: f64,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        Self { delay_rounds: 0, drop_prob: 0.0 }
+    }
+}
+
+/// `[link]`: setpoint streaming.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// Setpoints per second per drone.
+    pub setpoint_rate_hz: f64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self { setpoint_rate_hz: 50.0 }
+    }
+}
+
+/// `[mission]`: when a flight is done.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionConfig {
+    /// Give up after this long (s).
+    pub max_time_s: f64,
+    /// A drone has arrived within this distance of its goal (m) ...
+    pub goal_tol_m: f64,
+    /// ... and below this speed (m/s).
+    pub goal_vel_tol_mps: f64,
+    /// All drones must stay arrived this long before the flight ends (s).
+    pub settle_s: f64,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        Self { max_time_s: 30.0, goal_tol_m: 0.05, goal_vel_tol_mps: 0.05, settle_s: 1.0 }
+    }
+}
+
+/// `[mocap]`: the motion-capture system.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MocapConfig {
+    /// Which system: `sitl` (the simulated one; NatNet, Qualisys and VRPN come later).
+    pub kind: MocapKind,
+    /// Frame rate (Hz): sets the SITL system, and the estimator's gains.
+    pub rate_hz: f64,
+    /// Position noise, standard deviation (m): applied by SITL, assumed by the estimator.
+    pub noise_m: f64,
+}
+
+/// Kinds of mocap systems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MocapKind {
+    /// Poses from the SITL plant.
+    Sitl,
+}
+
+impl Default for MocapConfig {
+    fn default() -> Self {
+        Self { kind: MocapKind::Sitl, rate_hz: 100.0, noise_m: 0.0005 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DroneSection {
+    name: String,
+    uri: String,
+    start: [f64; 3],
+    goal: [f64; 3],
+    rigid_body: Option<String>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileConfig {
+    name: Option<String>,
+    #[serde(default)]
+    mpc: MpcSection,
+    workspace: WorkspaceSection,
+    #[serde(default)]
+    bus: BusConfig,
+    #[serde(default)]
+    link: LinkConfig,
+    #[serde(default)]
+    mission: MissionConfig,
+    #[serde(default)]
+    mocap: MocapConfig,
+    #[serde(default)]
+    sitl: SitlConfig,
+    drones: Vec<DroneSection>,
+}
+
+/// One drone of a flight.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DroneConfig {
+    /// Name (unique).
+    pub name: String,
+    /// How to reach it.
+    pub uri: LinkUri,
+    /// Start position (m).
+    pub start_world: Vec3,
+    /// Goal position (m).
+    pub goal_world: Vec3,
+    /// Its rigid body in the mocap system.
+    pub rigid_body: Arc<str>,
+}
+
+/// A validated flight config.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightConfig {
+    /// Config name (file stem by default).
+    pub name: String,
+    /// Controller parameters, workspace included.
+    pub mpc: DmpcParams,
+    /// Prediction bus.
+    pub bus: BusConfig,
+    /// Setpoint streaming.
+    pub link: LinkConfig,
+    /// End of flight.
+    pub mission: MissionConfig,
+    /// Motion capture.
+    pub mocap: MocapConfig,
+    /// SITL plant settings.
+    pub sitl: SitlConfig,
+    /// The drones.
+    pub drones: Vec<DroneConfig>,
+}
+
+impl FlightConfig {
+    /// Read and validate a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            key: String::new(),
+            line_col: None,
+            reason: format!("cannot read: {e}"),
+        })?;
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
+        Self::parse(&text, &file, &stem)
+    }
+
+    /// Parse and validate config text; `file` names it in errors, `default_name` is used
+    /// when the config has no `name`.
+    pub fn parse(text: &str, file: &str, default_name: &str) -> Result<Self, ConfigError> {
+        let err = |key: String, reason: String| ConfigError { file: file.to_string(), key, line_col: None, reason };
+        let de = toml::Deserializer::parse(text).map_err(|e| toml_error(file, text, "", &e))?;
+        let raw: FileConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            toml_error(file, text, if key == "." { "" } else { &key }, e.inner())
+        })?;
+        validate(raw, default_name).map_err(|(key, reason)| err(key, reason))
+    }
+}
+
+fn toml_error(file: &str, text: &str, key: &str, e: &toml::de::Error) -> ConfigError {
+    let line_col = e.span().map(|s| {
+        let before = &text[..s.start.min(text.len())];
+        (before.matches('\n').count() + 1, before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1)
+    });
+    ConfigError { file: file.to_string(), key: key.to_string(), line_col, reason: e.message().trim().to_string() }
+}
+
+type Invalid = (String, String);
+
+fn validate(raw: FileConfig, default_name: &str) -> Result<FlightConfig, Invalid> {
+    let m = &raw.mpc;
+    let mpc = DmpcParams {
+        h_s: m.h_s,
+        horizon_steps: m.horizon_steps,
+        degree: m.degree,
+        n_ctrl: m.n_ctrl,
+        q_pos: m.q_pos.into(),
+        r_acc: m.r_acc.into(),
+        q_acc: m.q_acc,
+        q_vel_end: m.q_vel_end,
+        eta: m.eta,
+        slack_linear: m.slack_linear,
+        r_min_m: m.r_min_m,
+        margin_m: m.margin_m,
+        detect_margin_m: m.detect_margin_m,
+        z_scale: m.z_scale,
+        acc_max_mps2: m.acc_max_mps2.into(),
+        vel_max_mps: m.vel_max_mps.into(),
+        workspace_min: raw.workspace.min.into(),
+        workspace_max: raw.workspace.max.into(),
+        right_hand_deg: m.right_hand_deg,
+        replan_pos_m: m.replan_pos_m,
+        replan_vel_mps: m.replan_vel_mps,
+        solver: SolverParams { tol: m.solver_tol, max_iter: m.solver_max_iter, refine: m.solver_refine },
+    };
+    mpc.validate().map_err(|e| {
+        let key = match e.field {
+            "workspace" => "workspace".to_string(),
+            f => format!("mpc.{}", f.replace('.', "_")),
+        };
+        (key, e.reason)
+    })?;
+    let bus = raw.bus;
+    if bus.delay_rounds > 1000 {
+        return Err(("bus.delay_rounds".into(), "must be <= 1000".into()));
+    }
+    if !(0.0..=1.0).contains(&bus.drop_prob) {
+        return Err(("bus.drop_prob".into(), format!("must be in [0, 1], got {}", bus.drop_prob)));
+    }
+    let rate = raw.link.setpoint_rate_hz;
+    if !(rate.is_finite() && rate >= 1.0 / mpc.h_s && rate <= 1000.0) {
+        return Err(("link.setpoint_rate_hz".into(), format!("must be in [1/h, 1000] = [{}, 1000]", 1.0 / mpc.h_s)));
+    }
+    validate_mission(&raw.mission)?;
+    let mc = raw.mocap;
+    if !(mc.rate_hz.is_finite() && mc.rate_hz >= 1.0 && mc.rate_hz <= raw.sitl.physics_hz) {
+        return Err(("mocap.rate_hz".into(), format!("must be in [1, sitl.physics_hz = {}]", raw.sitl.physics_hz)));
+    }
+    if !(mc.noise_m.is_finite() && mc.noise_m >= 0.0 && mc.noise_m < 0.1) {
+        return Err(("mocap.noise_m".into(), "must be in [0, 0.1)".into()));
+    }
+    raw.sitl.validate().map_err(|(f, why)| (format!("sitl.{f}"), why))?;
+    let drones = validate_drones(&raw.drones, &mpc)?;
+    let name = raw.name.unwrap_or_else(|| default_name.to_string());
+    Ok(FlightConfig { name, mpc, bus, link: raw.link, mission: raw.mission, mocap: mc, sitl: raw.sitl, drones })
+}
+
+fn validate_mission(m: &MissionConfig) -> Result<(), Invalid> {
+    let pos = |v: f64| v.is_finite() && v > 0.0;
+    let checks = [
+        ("mission.max_time_s", pos(m.max_time_s)),
+        ("mission.goal_tol_m", pos(m.goal_tol_m)),
+        ("mission.goal_vel_tol_mps", pos(m.goal_vel_tol_mps)),
+        ("mission.settle_s", m.settle_s.is_finite() && m.settle_s >= 0.0),
+    ];
+    match checks.iter().find(|(_, ok)| !ok) {
+        Some((key, _)) => Err((key.to_string(), "must be finite and positive".into())),
+        None => Ok(()),
+    }
+}
+
+fn validate_drones(raw: &[DroneSection], p: &DmpcParams) -> Result<Vec<DroneConfig>, Invalid> {
+    if raw.is_empty() {
+        return Err(("drones".into(), "at least one drone is needed".into()));
+    }
+    let (mut names, mut bodies) = (HashSet::new(), HashSet::new());
+    let mut out: Vec<DroneConfig> = Vec::with_capacity(raw.len());
+    for (i, d) in raw.iter().enumerate() {
+        let key = |f: &str| format!("drones[{i}].{f}");
+        if d.name.is_empty() || !names.insert(d.name.clone()) {
+            return Err((key("name"), format!("`{}` is empty or used twice", d.name)));
+        }
+        let uri: LinkUri = d.uri.parse().map_err(|e: skein_link::UriError| (key("uri"), e.to_string()))?;
+        let body: Arc<str> = d.rigid_body.clone().unwrap_or_else(|| d.name.clone()).into();
+        if !bodies.insert(body.clone()) {
+            return Err((key("rigid_body"), format!("`{body}` is used by another drone")));
+        }
+        for (field, v) in [("start", d.start), ("goal", d.goal)] {
+            let v = Vec3::from(v);
+            let inside = (0..3).all(|a| v[a].is_finite() && v[a] >= p.workspace_min[a] && v[a] <= p.workspace_max[a]);
+            if !inside {
+                return Err((key(field), format!("{v:?} is outside the workspace [{:?}, {:?}]", p.workspace_min, p.workspace_max).replace('\n', "")));
+            }
+        }
+        let (start, goal) = (Vec3::from(d.start), Vec3::from(d.goal));
+        for (j, other) in out.iter().enumerate() {
+            for (field, a, b) in [("start", start, other.start_world), ("goal", goal, other.goal_world)] {
+                let dist = ellipsoidal_distance(&(a - b), p.z_scale);
+                if dist < p.r_min_m {
+                    return Err((key(field), format!("only {dist:.3} m from drones[{j}] (r_min_m = {})", p.r_min_m)));
+                }
+            }
+        }
+        out.push(DroneConfig { name: d.name.clone(), uri, start_world: start, goal_world: goal, rigid_body: body });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OK: &str = r#"
+        [workspace]
+        min = [-2.0, -2.0, 0.2]
+        max = [2.0, 2.0, 2.0]
+        [[drones]]
+        name = "cf1"
+        uri = "sitl://cf1"
+        start = [-1.0, 0.0, 1.0]
+        goal = [1.0, 0.0, 1.0]
+        [[drones]]
+        name = "cf2"
+        uri = "sitl://cf2"
+        start = [1.0, 0.0, 1.0]
+        goal = [-1.0, 0.0, 1.0]
+    "#;
+
+    fn parse(text: &str) -> Result<FlightConfig, ConfigError> {
+        FlightConfig::parse(text, "t.toml", "t")
+    }
+
+    #[test]
+    fn a_minimal_config_gets_table_1_defaults() {
+        let c = parse(OK).unwrap();
+        assert_eq!(c.name, "t");
+        assert_eq!(c.drones.len(), 2);
+        assert_eq!(c.mpc.h_s, 0.2);
+        assert_eq!(&*c.drones[1].rigid_body, "cf2");
+    }
+
+    #[test]
+    fn unknown_keys_are_reported_with_line_and_key() {
+        let e = parse(&OK.replace("[workspace]", "[workspace]\nfoo = 1")).unwrap_err();
+        assert!(e.reason.contains("unknown field `foo`"), "{e}");
+        assert_eq!(e.key, "workspace.foo");
+        assert_eq!(e.line_col.map(|l| l.0), Some(3));
+        let e = parse(&OK.replace("name = \"cf2\"", "name = \"cf2\"\nspeed = 3")).unwrap_err();
+        assert_eq!(e.key, "drones[1].speed", "{e}");
+    }
+
+    #[test]
+    fn wrong_types_name_the_key() {
+        let e = parse(&OK.replace("start = [1.0, 0.0, 1.0]", "start = [1.0, 0.0]")).unwrap_err();
+        assert_eq!(e.key, "drones[1].start", "{e}");
+        let e = parse(&format!("[mpc]\nh_s = \"fast\"\n{OK}")).unwrap_err();
+        assert_eq!(e.key, "mpc.h_s", "{e}");
+    }
+
+    #[test]
+    fn semantic_errors_name_the_key() {
+        let cases = [
+            (OK.replace("goal = [1.0, 0.0, 1.0]", "goal = [3.0, 0.0, 1.0]"), "drones[0].goal"),
+            (OK.replace("uri = \"sitl://cf2\"", "uri = \"cf2\""), "drones[1].uri"),
+            (OK.replace("name = \"cf2\"", "name = \"cf1\""), "drones[1].name"),
+            (OK.replace("start = [1.0, 0.0, 1.0]", "start = [-1.1, 0.0, 1.0]"), "drones[1].start"),
+            (format!("[mpc]\nh_s = -1.0\n{OK}"), "mpc.h_s"),
+            (format!("[bus]\ndrop_prob = 2.0\n{OK}"), "bus.drop_prob"),
+            (format!("[sitl]\nphysics_hz = 100.0\n{OK}"), "sitl.physics_hz"),
+        ];
+        for (text, key) in cases {
+            let e = parse(&text).unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+            assert!(e.to_string().starts_with("t.toml"), "{e}");
+        }
+    }
+
+    #[test]
+    fn shipped_configs_are_valid() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut n = 0;
+        for sub in ["sim", "bench"] {
+            let Ok(entries) = std::fs::read_dir(dir.join(sub)) else { continue };
+            for e in entries.flatten() {
+                if e.path().extension().is_some_and(|x| x == "toml") {
+                    FlightConfig::load(&e.path()).unwrap_or_else(|err| panic!("{err}"));
+                    n += 1;
+                }
+            }
+        }
+        assert!(n >= 1);
+    }
+}

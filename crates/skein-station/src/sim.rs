@@ -1,0 +1,84 @@
+//! SITL flights: a [`Swarm`] flying simulated Crazyflies, with ground-truth metrics.
+
+use std::{sync::Arc, time::Instant};
+
+use skein_link::{Link, LinkUri};
+use skein_metrics::{FlightMetrics, MetricsConfig, Summary};
+use skein_sitl::{MocapSim, Sitl, SitlWorld};
+use skein_types::Clock;
+
+use crate::{
+    config::FlightConfig,
+    swarm::{FlightError, FlightReport, Swarm},
+};
+
+/// Result of a SITL flight.
+#[derive(Debug, Clone)]
+pub struct SimOutcome {
+    /// The summary (ground truth for distances and arrival, station timing for solves).
+    pub summary: Summary,
+    /// The station's side of the flight.
+    pub report: FlightReport,
+    /// Ground-truth metrics, for checks beyond the summary.
+    pub metrics: FlightMetrics,
+}
+
+/// Errors of a SITL flight.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The flight failed.
+    #[error(transparent)]
+    Flight(#[from] FlightError),
+    /// A drone's URI is not a SITL one.
+    #[error("drone {0}: `{1}` is not a sitl:// URI; `skein sim` flies simulated drones only")]
+    NotSitl(String, String),
+    /// The plant could not be set up.
+    #[error("SITL setup: {0}")]
+    Setup(String),
+    /// The async runtime could not start.
+    #[error("runtime: {0}")]
+    Runtime(#[from] std::io::Error),
+}
+
+/// Metrics configuration of a flight.
+pub fn metrics_config(cfg: &FlightConfig) -> MetricsConfig {
+    MetricsConfig {
+        goals_world: cfg.drones.iter().map(|d| d.goal_world).collect(),
+        r_min_m: cfg.mpc.r_min_m,
+        z_scale: cfg.mpc.z_scale,
+        goal_tol_m: cfg.mission.goal_tol_m,
+        goal_vel_tol_mps: cfg.mission.goal_vel_tol_mps,
+        workspace_min: cfg.mpc.workspace_min,
+        workspace_max: cfg.mpc.workspace_max,
+    }
+}
+
+/// Fly `cfg` in SITL with noise and losses seeded by `seed` on a runtime with `threads`
+/// worker threads (`None`: one per core).
+pub fn run_sim(cfg: &FlightConfig, seed: u64, threads: Option<usize>) -> Result<SimOutcome, SimError> {
+    let workers = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_time().build()?;
+    rt.block_on(fly_sitl(cfg, seed))
+}
+
+/// Fly `cfg` in SITL on the current runtime.
+pub async fn fly_sitl(cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimError> {
+    let started = Instant::now();
+    for d in &cfg.drones {
+        if !matches!(d.uri, LinkUri::Sitl { .. }) {
+            return Err(SimError::NotSitl(d.name.clone(), d.uri.to_string()));
+        }
+    }
+    let bodies: Vec<_> = cfg.drones.iter().map(|d| (d.rigid_body.clone(), d.start_world)).collect();
+    let mocap = MocapSim { rate_hz: cfg.mocap.rate_hz, noise_m: cfg.mocap.noise_m };
+    let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
+    world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
+    let sitl = Sitl::new(world);
+    let links: Vec<Box<dyn Link>> = (0..cfg.drones.len()).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect();
+    let clock: Arc<dyn Clock> = Arc::new(sitl.clock());
+    let swarm = Swarm::new(cfg.clone(), clock, Box::new(sitl.mocap()), links, seed)?;
+    let report = swarm.run().await?;
+    let metrics = sitl.world().take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?;
+    let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
+    Ok(SimOutcome { summary, report, metrics })
+}

@@ -1,0 +1,304 @@
+//! The flight loop: one tokio task per drone, a round barrier, the bus, and the streamer.
+//!
+//! Every `h` seconds a round runs: the coordinator hands each drone task its state estimate
+//! and the plans in its inbox, waits for every task (the barrier), then publishes the new
+//! plans on the bus. Between rounds it streams each drone's plan as setpoints at the link
+//! rate and feeds mocap frames to the estimators. Time comes only from the [`Clock`], so the
+//! same loop flies SITL (simulated time, as fast as the CPU allows) and hardware.
+
+use std::{collections::HashMap, sync::Arc, time::Instant};
+
+use skein_estimate::AlphaBeta;
+use skein_link::{Command, Link, LinkStats};
+use skein_mocap::{MocapError, MocapFrame, MocapSource};
+use skein_mpc::{ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, Plan, StepError, StepInput};
+use skein_types::{Clock, DroneId, Setpoint, State, s_to_ns};
+use tokio::sync::mpsc;
+
+use crate::{
+    bus::{Bus, BusStats},
+    config::FlightConfig,
+};
+
+/// Errors that end a flight.
+#[derive(Debug, thiserror::Error)]
+pub enum FlightError {
+    /// A controller could not run (bad parameters, or no state at all).
+    #[error("controller of {drone}: {source}")]
+    Controller {
+        /// Which drone.
+        drone: String,
+        /// Why.
+        source: StepError,
+    },
+    /// The mocap source failed.
+    #[error("mocap: {0}")]
+    Mocap(#[from] MocapError),
+    /// Some rigid bodies were never seen.
+    #[error("no mocap data for rigid bodies {0:?} within {1} s")]
+    NoMocap(Vec<String>, f64),
+    /// A drone task stopped unexpectedly.
+    #[error("task of {0} stopped")]
+    TaskStopped(String),
+}
+
+/// How the rounds went, per outcome.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OutcomeCounts {
+    /// Optimal plans.
+    pub optimal: u64,
+    /// Plans at reduced accuracy.
+    pub reduced: u64,
+    /// Failed solves that kept the previous plan.
+    pub keep_previous: u64,
+    /// Failed solves that braked.
+    pub brake: u64,
+}
+
+/// What a flight did, from the station's side.
+#[derive(Debug, Clone, Default)]
+pub struct FlightReport {
+    /// Rounds run.
+    pub rounds: u64,
+    /// Controller step wall times (us), one per drone per round.
+    pub step_us: Vec<f64>,
+    /// Outcome counts.
+    pub outcomes: OutcomeCounts,
+    /// Largest collision slack used (m).
+    pub max_slack_m: f64,
+    /// Bus counters.
+    pub bus: BusStats,
+    /// Link counters per drone.
+    pub links: Vec<LinkStats>,
+    /// True if every drone arrived and settled before `mission.max_time_s`.
+    pub completed: bool,
+    /// Start of the first round (ns).
+    pub t0_ns: u64,
+    /// End of the flight (ns).
+    pub t_end_ns: u64,
+    /// Mocap measurements the estimators rejected.
+    pub rejected_measurements: u64,
+    /// Setpoints replaced by the previous one because the plan was not finite.
+    pub non_finite_setpoints: u64,
+}
+
+struct RoundInput {
+    t_ns: u64,
+    measured: State,
+    inbox: Vec<(DroneId, Arc<Plan>)>,
+}
+
+struct RoundOutput {
+    result: Result<(Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64), StepError>,
+    step_us: f64,
+}
+
+struct DroneSlot {
+    name: String,
+    link: Box<dyn Link>,
+    tx: mpsc::Sender<RoundInput>,
+    rx: mpsc::Receiver<RoundOutput>,
+    estimator: AlphaBeta,
+    plan: Option<Arc<Plan>>,
+    last_setpoint: Option<Setpoint>,
+}
+
+/// A swarm ready to fly.
+pub struct Swarm {
+    cfg: FlightConfig,
+    clock: Arc<dyn Clock>,
+    mocap: Box<dyn MocapSource>,
+    drones: Vec<DroneSlot>,
+    bus: Bus,
+    body_index: HashMap<Arc<str>, usize>,
+}
+
+/// How long to wait for the first mocap frame of every body (s).
+const MOCAP_WAIT_S: f64 = 2.0;
+
+impl Swarm {
+    /// Build the swarm and spawn one controller task per drone (call inside a tokio runtime).
+    pub fn new(
+        cfg: FlightConfig,
+        clock: Arc<dyn Clock>,
+        mocap: Box<dyn MocapSource>,
+        links: Vec<Box<dyn Link>>,
+        seed: u64,
+    ) -> Result<Self, FlightError> {
+        let mut drones = Vec::with_capacity(cfg.drones.len());
+        for (i, (d, link)) in cfg.drones.iter().zip(links).enumerate() {
+            let ctrl = DmpcController::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world)
+                .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
+            let (tx, rx) = spawn_controller(ctrl);
+            let estimator = AlphaBeta::for_tracking(cfg.mocap.rate_hz, cfg.mocap.noise_m, 2.0, 0.3);
+            drones.push(DroneSlot { name: d.name.clone(), link, tx, rx, estimator, plan: None, last_setpoint: None });
+        }
+        let body_index = cfg.drones.iter().enumerate().map(|(i, d)| (d.rigid_body.clone(), i)).collect();
+        let bus = Bus::new(cfg.drones.len(), cfg.bus, seed);
+        Ok(Self { cfg, clock, mocap, drones, bus, body_index })
+    }
+
+    /// Fly until every drone has arrived and settled, or `mission.max_time_s` passes.
+    pub async fn run(mut self) -> Result<FlightReport, FlightError> {
+        let t0 = self.wait_for_mocap().await?;
+        let h_ns = s_to_ns(self.cfg.mpc.h_s);
+        let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
+        let end_ns = t0 + s_to_ns(self.cfg.mission.max_time_s);
+        let settle_ns = s_to_ns(self.cfg.mission.settle_s);
+        let mut report = FlightReport { t0_ns: t0, ..FlightReport::default() };
+        let mut arrived_since: Option<u64> = None;
+        let mut round = 0u64;
+        loop {
+            let t_round = t0 + round * h_ns;
+            self.clock.sleep_until(t_round).await;
+            self.ingest_mocap(&mut report)?;
+            self.run_round(round, t_round, &mut report).await?;
+            report.rounds += 1;
+            let next_round = t_round + h_ns;
+            let mut t = t_round;
+            while t < next_round {
+                self.clock.sleep_until(t).await;
+                self.ingest_mocap(&mut report)?;
+                self.stream(t, &mut report);
+                t += tick_ns;
+            }
+            round += 1;
+            if self.all_arrived(next_round) {
+                let since = *arrived_since.get_or_insert(next_round);
+                if next_round - since >= settle_ns {
+                    report.completed = true;
+                }
+            } else {
+                arrived_since = None;
+            }
+            if report.completed || next_round >= end_ns {
+                self.clock.sleep_until(next_round).await;
+                report.t_end_ns = next_round;
+                break;
+            }
+        }
+        report.bus = self.bus.stats();
+        report.links = self.drones.iter().map(|d| d.link.stats()).collect();
+        Ok(report)
+    }
+
+    /// Poll mocap until every rigid body has been seen; returns the time the flight starts.
+    async fn wait_for_mocap(&mut self) -> Result<u64, FlightError> {
+        let start = self.clock.now_ns();
+        let mut scratch = FlightReport::default();
+        loop {
+            self.ingest_mocap(&mut scratch)?;
+            let now = self.clock.now_ns();
+            let missing: Vec<String> = self
+                .cfg
+                .drones
+                .iter()
+                .zip(&self.drones)
+                .filter(|(_, d)| d.estimator.last_t_ns().is_none())
+                .map(|(c, _)| c.rigid_body.to_string())
+                .collect();
+            if missing.is_empty() {
+                return Ok(now);
+            }
+            if now - start > s_to_ns(MOCAP_WAIT_S) {
+                return Err(FlightError::NoMocap(missing, MOCAP_WAIT_S));
+            }
+            self.clock.sleep_until(now + 10_000_000).await;
+        }
+    }
+
+    fn ingest_mocap(&mut self, report: &mut FlightReport) -> Result<(), FlightError> {
+        let mut frames: Vec<MocapFrame> = Vec::new();
+        self.mocap.poll(&mut frames)?;
+        for frame in &frames {
+            for body in frame.bodies.iter().filter(|b| b.tracked) {
+                let Some(&i) = self.body_index.get(&body.name) else { continue };
+                if self.drones[i].estimator.update(frame.t_ns, body.pos_world).is_err() {
+                    report.rejected_measurements += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One synchronous DMPC round: inputs out to every task, then wait for all (barrier).
+    async fn run_round(&mut self, round: u64, t_ns: u64, report: &mut FlightReport) -> Result<(), FlightError> {
+        self.bus.advance(round);
+        for (i, d) in self.drones.iter().enumerate() {
+            let measured = d.estimator.predict(t_ns).unwrap_or(State::at_rest(self.cfg.drones[i].start_world));
+            let input = RoundInput { t_ns, measured, inbox: self.bus.inbox(i) };
+            d.tx.send(input).await.map_err(|_| FlightError::TaskStopped(d.name.clone()))?;
+        }
+        for (i, d) in self.drones.iter_mut().enumerate() {
+            let out = d.rx.recv().await.ok_or_else(|| FlightError::TaskStopped(d.name.clone()))?;
+            let (plan, outcome, constraints, slack) =
+                out.result.map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
+            if std::env::var("TRACE").is_ok() { eprintln!("round {round} drone {i} us {:.0} constraints {}", out.step_us, constraints.len()); }
+            report.step_us.push(out.step_us);
+            report.max_slack_m = report.max_slack_m.max(slack);
+            count(&mut report.outcomes, outcome);
+            self.bus.publish(round, i, plan.clone());
+            d.plan = Some(plan);
+        }
+        Ok(())
+    }
+
+    /// Send every drone the setpoint of its plan at `t_ns`; never a non-finite one.
+    fn stream(&mut self, t_ns: u64, report: &mut FlightReport) {
+        for d in &mut self.drones {
+            let Some(plan) = d.plan.as_ref() else { continue };
+            let sp = match plan.setpoint(t_ns) {
+                Ok(sp) => sp,
+                Err(_) => {
+                    report.non_finite_setpoints += 1;
+                    match d.last_setpoint {
+                        Some(sp) => sp,
+                        None => continue,
+                    }
+                }
+            };
+            d.last_setpoint = Some(sp);
+            if let Err(e) = d.link.send(t_ns, &Command::Setpoint(sp)) {
+                tracing::warn!(drone = %d.name, error = %e, "setpoint not sent");
+            }
+        }
+    }
+
+    fn all_arrived(&self, t_ns: u64) -> bool {
+        let m = &self.cfg.mission;
+        self.drones.iter().zip(&self.cfg.drones).all(|(d, c)| {
+            d.estimator.predict(t_ns).is_some_and(|s| {
+                (s.pos_world - c.goal_world).norm() < m.goal_tol_m && s.vel_world.norm() < m.goal_vel_tol_mps
+            })
+        })
+    }
+}
+
+fn count(c: &mut OutcomeCounts, o: Outcome) {
+    match o {
+        Outcome::Optimal => c.optimal += 1,
+        Outcome::ReducedAccuracy => c.reduced += 1,
+        Outcome::Fallback { action: FallbackAction::KeepPrevious, .. } => c.keep_previous += 1,
+        Outcome::Fallback { action: FallbackAction::Brake, .. } => c.brake += 1,
+    }
+}
+
+/// Spawn the task that owns one controller; it solves each round it is handed.
+fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<RoundInput>, mpsc::Receiver<RoundOutput>) {
+    let (in_tx, mut in_rx) = mpsc::channel::<RoundInput>(1);
+    let (out_tx, out_rx) = mpsc::channel::<RoundOutput>(1);
+    tokio::spawn(async move {
+        while let Some(input) = in_rx.recv().await {
+            let neighbours: Vec<Neighbour<'_>> =
+                input.inbox.iter().map(|(id, plan)| Neighbour { id: *id, plan: plan.as_ref() }).collect();
+            let started = Instant::now();
+            let result = ctrl.step(&StepInput { t_ns: input.t_ns, measured: input.measured, neighbours: &neighbours });
+            let step_us = started.elapsed().as_secs_f64() * 1e6;
+            let result = result.map(|o| (Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m));
+            if out_tx.send(RoundOutput { result, step_us }).await.is_err() {
+                break;
+            }
+        }
+    });
+    (in_tx, out_rx)
+}

@@ -1,0 +1,153 @@
+//! The simulated world: every drone's physics, the mocap system, and ground-truth metrics.
+
+use std::{collections::VecDeque, sync::Arc};
+
+use rand::{SeedableRng, rngs::Xoshiro256PlusPlus};
+use rand_distr::{Distribution, StandardNormal};
+use skein_link::Command;
+use skein_metrics::FlightMetrics;
+use skein_mocap::{BodyPose, MocapFrame};
+use skein_types::{NS_PER_S, NonFinite, UnitQuaternion, Vec3};
+
+use crate::{CrazyflieSim, MocapSim, SitlConfig};
+
+/// All simulated drones on one clock.
+#[derive(Debug)]
+pub struct SitlWorld {
+    cfg: SitlConfig,
+    mocap: MocapSim,
+    t_ns: u64,
+    dt_ns: u64,
+    drones: Vec<CrazyflieSim>,
+    names: Vec<Arc<str>>,
+    gusts: Vec<Vec3>,
+    mocap_period_ns: u64,
+    next_mocap_ns: u64,
+    frame_number: u64,
+    frames: VecDeque<MocapFrame>,
+    rng: Xoshiro256PlusPlus,
+    metrics: Option<FlightMetrics>,
+    pos_buf: Vec<Vec3>,
+    vel_buf: Vec<Vec3>,
+}
+
+impl SitlWorld {
+    /// A world at time 0 with drones `(rigid-body name, hover position)`, noise seeded by `seed`.
+    pub fn new(cfg: SitlConfig, mocap: MocapSim, drones: &[(Arc<str>, Vec3)], seed: u64) -> Result<Self, NonFinite> {
+        let dt_ns = (NS_PER_S as f64 / cfg.physics_hz).round() as u64;
+        let mocap_period_ns = (NS_PER_S as f64 / mocap.rate_hz).round().max(1.0) as u64;
+        let sims = drones
+            .iter()
+            .map(|(_, p)| CrazyflieSim::hovering(*p, 0, cfg.tilt_max_deg))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            t_ns: 0,
+            dt_ns,
+            names: drones.iter().map(|(n, _)| n.clone()).collect(),
+            gusts: vec![Vec3::zeros(); sims.len()],
+            drones: sims,
+            mocap_period_ns,
+            next_mocap_ns: 0,
+            frame_number: 0,
+            frames: VecDeque::new(),
+            rng: Xoshiro256PlusPlus::seed_from_u64(seed),
+            metrics: None,
+            pos_buf: Vec::new(),
+            vel_buf: Vec::new(),
+            mocap,
+            cfg,
+        })
+    }
+
+    /// Simulated time (ns).
+    pub fn t_ns(&self) -> u64 {
+        self.t_ns
+    }
+
+    /// The drones (true state).
+    pub fn drones(&self) -> &[CrazyflieSim] {
+        &self.drones
+    }
+
+    /// Feed ground truth into `metrics` at every physics step from now on.
+    pub fn attach_metrics(&mut self, metrics: FlightMetrics) {
+        self.metrics = Some(metrics);
+    }
+
+    /// Take the metrics back.
+    pub fn take_metrics(&mut self) -> Option<FlightMetrics> {
+        self.metrics.take()
+    }
+
+    /// Deliver a command to drone `i` at the current time.
+    pub fn command(&mut self, i: usize, cmd: &Command) {
+        let t = self.t_ns;
+        let Some(cf) = self.drones.get_mut(i) else { return };
+        match cmd {
+            Command::Setpoint(sp) => cf.set_setpoint(t, *sp),
+            Command::NotifyStop => {
+                // Hand-over to the onboard high-level commander: hold the current position.
+                if let Ok(sp) = skein_types::Setpoint::hover(cf.state.pos_world) {
+                    cf.set_setpoint(t, sp);
+                }
+            }
+            Command::EmergencyStop => cf.lock(),
+        }
+    }
+
+    /// Mocap frames produced so far and not yet taken.
+    pub fn drain_frames(&mut self, out: &mut Vec<MocapFrame>) {
+        out.extend(self.frames.drain(..));
+    }
+
+    /// Integrate physics up to `t_ns` (no-op if already there).
+    pub fn advance_to(&mut self, t_ns: u64) {
+        while self.t_ns + self.dt_ns <= t_ns {
+            self.step();
+        }
+    }
+
+    fn step(&mut self) {
+        if self.t_ns >= self.next_mocap_ns {
+            self.emit_frame();
+            self.next_mocap_ns += self.mocap_period_ns;
+        }
+        self.t_ns += self.dt_ns;
+        let dt_s = self.dt_ns as f64 * 1e-9;
+        let (decay, drive) = (1.0 - dt_s / self.cfg.gust_tau_s, (2.0 * dt_s / self.cfg.gust_tau_s).sqrt());
+        for (cf, gust) in self.drones.iter_mut().zip(&mut self.gusts) {
+            let kick = gaussian3(&mut self.rng);
+            *gust = *gust * decay + kick * (self.cfg.gust_n * drive);
+            cf.step(self.t_ns, dt_s, gust);
+        }
+        if let Some(m) = self.metrics.as_mut() {
+            self.pos_buf.clear();
+            self.vel_buf.clear();
+            self.pos_buf.extend(self.drones.iter().map(|d| d.state.pos_world));
+            self.vel_buf.extend(self.drones.iter().map(|d| d.state.vel_world));
+            m.observe(self.t_ns, &self.pos_buf, &self.vel_buf);
+        }
+    }
+
+    fn emit_frame(&mut self) {
+        let mut bodies = Vec::with_capacity(self.drones.len());
+        for (cf, name) in self.drones.iter().zip(&self.names) {
+            let n = gaussian3(&mut self.rng) * self.mocap.noise_m;
+            let r = cf.state.rpy_rad;
+            bodies.push(BodyPose {
+                name: name.clone(),
+                pos_world: cf.state.pos_world + n,
+                quat_world_body: UnitQuaternion::from_euler_angles(r.x, r.y, r.z),
+                tracked: true,
+            });
+        }
+        self.frames.push_back(MocapFrame { t_ns: self.t_ns, frame_number: self.frame_number, bodies });
+        self.frame_number += 1;
+    }
+}
+
+/// A vector of three independent standard normal samples.
+fn gaussian3(rng: &mut Xoshiro256PlusPlus) -> Vec3 {
+    let mut g = || -> f64 { StandardNormal.sample(rng) };
+    Vec3::new(g(), g(), g())
+}
