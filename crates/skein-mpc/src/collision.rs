@@ -159,14 +159,28 @@ fn row(e: &nalgebra::DMatrix<f64>, m: usize) -> Vec<f64> {
 
 /// Unit normal (scaled space) along the current separation `d_world` (from them to us),
 /// turned about +z by the right-hand-rule angle. Antisymmetric: the neighbour gets `-n`.
+///
+/// The turn is reduced when the drones are close, so that `n . d >= r_plan` still holds
+/// where it holds for `d` itself: turning must never make the current state infeasible.
 fn separating_normal(p: &DmpcParams, (me, them): (DroneId, DroneId), d_world: Vec3) -> Vec3 {
     let d = Vec3::new(d_world.x, d_world.y, d_world.z / p.z_scale);
-    let n = if d.norm() > 1e-9 {
-        d.normalize()
+    let dist = d.norm();
+    let n = if dist > 1e-9 {
+        d / dist
     } else {
         // Coincident drones: a fixed, antisymmetric choice so both agree.
         Vec3::new(if me < them { 1.0 } else { -1.0 }, 0.0, 0.0)
     };
-    let (s, c) = p.right_hand_deg.to_radians().sin_cos();
+    // Turning about z by t changes n . d by the factor cos(t) only in the horizontal part.
+    let horiz = (n.x * n.x + n.y * n.y).sqrt();
+    let max_turn = if dist * horiz > 1e-9 {
+        // n_t . d = dist (n_z^2 + horiz^2 cos t) >= r_plan
+        let c_min = ((p.r_plan_m() / dist - n.z * n.z) / (horiz * horiz)).clamp(-1.0, 1.0);
+        c_min.acos()
+    } else {
+        0.0
+    };
+    let turn = p.right_hand_deg.to_radians().clamp(-max_turn, max_turn);
+    let (s, c) = turn.sin_cos();
     Vec3::new(c * n.x - s * n.y, s * n.x + c * n.y, n.z)
 }

@@ -6,6 +6,7 @@ use skein_types::{DroneId, State, Vec3, s_to_ns};
 use crate::{
     DmpcParams, ParamError, Plan,
     collision::{self, Track},
+    deadlock::Deadlock,
     horizon::Horizon,
     qp::{self, QpStatus},
 };
@@ -79,6 +80,8 @@ pub struct StepOutput {
     pub max_slack_m: f64,
     /// Interior-point iterations of the solve.
     pub iterations: u32,
+    /// True while the drone detours round a deadlock (aims beside its goal).
+    pub detouring: bool,
     /// True when the initial state came from the measurement (the drone had drifted from
     /// its plan, or there was none) rather than from the previous plan.
     pub reset: bool,
@@ -106,6 +109,7 @@ pub struct DmpcController {
     horizon: Horizon,
     goal_world: Vec3,
     prev: Option<Plan>,
+    deadlock: Deadlock,
 }
 
 impl DmpcController {
@@ -113,7 +117,7 @@ impl DmpcController {
     pub fn new(id: DroneId, params: DmpcParams, goal_world: Vec3) -> Result<Self, StepError> {
         params.validate()?;
         let horizon = Horizon::new(&params)?;
-        Ok(Self { id, params, horizon, goal_world, prev: None })
+        Ok(Self { id, params, horizon, goal_world, prev: None, deadlock: Deadlock::default() })
     }
 
     /// The drone this controller flies.
@@ -150,7 +154,8 @@ impl DmpcController {
             _ => Track::ConstVel { pos_world: x0.pos_world, vel_world: x0.vel_world },
         };
         let conflicts = collision::conflicts(&self.horizon, &self.params, self.id, t, &own_prev, input.neighbours)?;
-        let sol = qp::solve(&self.horizon, &self.params, &x0, &self.goal_world, &conflicts);
+        let target = self.deadlock.target(&self.params, &x0, self.goal_world, !conflicts.is_empty());
+        let sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts);
         let max_slack_m = sol.slacks.iter().copied().fold(0.0, f64::max);
         let constraints = conflicts
             .iter()
@@ -169,7 +174,8 @@ impl DmpcController {
             None => self.fallback(t, &x0, sol.status),
         };
         self.prev = Some(plan.clone());
-        Ok(StepOutput { plan, outcome, constraints, max_slack_m, iterations: sol.iterations, reset })
+        let detouring = self.deadlock.detouring();
+        Ok(StepOutput { plan, outcome, constraints, max_slack_m, iterations: sol.iterations, detouring, reset })
     }
 
     /// Start from the previous plan while the drone tracks it; otherwise from the estimate.

@@ -9,6 +9,7 @@
 
 mod collision;
 mod controller;
+mod deadlock;
 mod horizon;
 mod params;
 mod plan;

@@ -41,6 +41,8 @@ pub struct DmpcParams {
     pub acc_max_mps2: Vec3,
     /// Per-axis velocity bound (m/s), enforced on the velocity spline's control points.
     pub vel_max_mps: Vec3,
+    /// Plans keep this far inside the workspace walls (m), covering tracking error.
+    pub workspace_margin_m: f64,
     /// Workspace lower corner (m).
     pub workspace_min: Vec3,
     /// Workspace upper corner (m).
@@ -48,6 +50,14 @@ pub struct DmpcParams {
     /// Right-hand rule: collision-constraint normals are turned by this angle about +z
     /// (degrees), so that drones meeting head-on both pass on their right.
     pub right_hand_deg: f64,
+    /// Deadlock: a drone slower than this (m/s) ...
+    pub deadlock_speed_mps: f64,
+    /// ... further than this from its goal (m) ...
+    pub deadlock_dist_m: f64,
+    /// ... and constrained for this many rounds detours (0 disables) ...
+    pub deadlock_rounds: u32,
+    /// ... towards a point this far to the right of its goal (m).
+    pub deadlock_offset_m: f64,
     /// Replanning starts from the previous plan unless the measured position is further
     /// than this from it (m) ...
     pub replan_pos_m: f64,
@@ -102,9 +112,14 @@ impl Default for DmpcParams {
             z_scale: 1.0,
             acc_max_mps2: Vec3::new(2.0, 2.0, 1.0),
             vel_max_mps: Vec3::new(1.5, 1.5, 1.5),
+            workspace_margin_m: 0.03,
             workspace_min: Vec3::new(-2.0, -2.0, 0.2),
             workspace_max: Vec3::new(2.0, 2.0, 2.0),
             right_hand_deg: 20.0,
+            deadlock_speed_mps: 0.1,
+            deadlock_dist_m: 0.1,
+            deadlock_rounds: 5,
+            deadlock_offset_m: 0.5,
             replan_pos_m: 0.1,
             replan_vel_mps: 0.3,
             solver: SolverParams::default(),
@@ -173,15 +188,19 @@ impl DmpcParams {
         positive("z_scale", self.z_scale)?;
         self.acc_max_mps2.iter().try_for_each(|x| positive("acc_max_mps2", *x))?;
         self.vel_max_mps.iter().try_for_each(|x| positive("vel_max_mps", *x))?;
+        non_negative("workspace_margin_m", self.workspace_margin_m)?;
         for d in 0..3 {
             let (lo, hi) = (self.workspace_min[d], self.workspace_max[d]);
-            if !(lo.is_finite() && hi.is_finite() && hi > lo) {
-                return Err(err("workspace", format!("axis {d}: need min < max, got [{lo}, {hi}]")));
+            if !(lo.is_finite() && hi.is_finite() && hi - lo > 2.0 * self.workspace_margin_m) {
+                return Err(err("workspace", format!("axis {d}: need min + 2 margin < max, got [{lo}, {hi}]")));
             }
         }
         if !(self.right_hand_deg.is_finite() && self.right_hand_deg.abs() < 60.0) {
             return Err(err("right_hand_deg", "must be within (-60, 60) degrees"));
         }
+        non_negative("deadlock_speed_mps", self.deadlock_speed_mps)?;
+        non_negative("deadlock_dist_m", self.deadlock_dist_m)?;
+        non_negative("deadlock_offset_m", self.deadlock_offset_m)?;
         positive("replan_pos_m", self.replan_pos_m)?;
         positive("replan_vel_mps", self.replan_vel_mps)?;
         positive("solver.tol", self.solver.tol)?;

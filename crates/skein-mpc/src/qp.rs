@@ -186,7 +186,7 @@ fn axis_terms(
             bld.boxed(&coefs, c0, -bound, bound);
         }
     }
-    let (lo, hi) = (p.workspace_min[d], p.workspace_max[d]);
+    let (lo, hi) = (p.workspace_min[d] + p.workspace_margin_m, p.workspace_max[d] - p.workspace_margin_m);
     for l in 2..n {
         let centre = fixed[0] + v0 * h.greville[l];
         let reach = a_max * h.pos_reach[l];

@@ -1,1 +1,208 @@
-//! Benchmarks.
+//! `skein bench transitions`: Luis & Schoellig's random point-to-point benchmark (RA-L 2019).
+//!
+//! N drones get random starts and goals in a cube of side 1.5874 m (4 m^3, floor at 0.2 m),
+//! drawn by rejection sampling so that no two are closer than r_min under the downwash
+//! ellipsoid. A trial succeeds when every drone is within 0.01 m of its goal before 20 s,
+//! no pair came closer than r_min, and no drone left the cube; all judged on the SITL
+//! plant's ground truth at 500 Hz, not on the plans.
+
+use std::{collections::BTreeMap, sync::Arc};
+
+use rand::{Rng, RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
+use serde::Serialize;
+use skein_link::LinkUri;
+use skein_metrics::{QpStats, percentile};
+use skein_types::{Vec3, ellipsoidal_distance};
+
+use crate::{
+    config::{ConfigError, DroneConfig, FlightConfig},
+    sim::{SimError, run_sim},
+};
+
+/// The benchmark's fixed geometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TransitionSpec {
+    /// Cube side (m).
+    pub side_m: f64,
+    /// Cube floor (m).
+    pub floor_m: f64,
+    /// Starts and goals are drawn this far inside the walls (m), so that tracking error at
+    /// a start on the wall does not count as leaving the workspace.
+    pub wall_clearance_m: f64,
+    /// Deadline (s).
+    pub deadline_s: f64,
+    /// Arrival tolerance (m).
+    pub goal_tol_m: f64,
+}
+
+impl Default for TransitionSpec {
+    fn default() -> Self {
+        Self { side_m: 1.5874, floor_m: 0.2, wall_clearance_m: 0.05, deadline_s: 20.0, goal_tol_m: 0.01 }
+    }
+}
+
+/// Results for one swarm size.
+#[derive(Debug, Clone, Serialize)]
+pub struct SizeResult {
+    /// Trials run.
+    pub trials: usize,
+    /// Fraction that succeeded.
+    pub success_rate: f64,
+    /// Mean transition time of successful trials (s).
+    pub transition_time_mean_s: Option<f64>,
+    /// Standard deviation of those (s).
+    pub transition_time_std_s: Option<f64>,
+    /// Controller time summed over every step of every trial (s).
+    pub compute_time_total_s: f64,
+    /// Controller time per trial, mean (s).
+    pub compute_time_per_trial_s: f64,
+    /// Controller step timing over all trials.
+    pub qp: QpStats,
+    /// Failures by cause.
+    pub failures: Failures,
+}
+
+/// Why trials failed (a trial may count in several).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Failures {
+    /// Not every drone arrived before the deadline.
+    pub not_arrived: usize,
+    /// Some pair came closer than r_min.
+    pub collision: usize,
+    /// Some drone left the cube.
+    pub left_workspace: usize,
+}
+
+/// Errors of the benchmark.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A generated config was invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A flight failed to run.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The cube cannot hold that many drones r_min apart.
+    #[error("could not place {0} drones r_min apart in the cube")]
+    Crowded(usize),
+}
+
+/// Run `trials` trials for each size in `agents`; `progress(done, total)` after each trial.
+pub fn run_transitions(
+    template: &FlightConfig,
+    spec: &TransitionSpec,
+    agents: &[usize],
+    trials: usize,
+    seed: u64,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<BTreeMap<usize, SizeResult>, BenchError> {
+    let cfg = bench_config(template, spec);
+    let total = agents.len() * trials;
+    let mut out = BTreeMap::new();
+    let mut done = 0;
+    for &n in agents {
+        let (mut ok_times, mut steps, mut failures) = (Vec::new(), Vec::new(), Failures::default());
+        let mut compute_s = 0.0;
+        for trial in 0..trials {
+            let trial_seed = seed ^ ((n as u64) << 32) ^ trial as u64;
+            let flight = cfg.with_drones(random_drones(&cfg, spec, n, trial_seed)?)?;
+            let sim = run_sim(&flight, trial_seed, None)?;
+            let m = &sim.metrics;
+            let arrived = m.transition_time_s().is_some_and(|t| t < spec.deadline_s);
+            let (collided, left) = (m.collisions() > 0, m.workspace_violations() > 0);
+            failures.not_arrived += usize::from(!arrived);
+            failures.collision += usize::from(collided);
+            failures.left_workspace += usize::from(left);
+            if arrived && !collided && !left {
+                ok_times.extend(m.transition_time_s());
+            }
+            compute_s += sim.report.step_us.iter().sum::<f64>() * 1e-6;
+            steps.extend_from_slice(&sim.report.step_us);
+            done += 1;
+            progress(done, total);
+        }
+        let (mean, std) = mean_std(&ok_times);
+        out.insert(
+            n,
+            SizeResult {
+                trials,
+                success_rate: ok_times.len() as f64 / trials.max(1) as f64,
+                transition_time_mean_s: mean,
+                transition_time_std_s: std,
+                compute_time_total_s: compute_s,
+                compute_time_per_trial_s: compute_s / trials.max(1) as f64,
+                qp: QpStats::from_samples(&steps),
+                failures,
+            },
+        );
+    }
+    Ok(out)
+}
+
+/// The template with the benchmark's workspace, tolerance and deadline imposed.
+fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> FlightConfig {
+    let mut cfg = template.clone();
+    let half = spec.side_m / 2.0;
+    cfg.mpc.workspace_min = Vec3::new(-half, -half, spec.floor_m);
+    cfg.mpc.workspace_max = Vec3::new(half, half, spec.floor_m + spec.side_m);
+    cfg.mission.goal_tol_m = spec.goal_tol_m;
+    cfg.mission.max_time_s = spec.deadline_s;
+    cfg
+}
+
+/// `n` drones with random starts and goals: starts pairwise more than r_min apart (the
+/// benchmark's rule), goals more than the planning radius r_min + margin (closer goals could
+/// only be reached by giving up the margin that absorbs tracking error).
+pub fn random_drones(cfg: &FlightConfig, spec: &TransitionSpec, n: usize, seed: u64) -> Result<Vec<DroneConfig>, BenchError> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let (lo, hi) = (cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m), cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m));
+    let starts = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_min_m)?;
+    let goals = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_plan_m())?;
+    Ok((0..n)
+        .map(|i| DroneConfig {
+            name: format!("cf{}", i + 1),
+            uri: LinkUri::Sitl { name: format!("cf{}", i + 1) },
+            start_world: starts[i],
+            goal_world: goals[i],
+            rigid_body: Arc::from(format!("cf{}", i + 1)),
+        })
+        .collect())
+}
+
+/// `n` uniform points in `[lo, hi]`, pairwise more than `sep` apart (ellipsoid).
+fn sample_points(rng: &mut impl Rng, cfg: &FlightConfig, (lo, hi): (Vec3, Vec3), n: usize, sep: f64) -> Result<Vec<Vec3>, BenchError> {
+    let mut pts: Vec<Vec3> = Vec::with_capacity(n);
+    let mut attempts = 0;
+    while pts.len() < n {
+        attempts += 1;
+        if attempts > 100_000 {
+            return Err(BenchError::Crowded(n));
+        }
+        let p = Vec3::new(
+            lo.x + (hi.x - lo.x) * rng.random::<f64>(),
+            lo.y + (hi.y - lo.y) * rng.random::<f64>(),
+            lo.z + (hi.z - lo.z) * rng.random::<f64>(),
+        );
+        // Strictly more than `sep` apart, with a 1 mm guard against rounding at the limit.
+        if pts.iter().all(|q| ellipsoidal_distance(&(p - q), cfg.mpc.z_scale) > sep + 1e-3) {
+            pts.push(p);
+        }
+    }
+    Ok(pts)
+}
+
+fn mean_std(v: &[f64]) -> (Option<f64>, Option<f64>) {
+    if v.is_empty() {
+        return (None, None);
+    }
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+    (Some(mean), Some(var.sqrt()))
+}
+
+/// Median of a sample (for printing).
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    percentile(&s, 50.0)
+}

@@ -56,6 +56,15 @@ impl Bus {
         }
     }
 
+    /// Put `from`'s plan in every other inbox now, bypassing delay and loss (initial state).
+    pub fn seed(&mut self, from: usize, plan: Arc<Plan>) {
+        for (to, inbox) in self.latest.iter_mut().enumerate() {
+            if to != from {
+                inbox[from] = Some(plan.clone());
+            }
+        }
+    }
+
     /// Deliver every message due by `round`.
     pub fn advance(&mut self, round: u64) {
         while self.pending.front().is_some_and(|m| m.0 <= round) {

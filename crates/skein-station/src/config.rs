@@ -55,6 +55,11 @@ struct MpcSection {
     acc_max_mps2: [f64; 3],
     vel_max_mps: [f64; 3],
     right_hand_deg: f64,
+    deadlock_speed_mps: f64,
+    deadlock_dist_m: f64,
+    deadlock_rounds: u32,
+    deadlock_offset_m: f64,
+    workspace_margin_m: f64,
     replan_pos_m: f64,
     replan_vel_mps: f64,
     solver_tol: f64,
@@ -83,6 +88,11 @@ impl Default for MpcSection {
             acc_max_mps2: p.acc_max_mps2.into(),
             vel_max_mps: p.vel_max_mps.into(),
             right_hand_deg: p.right_hand_deg,
+            deadlock_speed_mps: p.deadlock_speed_mps,
+            deadlock_dist_m: p.deadlock_dist_m,
+            deadlock_rounds: p.deadlock_rounds,
+            deadlock_offset_m: p.deadlock_offset_m,
+            workspace_margin_m: p.workspace_margin_m,
             replan_pos_m: p.replan_pos_m,
             replan_vel_mps: p.replan_vel_mps,
             solver_tol: p.solver.tol,
@@ -204,6 +214,7 @@ struct FileConfig {
     mocap: MocapConfig,
     #[serde(default)]
     sitl: SitlConfig,
+    #[serde(default)]
     drones: Vec<DroneSection>,
 }
 
@@ -257,16 +268,55 @@ impl FlightConfig {
         Self::parse(&text, &file, &stem)
     }
 
+    /// Read a template: a config whose drones a generator supplies (benchmarks); it may
+    /// list none. Call [`Self::with_drones`] before flying it.
+    pub fn load_template(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            key: String::new(),
+            line_col: None,
+            reason: format!("cannot read: {e}"),
+        })?;
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
+        Self::parse_inner(&text, &file, &stem, true)
+    }
+
+    /// This config with `drones` instead of its own, validated as a flight.
+    pub fn with_drones(&self, drones: Vec<DroneConfig>) -> Result<Self, ConfigError> {
+        let raw: Vec<DroneSection> = drones
+            .iter()
+            .map(|d| DroneSection {
+                name: d.name.clone(),
+                uri: d.uri.to_string(),
+                start: d.start_world.into(),
+                goal: d.goal_world.into(),
+                rigid_body: Some(d.rigid_body.to_string()),
+            })
+            .collect();
+        let drones = validate_drones(&raw, &self.mpc, false).map_err(|(key, reason)| ConfigError {
+            file: self.name.clone(),
+            key,
+            line_col: None,
+            reason,
+        })?;
+        Ok(Self { drones, ..self.clone() })
+    }
+
     /// Parse and validate config text; `file` names it in errors, `default_name` is used
     /// when the config has no `name`.
     pub fn parse(text: &str, file: &str, default_name: &str) -> Result<Self, ConfigError> {
+        Self::parse_inner(text, file, default_name, false)
+    }
+
+    fn parse_inner(text: &str, file: &str, default_name: &str, template: bool) -> Result<Self, ConfigError> {
         let err = |key: String, reason: String| ConfigError { file: file.to_string(), key, line_col: None, reason };
         let de = toml::Deserializer::parse(text).map_err(|e| toml_error(file, text, "", &e))?;
         let raw: FileConfig = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
             toml_error(file, text, if key == "." { "" } else { &key }, e.inner())
         })?;
-        validate(raw, default_name).map_err(|(key, reason)| err(key, reason))
+        validate(raw, default_name, template).map_err(|(key, reason)| err(key, reason))
     }
 }
 
@@ -280,7 +330,7 @@ fn toml_error(file: &str, text: &str, key: &str, e: &toml::de::Error) -> ConfigE
 
 type Invalid = (String, String);
 
-fn validate(raw: FileConfig, default_name: &str) -> Result<FlightConfig, Invalid> {
+fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<FlightConfig, Invalid> {
     let m = &raw.mpc;
     let mpc = DmpcParams {
         h_s: m.h_s,
@@ -302,6 +352,11 @@ fn validate(raw: FileConfig, default_name: &str) -> Result<FlightConfig, Invalid
         workspace_min: raw.workspace.min.into(),
         workspace_max: raw.workspace.max.into(),
         right_hand_deg: m.right_hand_deg,
+        deadlock_speed_mps: m.deadlock_speed_mps,
+        deadlock_dist_m: m.deadlock_dist_m,
+        deadlock_rounds: m.deadlock_rounds,
+        deadlock_offset_m: m.deadlock_offset_m,
+        workspace_margin_m: m.workspace_margin_m,
         replan_pos_m: m.replan_pos_m,
         replan_vel_mps: m.replan_vel_mps,
         solver: SolverParams { tol: m.solver_tol, max_iter: m.solver_max_iter, refine: m.solver_refine },
@@ -333,7 +388,7 @@ fn validate(raw: FileConfig, default_name: &str) -> Result<FlightConfig, Invalid
         return Err(("mocap.noise_m".into(), "must be in [0, 0.1)".into()));
     }
     raw.sitl.validate().map_err(|(f, why)| (format!("sitl.{f}"), why))?;
-    let drones = validate_drones(&raw.drones, &mpc)?;
+    let drones = validate_drones(&raw.drones, &mpc, template)?;
     let name = raw.name.unwrap_or_else(|| default_name.to_string());
     Ok(FlightConfig { name, mpc, bus, link: raw.link, mission: raw.mission, mocap: mc, sitl: raw.sitl, drones })
 }
@@ -352,11 +407,11 @@ fn validate_mission(m: &MissionConfig) -> Result<(), Invalid> {
     }
 }
 
-fn validate_drones(raw: &[DroneSection], p: &DmpcParams) -> Result<Vec<DroneConfig>, Invalid> {
-    if raw.is_empty() {
+fn validate_drones(raw: &[DroneSection], p: &DmpcParams, template: bool) -> Result<Vec<DroneConfig>, Invalid> {
+    if raw.is_empty() && !template {
         return Err(("drones".into(), "at least one drone is needed".into()));
     }
-    let (mut names, mut bodies) = (HashSet::new(), HashSet::new());
+    let (mut names, mut bodies, mut uris) = (HashSet::new(), HashSet::new(), HashSet::new());
     let mut out: Vec<DroneConfig> = Vec::with_capacity(raw.len());
     for (i, d) in raw.iter().enumerate() {
         let key = |f: &str| format!("drones[{i}].{f}");
@@ -364,6 +419,9 @@ fn validate_drones(raw: &[DroneSection], p: &DmpcParams) -> Result<Vec<DroneConf
             return Err((key("name"), format!("`{}` is empty or used twice", d.name)));
         }
         let uri: LinkUri = d.uri.parse().map_err(|e: skein_link::UriError| (key("uri"), e.to_string()))?;
+        if !uris.insert(uri.clone()) {
+            return Err((key("uri"), format!("`{uri}` is used by another drone")));
+        }
         let body: Arc<str> = d.rigid_body.clone().unwrap_or_else(|| d.name.clone()).into();
         if !bodies.insert(body.clone()) {
             return Err((key("rigid_body"), format!("`{body}` is used by another drone")));
@@ -377,10 +435,15 @@ fn validate_drones(raw: &[DroneSection], p: &DmpcParams) -> Result<Vec<DroneConf
         }
         let (start, goal) = (Vec3::from(d.start), Vec3::from(d.goal));
         for (j, other) in out.iter().enumerate() {
-            for (field, a, b) in [("start", start, other.start_world), ("goal", goal, other.goal_world)] {
+            // Starts need r_min; goals the planning radius r_min + margin, which the
+            // collision constraints keep between any two plans.
+            for (field, a, b, need) in [
+                ("start", start, other.start_world, p.r_min_m),
+                ("goal", goal, other.goal_world, p.r_plan_m()),
+            ] {
                 let dist = ellipsoidal_distance(&(a - b), p.z_scale);
-                if dist < p.r_min_m {
-                    return Err((key(field), format!("only {dist:.3} m from drones[{j}] (r_min_m = {})", p.r_min_m)));
+                if dist < need {
+                    return Err((key(field), format!("only {dist:.3} m from drones[{j}] (needs {need} m)")));
                 }
             }
         }

@@ -21,6 +21,8 @@ pub struct SimOutcome {
     pub report: FlightReport,
     /// Ground-truth metrics, for checks beyond the summary.
     pub metrics: FlightMetrics,
+    /// True final position of each drone (m).
+    pub final_pos_world: Vec<skein_types::Vec3>,
 }
 
 /// Errors of a SITL flight.
@@ -78,7 +80,11 @@ pub async fn fly_sitl(cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimEr
     let clock: Arc<dyn Clock> = Arc::new(sitl.clock());
     let swarm = Swarm::new(cfg.clone(), clock, Box::new(sitl.mocap()), links, seed)?;
     let report = swarm.run().await?;
-    let metrics = sitl.world().take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?;
+    let (metrics, final_pos_world) = {
+        let mut w = sitl.world();
+        let finals = w.drones().iter().map(|d| d.state.pos_world).collect();
+        (w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?, finals)
+    };
     let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
-    Ok(SimOutcome { summary, report, metrics })
+    Ok(SimOutcome { summary, report, metrics, final_pos_world })
 }

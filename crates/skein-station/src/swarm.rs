@@ -146,6 +146,7 @@ impl Swarm {
         let end_ns = t0 + s_to_ns(self.cfg.mission.max_time_s);
         let settle_ns = s_to_ns(self.cfg.mission.settle_s);
         let mut report = FlightReport { t0_ns: t0, ..FlightReport::default() };
+        self.share_initial_plans(t0);
         let mut arrived_since: Option<u64> = None;
         let mut round = 0u64;
         loop {
@@ -207,6 +208,16 @@ impl Swarm {
         }
     }
 
+    /// Before the first round every drone "shares" a plan of holding where it is, so that
+    /// the first round already plans against its neighbours (the bus delivers these at once).
+    fn share_initial_plans(&mut self, t0: u64) {
+        for (i, d) in self.drones.iter().enumerate() {
+            let pos = d.estimator.predict(t0).map_or(self.cfg.drones[i].start_world, |s| s.pos_world);
+            let hold = Arc::new(Plan::brake(t0, pos, skein_types::Vec3::zeros(), self.cfg.mpc.acc_max_mps2));
+            self.bus.seed(i, hold);
+        }
+    }
+
     fn ingest_mocap(&mut self, report: &mut FlightReport) -> Result<(), FlightError> {
         let mut frames: Vec<MocapFrame> = Vec::new();
         self.mocap.poll(&mut frames)?;
@@ -233,7 +244,11 @@ impl Swarm {
             let out = d.rx.recv().await.ok_or_else(|| FlightError::TaskStopped(d.name.clone()))?;
             let (plan, outcome, constraints, slack) =
                 out.result.map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
-            if std::env::var("TRACE").is_ok() { eprintln!("round {round} drone {i} us {:.0} constraints {}", out.step_us, constraints.len()); }
+            if std::env::var("TRACE").is_ok() {
+                for c in constraints.iter().filter(|c| c.slack_m > 0.01) {
+                    eprintln!("round {round} drone {i} -> {} slack {:.3} pred {:.3} n {}", c.neighbour.0, c.slack_m, c.predicted_min_m, constraints.len());
+                }
+            }
             report.step_us.push(out.step_us);
             report.max_slack_m = report.max_slack_m.max(slack);
             count(&mut report.outcomes, outcome);

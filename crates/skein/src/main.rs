@@ -1,1 +1,189 @@
-fn main() {}
+//! `skein`: the ground station's command line.
+
+use std::{
+    collections::BTreeMap,
+    path::{Path, PathBuf},
+};
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use skein_metrics::Summary;
+use skein_station::{
+    FlightConfig,
+    bench::{SizeResult, TransitionSpec, run_transitions},
+    run_sim,
+};
+
+/// The default flight: the poster's 10-drone transition.
+const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";
+/// Template of the transitions benchmark.
+const BENCH_CONFIG: &str = "configs/bench/transitions.toml";
+
+#[derive(Parser)]
+#[command(name = "skein", version, about = "Fly a drone swarm with distributed MPC")]
+struct Cli {
+    /// More log output (-v info, -vv debug).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Fly a config in SITL (default: the poster's 10-drone transition).
+    Sim {
+        /// Flight config.
+        #[arg(default_value = DEFAULT_CONFIG)]
+        config: PathBuf,
+        /// Seed of sensor noise, gusts and packet loss.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write the summary as JSON here.
+        #[arg(long)]
+        summary_json: Option<PathBuf>,
+        /// Worker threads for the controllers (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Check configs and report every problem with file, key and reason.
+    Validate {
+        /// Config files.
+        #[arg(required = true)]
+        configs: Vec<PathBuf>,
+    },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        bench: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Random point-to-point transitions (Luis & Schoellig, RA-L 2019).
+    Transitions {
+        /// Swarm sizes.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![4, 8, 12, 16, 20, 30])]
+        agents: Vec<usize>,
+        /// Trials per size.
+        #[arg(long, default_value_t = 20)]
+        trials: usize,
+        /// Seed of the random scenarios (and of each flight's noise).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Controller template.
+        #[arg(long, default_value = BENCH_CONFIG)]
+        config: PathBuf,
+    },
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    let level = match cli.verbose {
+        0 => tracing::Level::WARN,
+        1 => tracing::Level::INFO,
+        _ => tracing::Level::DEBUG,
+    };
+    tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).init();
+    match cli.command {
+        Cmd::Sim { config, seed, summary_json, threads } => sim(&config, seed, summary_json.as_deref(), threads),
+        Cmd::Validate { configs } => validate(&configs),
+        Cmd::Bench { bench: BenchCmd::Transitions { agents, trials, seed, json, config } } => {
+            transitions(&config, &agents, trials, seed, json.as_deref())
+        }
+    }
+}
+
+fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, threads: Option<usize>) -> Result<()> {
+    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    println!("skein sim: {} ({} drones, seed {seed})", cfg.name, cfg.drones.len());
+    let out = run_sim(&cfg, seed, threads).with_context(|| format!("flying {}", config.display()))?;
+    print_summary(&out.summary, cfg.mpc.r_min_m);
+    let r = &out.report;
+    println!(
+        "  rounds {}: {} optimal, {} reduced accuracy, {} kept previous plan, {} braked; max slack {:.4} m",
+        r.rounds, r.outcomes.optimal, r.outcomes.reduced, r.outcomes.keep_previous, r.outcomes.brake, r.max_slack_m
+    );
+    if let Some(path) = summary_json {
+        write_json(path, &out.summary)?;
+        println!("  summary written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_summary(s: &Summary, r_min: f64) {
+    let tt = s.transition_time_s.map_or("not all arrived".to_string(), |t| format!("{t:.2} s"));
+    println!("  reached      {}/{} (transition time {tt})", s.reached, s.agents);
+    println!("  separation   min {:.3} m (r_min {r_min} m), {} colliding pairs", s.min_distance_m, s.collisions);
+    println!(
+        "  controller   {} steps, median {:.0} us, p99 {:.0} us, max {:.0} us",
+        s.qp.count, s.qp.median_us, s.qp.p99_us, s.qp.max_us
+    );
+    println!("  time         {:.2} s simulated in {:.2} s", s.sim_time_s, s.wall_time_s);
+}
+
+fn validate(configs: &[PathBuf]) -> Result<()> {
+    let mut bad = 0;
+    for path in configs {
+        match FlightConfig::load(path) {
+            Ok(cfg) => println!("{}: ok ({}, {} drones)", path.display(), cfg.name, cfg.drones.len()),
+            Err(e) => {
+                eprintln!("{e}");
+                bad += 1;
+            }
+        }
+    }
+    if bad > 0 {
+        bail!("{bad} of {} configs invalid", configs.len());
+    }
+    Ok(())
+}
+
+fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: Option<&Path>) -> Result<()> {
+    let template = FlightConfig::load_template(config).map_err(anyhow::Error::msg)?;
+    let spec = TransitionSpec::default();
+    let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {elapsed} elapsed, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let results = run_transitions(&template, &spec, agents, trials, seed, |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    print_transitions(&results);
+    if let Some(path) = json {
+        let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
+        write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
+        println!("results written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_transitions(results: &BTreeMap<usize, SizeResult>) {
+    println!("{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}", "N", "trials", "success", "transition s", "compute s", "med us", "p99 us");
+    for (n, r) in results {
+        let tt = match (r.transition_time_mean_s, r.transition_time_std_s) {
+            (Some(m), Some(s)) => format!("{m:.2} +- {s:.2}"),
+            _ => "-".into(),
+        };
+        println!(
+            "{n:>4} {:>7} {:>8.0}% {tt:>14} {:>10.2} {:>9.0} {:>9.0}",
+            r.trials,
+            100.0 * r.success_rate,
+            r.compute_time_total_s,
+            r.qp.median_us,
+            r.qp.p99_us
+        );
+    }
+}
+
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}
