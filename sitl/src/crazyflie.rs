@@ -160,7 +160,13 @@ mod tests {
         let (a, mut t, mut worst) = (1.0, 0u64, 0.0f64);
         for k in 0..1000u64 {
             let s = (k as f64 + 1.0) * DT;
-            let sp = Setpoint::new(Vec3::new(0.5 * a * s * s, 0.0, 1.0), Vec3::new(a * s, 0.0, 0.0), Vec3::new(a, 0.0, 0.0), 0.0).unwrap();
+            let sp = Setpoint::new(
+                Vec3::new(0.5 * a * s * s, 0.0, 1.0),
+                Vec3::new(a * s, 0.0, 0.0),
+                Vec3::new(a, 0.0, 0.0),
+                0.0,
+            )
+            .unwrap();
             t = fly(&mut cf, t, 1, Some(sp));
             worst = worst.max((cf.state.pos_world - sp.pos_world()).norm());
         }

@@ -264,7 +264,16 @@ mod tests {
     fn summary_serialises_with_the_documented_field_names() {
         let m = FlightMetrics::new(cfg(vec![Vec3::zeros(); 2]));
         let json = serde_json::to_string(&m.summary(&[1.0], 0.5)).unwrap();
-        let keys = ["agents", "reached", "transition_time_s", "min_distance_m", "collisions", "qp", "sim_time_s", "wall_time_s"];
+        let keys = [
+            "agents",
+            "reached",
+            "transition_time_s",
+            "min_distance_m",
+            "collisions",
+            "qp",
+            "sim_time_s",
+            "wall_time_s",
+        ];
         let mut at = 0;
         for k in keys {
             let pos = json.find(&format!("\"{k}\"")).unwrap();

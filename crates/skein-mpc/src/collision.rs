@@ -109,17 +109,18 @@ pub(crate) fn conflicts(
         if predicted_min_m >= r_detect {
             continue;
         }
-        let normal = separating_normal(p, (me, nb.id), own[0] - theirs.position(0.0));
-        let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
+        let now = own[0] - theirs.position(0.0);
         let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
         let mut rows = Vec::new();
         let half = 0.5 * p.r_plan_m();
+        let normal = separating_normal(p, (me, nb.id), now);
+        let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
         for (q, c) in cuts.windows(2).enumerate() {
             let e = bezier_map(&h.knots, c[0], c[1])?;
             let mid = midpoint_bezier(h, p.degree, w, (c[0], c[1]), own_prev, &theirs);
             // Both curves are continuous, so a piece's first Bezier point repeats the
             // previous piece's last one: skip it.
-            let first = if q == 0 { 0 } else { 1 };
+            let first = usize::from(q > 0);
             rows.extend((first..=p.degree).map(|m| CollisionRow { e: row(&e, m), w, rhs: half + mid[m] }));
         }
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
@@ -183,4 +184,60 @@ fn separating_normal(p: &DmpcParams, (me, them): (DroneId, DroneId), d_world: Ve
     let turn = p.right_hand_deg.to_radians().clamp(-max_turn, max_turn);
     let (s, c) = turn.sin_cos();
     Vec3::new(c * n.x - s * n.y, s * n.x + c * n.y, n.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{DmpcController, StepInput};
+    use skein_spline::{Knots, Spline3};
+    use skein_types::State;
+
+    /// A plan moving at constant velocity: control points at the Greville abscissae.
+    fn line(t0_ns: u64, p0: Vec3, v: Vec3) -> Plan {
+        let k = Knots::clamped_uniform(3, 5, 1.0).unwrap();
+        let xi = [0.0, 0.5 / 3.0, 0.5, 2.5 / 3.0, 1.0];
+        Plan::from_spline(t0_ns, Spline3::new(k, xi.iter().map(|s| p0 + v * *s).collect()).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn only_neighbours_predicted_close_get_constraints() {
+        let p = DmpcParams::default();
+        let h = Horizon::new(&p).unwrap();
+        let own = Track::ConstVel { pos_world: Vec3::new(0.0, 0.0, 1.0), vel_world: Vec3::zeros() };
+        let far = line(0, Vec3::new(1.5, 0.0, 1.0), Vec3::zeros());
+        let coming = line(0, Vec3::new(1.5, 0.2, 1.0), Vec3::new(-1.5, 0.0, 0.0));
+        let nbs = [Neighbour { id: DroneId(1), plan: &far }, Neighbour { id: DroneId(2), plan: &coming }];
+        let c = conflicts(&h, &p, DroneId(0), 0, &own, &nbs).unwrap();
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].id, DroneId(2));
+        assert!(c[0].predicted_min_m < 0.25);
+        // Cut at our knot and the neighbour's (same times here): 2 pieces, 4 + 3 rows.
+        assert_eq!(c[0].rows.len(), 7);
+    }
+
+    #[test]
+    fn both_drones_replanning_at_once_stay_apart_between_samples() {
+        let p = DmpcParams::default();
+        let (a0, b0) = (Vec3::new(-0.5, 0.02, 1.0), Vec3::new(0.5, -0.02, 1.0));
+        let (va, vb) = (Vec3::new(1.0, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.0));
+        // Previous plans fly straight through each other.
+        let (prev_a, prev_b) = (line(0, a0, va), line(0, b0, vb));
+        let mut ca = DmpcController::new(DroneId(0), p.clone(), Vec3::new(1.5, 0.0, 1.0)).unwrap();
+        let mut cb = DmpcController::new(DroneId(1), p.clone(), Vec3::new(-1.5, 0.0, 1.0)).unwrap();
+        let nb_of_a = [Neighbour { id: DroneId(1), plan: &prev_b }];
+        let nb_of_b = [Neighbour { id: DroneId(0), plan: &prev_a }];
+        let sa = State { pos_world: a0, vel_world: va };
+        let sb = State { pos_world: b0, vel_world: vb };
+        let oa = ca.step(&StepInput { t_ns: 0, measured: sa, neighbours: &nb_of_a }).unwrap();
+        let ob = cb.step(&StepInput { t_ns: 0, measured: sb, neighbours: &nb_of_b }).unwrap();
+        assert_eq!(oa.constraints.len(), 1);
+        let slack = oa.max_slack_m.max(ob.max_slack_m);
+        let min = (0..=1000)
+            .map(|i| i as u64 * 1_000_000)
+            .map(|t| (oa.plan.sample(t).pos_world - ob.plan.sample(t).pos_world).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert!(min >= p.r_plan_m() - 2.0 * slack - 1e-6, "closest {min} (slack {slack})");
+        assert!(slack < 1e-3, "slack {slack}");
+    }
 }

@@ -76,8 +76,11 @@ pub struct StepOutput {
     pub outcome: Outcome,
     /// Neighbours that got collision constraints this round.
     pub constraints: Vec<ActiveConstraint>,
-    /// Largest slack used (m); 0 when every collision constraint holds.
+    /// Largest collision slack used (m); 0 when every collision constraint holds.
     pub max_slack_m: f64,
+    /// Workspace slack used (m): how far the plan's control points poke out of the
+    /// workspace (shrunk by its margin); 0 normally.
+    pub wall_slack_m: f64,
     /// Interior-point iterations of the solve.
     pub iterations: u32,
     /// True while the drone detours round a deadlock (aims beside its goal).
@@ -175,7 +178,16 @@ impl DmpcController {
         };
         self.prev = Some(plan.clone());
         let detouring = self.deadlock.detouring();
-        Ok(StepOutput { plan, outcome, constraints, max_slack_m, iterations: sol.iterations, detouring, reset })
+        Ok(StepOutput {
+            plan,
+            outcome,
+            constraints,
+            max_slack_m,
+            wall_slack_m: sol.wall_slack,
+            iterations: sol.iterations,
+            detouring,
+            reset,
+        })
     }
 
     /// Start from the previous plan while the drone tracks it; otherwise from the estimate.

@@ -72,7 +72,10 @@ mod tests {
         let moving = State { pos_world: Vec3::zeros(), vel_world: Vec3::new(0.5, 0.0, 0.0) };
         for _ in 0..3 * p.deadlock_rounds {
             assert_eq!(d.target(&p, &moving, Vec3::new(2.0, 0.0, 0.0), true), Vec3::new(2.0, 0.0, 0.0));
-            assert_eq!(d.target(&p, &State::at_rest(Vec3::zeros()), Vec3::new(2.0, 0.0, 0.0), false), Vec3::new(2.0, 0.0, 0.0));
+            assert_eq!(
+                d.target(&p, &State::at_rest(Vec3::zeros()), Vec3::new(2.0, 0.0, 0.0), false),
+                Vec3::new(2.0, 0.0, 0.0)
+            );
         }
     }
 }

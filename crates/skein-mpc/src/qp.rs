@@ -1,10 +1,13 @@
 //! The per-drone QP (poster's DMPC problem) assembled for clarabel, and its solution.
 //!
 //! Variables: the free position control points `P_2..P_{N-1}` per axis (`P_0`, `P_1` are
-//! pinned by the initial position and velocity), then one slack per neighbour in conflict.
-//! Cost, per axis d: `Q_d sum_k (z_d(k h) - g_d)^2 + R_d P_d^(2) G P_d^(2)T`, plus
-//! `eta s^2 + slack_linear s` per slack. Constraints: input, velocity and workspace boxes on
-//! control points (hence on the whole continuous curve) and the collision rows.
+//! pinned by the initial position and velocity), one slack per neighbour in conflict, and
+//! one workspace slack. Cost, per axis d: `Q_d sum_k (z_d(k h) - g_d)^2 + q_a R_d P_d^(2) G
+//! P_d^(2)T`, plus `eta s^2 + slack_linear s` per slack. Constraints: input and velocity
+//! boxes (hard) and workspace box (soft) on control points, hence on the whole continuous
+//! curve, and the collision rows (soft). The workspace box is soft because a box on control
+//! points is stricter than one on the curve: a drone pushed towards a wall by its neighbours
+//! can have a stoppable curve whose control points poke out, and the QP must not fail then.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -54,6 +57,8 @@ pub(crate) struct QpSolution {
     pub ctrl: [Vec<f64>; 3],
     /// Slack values per conflict.
     pub slacks: Vec<f64>,
+    /// Workspace slack (m): how far control points lie outside the (shrunk) workspace.
+    pub wall_slack: f64,
     pub iterations: u32,
 }
 
@@ -114,19 +119,21 @@ fn to_csc(n_rows: usize, mut cols: Vec<Vec<(usize, f64)>>) -> CscMatrix<f64> {
 /// Build and solve the QP for initial state `x0` and goal `goal`.
 pub(crate) fn solve(h: &Horizon, p: &DmpcParams, x0: &State, goal: &Vec3, conflicts: &[Conflict]) -> QpSolution {
     let nf = h.n_free();
-    let n_var = 3 * nf + conflicts.len();
+    let wall = 3 * nf + conflicts.len();
     let var = |d: usize, l: usize| d * nf + (l - 2);
-    let mut bld = Builder::new(n_var);
+    let mut bld = Builder::new(wall + 1);
     let mut fixed = [[0.0; 2]; 3];
     for d in 0..3 {
         fixed[d] = [x0.pos_world[d], x0.pos_world[d] + h.p1_gain * x0.vel_world[d]];
-        axis_terms(h, p, d, &fixed[d], goal[d], x0.vel_world[d], &var, &mut bld);
+        axis_terms(h, p, d, (&fixed[d], x0.vel_world[d]), goal[d], (&var, wall), &mut bld);
     }
-    for (c, conflict) in conflicts.iter().enumerate() {
-        let s = 3 * nf + c;
+    for s in (3 * nf..wall).chain([wall]) {
         bld.hess.push((s, s, 2.0 * p.eta));
         bld.q[s] = p.slack_linear;
         bld.row([(s, -1.0)], 0.0);
+    }
+    for (c, conflict) in conflicts.iter().enumerate() {
+        let s = 3 * nf + c;
         for row in &conflict.rows {
             // sum_l e_l (w . P_l) + s >= rhs  <=>  -sum_free ... - s <= fixed part - rhs
             let fixed_part: f64 = (0..3).map(|d| row.w[d] * (row.e[0] * fixed[d][0] + row.e[1] * fixed[d][1])).sum();
@@ -144,16 +151,15 @@ pub(crate) fn solve(h: &Horizon, p: &DmpcParams, x0: &State, goal: &Vec3, confli
     run_clarabel(h, p, &bld, &fixed, conflicts.len())
 }
 
-/// Cost and box constraints of one axis.
-#[allow(clippy::too_many_arguments)]
+/// Cost and box constraints of one axis; `(fixed, v0)` are the pinned control points and the
+/// initial velocity, `(var, wall)` the variable index map and the workspace slack.
 fn axis_terms(
     h: &Horizon,
     p: &DmpcParams,
     d: usize,
-    fixed: &[f64; 2],
+    (fixed, v0): (&[f64; 2], f64),
     goal: f64,
-    v0: f64,
-    var: &dyn Fn(usize, usize) -> usize,
+    (var, wall): (&dyn Fn(usize, usize) -> usize, usize),
     bld: &mut Builder,
 ) {
     let n = h.n;
@@ -191,14 +197,16 @@ fn axis_terms(
         let centre = fixed[0] + v0 * h.greville[l];
         let reach = a_max * h.pos_reach[l];
         if centre - reach < lo || centre + reach > hi {
-            bld.boxed(&[(var(d, l), 1.0)], 0.0, lo, hi);
+            bld.row([(var(d, l), 1.0), (wall, -1.0)], hi);
+            bld.row([(var(d, l), -1.0), (wall, -1.0)], -lo);
         }
     }
 }
 
 fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
     let nf = h.n_free();
-    let failed = |status| QpSolution { status, ctrl: [vec![], vec![], vec![]], slacks: vec![], iterations: 0 };
+    let failed =
+        |status| QpSolution { status, ctrl: [vec![], vec![], vec![]], slacks: vec![], wall_slack: 0.0, iterations: 0 };
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(p.solver.max_iter)
@@ -228,5 +236,82 @@ fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3
         c
     });
     let slacks = sol.x[3 * nf..3 * nf + n_slack].iter().map(|s| s.max(0.0)).collect();
-    QpSolution { status, ctrl, slacks, iterations: sol.iterations }
+    let wall_slack = sol.x[3 * nf + n_slack].max(0.0);
+    QpSolution { status, ctrl, slacks, wall_slack, iterations: sol.iterations }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+
+    fn setup() -> (Horizon, DmpcParams) {
+        let p = DmpcParams::default();
+        (Horizon::new(&p).unwrap(), p)
+    }
+
+    #[test]
+    fn unconstrained_solution_matches_the_normal_equations() {
+        let (h, p) = setup();
+        let x0 = State { pos_world: Vec3::new(0.1, -0.2, 1.0), vel_world: Vec3::new(0.02, 0.0, -0.01) };
+        let goal = Vec3::new(0.14, -0.23, 1.02);
+        let sol = solve(&h, &p, &x0, &goal, &[]);
+        assert_eq!(sol.status, QpStatus::Solved);
+        for d in 0..3 {
+            // Minimise P W P^T - 2 Q g sum_k b_k^T P over the free control points.
+            let w = &h.track_outer * p.q_pos[d] + &h.energy * (p.q_acc * p.r_acc[d]) + &h.vel_end_outer * p.q_vel_end;
+            let f = [x0.pos_world[d], x0.pos_world[d] + h.p1_gain * x0.vel_world[d]];
+            let n = h.n;
+            let wxx = DMatrix::from_fn(n - 2, n - 2, |i, j| w[(i + 2, j + 2)]);
+            let rhs = DVector::from_fn(n - 2, |i, _| {
+                p.q_pos[d] * goal[d] * h.track_sum[i + 2] - (w[(i + 2, 0)] * f[0] + w[(i + 2, 1)] * f[1])
+            });
+            let x = wxx.lu().solve(&rhs).unwrap();
+            for l in 2..n {
+                assert!(
+                    (sol.ctrl[d][l] - x[l - 2]).abs() < 1e-5,
+                    "axis {d} point {l}: {} vs {}",
+                    sol.ctrl[d][l],
+                    x[l - 2]
+                );
+            }
+            assert_eq!(sol.ctrl[d][0], f[0]);
+            assert_eq!(sol.ctrl[d][1], f[1]);
+        }
+    }
+
+    #[test]
+    fn input_velocity_and_workspace_bounds_hold_on_the_control_points() {
+        let (h, p) = setup();
+        // Near the +x wall and moving towards it, with a goal far beyond it in y and below.
+        let x0 = State { pos_world: Vec3::new(1.8, 0.0, 1.0), vel_world: Vec3::new(0.5, 0.0, 0.0) };
+        let sol = solve(&h, &p, &x0, &Vec3::new(5.0, -9.0, -3.0), &[]);
+        assert!(sol.status.is_usable(), "{:?}", sol.status);
+        let tol = 1e-5;
+        for d in 0..3 {
+            let c = DVector::from_vec(sol.ctrl[d].clone());
+            let acc = h.m2.transpose() * &c;
+            let vel = h.m1.transpose() * &c;
+            assert!(acc.iter().all(|a| a.abs() <= p.acc_max_mps2[d] + tol), "axis {d} acc {acc:?}");
+            assert!(vel.iter().skip(1).all(|v| v.abs() <= p.vel_max_mps[d].max(x0.vel_world[d].abs()) + tol));
+            let (lo, hi) = (p.workspace_min[d] + p.workspace_margin_m, p.workspace_max[d] - p.workspace_margin_m);
+            assert!(c.iter().skip(2).all(|x| *x >= lo - tol && *x <= hi + tol), "axis {d} ctrl {c:?}");
+        }
+        assert!(sol.wall_slack < 1e-6);
+    }
+
+    #[test]
+    fn a_drone_rushing_at_a_wall_still_gets_a_plan_that_stops_short_of_it() {
+        let (h, p) = setup();
+        // Control points cannot all stay inside, so the soft workspace box must bend.
+        let x0 = State { pos_world: Vec3::new(1.8, 0.0, 1.0), vel_world: Vec3::new(0.8, 0.0, 0.0) };
+        let sol = solve(&h, &p, &x0, &Vec3::new(1.9, 0.0, 1.0), &[]);
+        assert!(sol.status.is_usable(), "{:?}", sol.status);
+        assert!(sol.wall_slack > 0.0 && sol.wall_slack < 0.1, "wall slack {}", sol.wall_slack);
+        let k = skein_spline::Knots::clamped_uniform(3, 5, p.horizon_s()).unwrap();
+        let pts = (0..5).map(|l| Vec3::new(sol.ctrl[0][l], sol.ctrl[1][l], sol.ctrl[2][l])).collect();
+        let curve = skein_spline::Spline3::new(k, pts).unwrap();
+        let furthest = (0..=100).map(|i| curve.eval(i as f64 / 100.0).x).fold(f64::MIN, f64::max);
+        assert!(furthest <= p.workspace_max.x, "curve reaches x = {furthest}");
+    }
 }

@@ -35,19 +35,6 @@ fn fly(params: &DmpcParams, starts: &[Vec3], goals: &[Vec3], max_s: f64) -> Run 
             .map(|(c, s)| c.step(&StepInput { t_ns: t, measured: *s, neighbours: &nbs }).unwrap())
             .collect();
         for (i, o) in outs.iter().enumerate() {
-            if std::env::var("TRACE").is_ok() {
-                for c in o.constraints.iter().filter(|c| c.slack_m > 0.01) {
-                    let j = c.neighbour.0 as usize;
-                    eprintln!(
-                        "k {k} {i}->{j} slack {:.3} pred {:.3} now {:.3} vi {:.2} vj {:.2}",
-                        c.slack_m,
-                        c.predicted_min_m,
-                        (states[i].pos_world - states[j].pos_world).norm(),
-                        states[i].vel_world.norm(),
-                        states[j].vel_world.norm()
-                    );
-                }
-            }
             fallbacks += matches!(o.outcome, Outcome::Fallback { .. }) as usize;
             max_slack = max_slack.max(o.max_slack_m);
         }
@@ -89,7 +76,7 @@ fn circle(n: usize, radius: f64, z: f64) -> (Vec<Vec3>, Vec<Vec3>) {
 fn single_drone_reaches_goal_within_limits() {
     let p = DmpcParams::default();
     let run = fly(&p, &[Vec3::new(-1.5, 0.0, 1.0)], &[Vec3::new(1.5, 0.5, 1.2)], 15.0);
-    assert!(run.reached_s.is_some_and(|t| t < 6.0), "reached at {:?}", run.reached_s);
+    assert!(run.reached_s.is_some_and(|t| t < 4.0), "reached at {:?}", run.reached_s);
     assert_eq!(run.fallbacks, 0);
 }
 
@@ -100,7 +87,7 @@ fn head_on_pair_passes_without_coming_closer_than_r_min() {
     let run = fly(&p, &s, &g, 20.0);
     eprintln!("pair: min {:.3} reached {:?} slack {:.3}", run.min_dist, run.reached_s, run.max_slack);
     assert!(run.reached_s.is_some());
-    assert!(run.min_dist >= p.r_min_m, "min distance {}", run.min_dist);
+    assert!(run.min_dist >= p.r_plan_m() - 0.01, "min distance {}", run.min_dist);
 }
 
 #[test]
@@ -114,90 +101,4 @@ fn ten_drone_antipodal_swap_is_collision_free() {
     );
     assert!(run.reached_s.is_some());
     assert!(run.min_dist >= p.r_min_m, "min distance {}", run.min_dist);
-}
-
-#[test]
-#[ignore]
-fn explore() {
-    for (lin, eta, margin, det, rh) in [
-        (1e4, 100.0, 0.05, 0.3, 20.0),
-        (1e6, 100.0, 0.05, 0.3, 20.0),
-        (1e6, 1e4, 0.05, 0.6, 20.0),
-        (1e6, 100.0, 0.05, 0.3, 0.0),
-        (1e6, 100.0, 0.1, 0.6, 30.0),
-    ] {
-        let p = DmpcParams {
-            slack_linear: lin,
-            eta,
-            margin_m: margin,
-            detect_margin_m: det,
-            right_hand_deg: rh,
-            ..DmpcParams::default()
-        };
-        let (s, g) = circle(10, 1.5, 1.0);
-        let run = fly(&p, &s, &g, 30.0);
-        eprintln!(
-            "lin {lin} eta {eta} margin {margin} det {det} rh {rh}: min {:.3} reached {:?} slack {:.3} fallbacks {}",
-            run.min_dist, run.reached_s, run.max_slack, run.fallbacks
-        );
-    }
-}
-
-#[test]
-#[ignore]
-fn explore_speed() {
-    let grid: Vec<Vec<f64>> =
-        std::env::var("GRID").unwrap().split(';').map(|t| t.split(',').map(|x| x.parse().unwrap()).collect()).collect();
-    for g in grid {
-        let (a, v, rh, qv, qa) = (g[0], g[1], g[2], g[3], g[4]);
-        let lin = g.get(5).copied().unwrap_or(1e4);
-        let det = g.get(6).copied().unwrap_or(0.3);
-        let p = DmpcParams {
-            acc_max_mps2: Vec3::new(a, a, a),
-            vel_max_mps: Vec3::new(v, v, v),
-            right_hand_deg: rh,
-            q_vel_end: qv,
-            q_acc: qa,
-            slack_linear: lin,
-            detect_margin_m: det,
-            ..DmpcParams::default()
-        };
-        let one = fly(&p, &[Vec3::new(-1.5, 0.0, 1.0)], &[Vec3::new(1.5, 0.0, 1.0)], 15.0);
-        let (s, g) = circle(10, 1.5, 1.0);
-        let t0 = std::time::Instant::now();
-        let run = fly(&p, &s, &g, 30.0);
-        eprintln!(
-            "a {a} v {v} rh {rh} qv {qv} qa {qa} lin {lin} det {det}: single {:?} | ten min {:.3} reached {:?} slack {:.3} fallbacks {} ({:?})",
-            one.reached_s,
-            run.min_dist,
-            run.reached_s,
-            run.max_slack,
-            run.fallbacks,
-            t0.elapsed()
-        );
-    }
-}
-
-#[test]
-#[ignore]
-fn explore_single() {
-    let qv: f64 = std::env::var("QV").unwrap().parse().unwrap();
-    let qa: f64 = std::env::var("QA").unwrap().parse().unwrap();
-    let p = DmpcParams { q_vel_end: qv, q_acc: qa, ..DmpcParams::default() };
-    let mut c = DmpcController::new(DroneId(0), p.clone(), Vec3::new(1.5, 0.0, 1.0)).unwrap();
-    let mut s = State::at_rest(Vec3::new(-1.5, 0.0, 1.0));
-    for k in 0..35u64 {
-        let o = c.step(&StepInput { t_ns: k * 200_000_000, measured: s, neighbours: &[] }).unwrap();
-        let x = o.plan.sample((k + 1) * 200_000_000);
-        let a0 = o.plan.sample(k * 200_000_000).acc_world;
-        eprintln!(
-            "t {:.1} x {:.3} v {:.3} a0 {:.3} {:?}",
-            k as f64 * 0.2,
-            s.pos_world.x,
-            s.vel_world.x,
-            a0.x,
-            o.outcome
-        );
-        s = State { pos_world: x.pos_world, vel_world: x.vel_world };
-    }
 }

@@ -153,9 +153,17 @@ fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> FlightConfig 
 /// `n` drones with random starts and goals: starts pairwise more than r_min apart (the
 /// benchmark's rule), goals more than the planning radius r_min + margin (closer goals could
 /// only be reached by giving up the margin that absorbs tracking error).
-pub fn random_drones(cfg: &FlightConfig, spec: &TransitionSpec, n: usize, seed: u64) -> Result<Vec<DroneConfig>, BenchError> {
+pub fn random_drones(
+    cfg: &FlightConfig,
+    spec: &TransitionSpec,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<DroneConfig>, BenchError> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let (lo, hi) = (cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m), cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m));
+    let (lo, hi) = (
+        cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m),
+        cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m),
+    );
     let starts = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_min_m)?;
     let goals = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_plan_m())?;
     Ok((0..n)
@@ -170,7 +178,13 @@ pub fn random_drones(cfg: &FlightConfig, spec: &TransitionSpec, n: usize, seed: 
 }
 
 /// `n` uniform points in `[lo, hi]`, pairwise more than `sep` apart (ellipsoid).
-fn sample_points(rng: &mut impl Rng, cfg: &FlightConfig, (lo, hi): (Vec3, Vec3), n: usize, sep: f64) -> Result<Vec<Vec3>, BenchError> {
+fn sample_points(
+    rng: &mut impl Rng,
+    cfg: &FlightConfig,
+    (lo, hi): (Vec3, Vec3),
+    n: usize,
+    sep: f64,
+) -> Result<Vec<Vec3>, BenchError> {
     let mut pts: Vec<Vec3> = Vec::with_capacity(n);
     let mut attempts = 0;
     while pts.len() < n {

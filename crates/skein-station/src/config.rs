@@ -430,17 +430,20 @@ fn validate_drones(raw: &[DroneSection], p: &DmpcParams, template: bool) -> Resu
             let v = Vec3::from(v);
             let inside = (0..3).all(|a| v[a].is_finite() && v[a] >= p.workspace_min[a] && v[a] <= p.workspace_max[a]);
             if !inside {
-                return Err((key(field), format!("{v:?} is outside the workspace [{:?}, {:?}]", p.workspace_min, p.workspace_max).replace('\n', "")));
+                return Err((
+                    key(field),
+                    format!("{v:?} is outside the workspace [{:?}, {:?}]", p.workspace_min, p.workspace_max)
+                        .replace('\n', ""),
+                ));
             }
         }
         let (start, goal) = (Vec3::from(d.start), Vec3::from(d.goal));
         for (j, other) in out.iter().enumerate() {
             // Starts need r_min; goals the planning radius r_min + margin, which the
             // collision constraints keep between any two plans.
-            for (field, a, b, need) in [
-                ("start", start, other.start_world, p.r_min_m),
-                ("goal", goal, other.goal_world, p.r_plan_m()),
-            ] {
+            for (field, a, b, need) in
+                [("start", start, other.start_world, p.r_min_m), ("goal", goal, other.goal_world, p.r_plan_m())]
+            {
                 let dist = ellipsoidal_distance(&(a - b), p.z_scale);
                 if dist < need {
                     return Err((key(field), format!("only {dist:.3} m from drones[{j}] (needs {need} m)")));

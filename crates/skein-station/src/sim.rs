@@ -73,7 +73,8 @@ pub async fn fly_sitl(cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimEr
     }
     let bodies: Vec<_> = cfg.drones.iter().map(|d| (d.rigid_body.clone(), d.start_world)).collect();
     let mocap = MocapSim { rate_hz: cfg.mocap.rate_hz, noise_m: cfg.mocap.noise_m };
-    let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
+    let mut world =
+        SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
     world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
     let sitl = Sitl::new(world);
     let links: Vec<Box<dyn Link>> = (0..cfg.drones.len()).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect();

@@ -242,15 +242,13 @@ impl Swarm {
         }
         for (i, d) in self.drones.iter_mut().enumerate() {
             let out = d.rx.recv().await.ok_or_else(|| FlightError::TaskStopped(d.name.clone()))?;
-            let (plan, outcome, constraints, slack) =
+            let (plan, outcome, _constraints, slack) =
                 out.result.map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
-            if std::env::var("TRACE").is_ok() {
-                for c in constraints.iter().filter(|c| c.slack_m > 0.01) {
-                    eprintln!("round {round} drone {i} -> {} slack {:.3} pred {:.3} n {}", c.neighbour.0, c.slack_m, c.predicted_min_m, constraints.len());
-                }
-            }
             report.step_us.push(out.step_us);
             report.max_slack_m = report.max_slack_m.max(slack);
+            if let Outcome::Fallback { status, action } = outcome {
+                tracing::info!(drone = %d.name, round, ?status, ?action, "no usable QP solution");
+            }
             count(&mut report.outcomes, outcome);
             self.bus.publish(round, i, plan.clone());
             d.plan = Some(plan);

@@ -163,7 +163,10 @@ fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: 
 }
 
 fn print_transitions(results: &BTreeMap<usize, SizeResult>) {
-    println!("{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}", "N", "trials", "success", "transition s", "compute s", "med us", "p99 us");
+    println!(
+        "{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}",
+        "N", "trials", "success", "transition s", "compute s", "med us", "p99 us"
+    );
     for (n, r) in results {
         let tt = match (r.transition_time_mean_s, r.transition_time_std_s) {
             (Some(m), Some(s)) => format!("{m:.2} +- {s:.2}"),
