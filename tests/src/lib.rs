@@ -1,1 +1,24 @@
-//! x
+//! Helpers for skein's end-to-end tests.
+
+use skein_station::FlightConfig;
+
+/// A config of `n` drones on a circle of `radius` (m) at 1 m height, each flying to the
+/// antipodal point, with `extra` TOML prepended (sections such as `[bus]`).
+pub fn circle_config(n: usize, radius: f64, extra: &str) -> FlightConfig {
+    let mut text = format!("{extra}\n[workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n");
+    for i in 0..n {
+        let a = std::f64::consts::TAU * i as f64 / n as f64;
+        let b = a + std::f64::consts::PI;
+        text.push_str(&format!(
+            "[[drones]]\nname = \"cf{i}\"\nuri = \"sitl://cf{i}\"\nstart = [{:.4}, {:.4}, 1.0]\ngoal = [{:.4}, {:.4}, 1.0]\n",
+            radius * a.cos(),
+            radius * a.sin(),
+            radius * b.cos(),
+            radius * b.sin()
+        ));
+    }
+    match FlightConfig::parse(&text, "circle.toml", "circle") {
+        Ok(cfg) => cfg,
+        Err(e) => panic!("test config invalid: {e}"),
+    }
+}

@@ -2,6 +2,8 @@
 //! 10 drones on a circle swapping antipodally, measured at a round with active conflicts.
 //! Run: `cargo bench -p skein-mpc --bench qp_solve`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use skein_mpc::{DmpcController, DmpcParams, Neighbour, Plan, StepInput};
 use skein_types::{DroneId, State, Vec3, s_to_ns};

@@ -61,10 +61,21 @@ impl Track<'_> {
         Track::Plan { plan, offset_s: (t_ns as f64 - plan.t0_ns as f64) * 1e-9 }
     }
 
-    /// Position at local time `s` (s).
+    /// Position at local time `s` (s). Past the end of a plan the trajectory goes on at the
+    /// plan's final velocity: a neighbour still moving when its horizon ends is assumed to
+    /// keep moving, not to stop dead.
     pub fn position(&self, s: f64) -> Vec3 {
         match self {
-            Track::Plan { plan, offset_s } => plan.position_local(s + offset_s),
+            Track::Plan { plan, offset_s } => {
+                let local = s + offset_s;
+                let end = plan.duration_s();
+                if local > end {
+                    let e = plan.sample_local(end - 1e-9);
+                    e.pos_world + e.vel_world * (local - end)
+                } else {
+                    plan.position_local(local)
+                }
+            }
             Track::ConstVel { pos_world, vel_world } => pos_world + vel_world * s,
         }
     }
@@ -78,8 +89,8 @@ impl Track<'_> {
     }
 }
 
-/// Find the neighbours in conflict with `own_prev` (our previous trajectory) and build
-/// their constraint rows for a round at `t_ns`.
+/// Find the neighbours in conflict with `own_prev` (our previous plan) and build their
+/// constraint rows for a round at `t_ns`.
 pub(crate) fn conflicts(
     h: &Horizon,
     p: &DmpcParams,
@@ -91,16 +102,16 @@ pub(crate) fn conflicts(
     let t_end = p.horizon_s();
     let n_grid = CHECK_SAMPLES_PER_STEP * p.horizon_steps;
     let grid: Vec<f64> = (0..=n_grid).map(|i| t_end * i as f64 / n_grid as f64).collect();
-    let own: Vec<Vec3> = grid.iter().map(|&s| own_prev.position(s)).collect();
     let r_detect = p.r_plan_m() + p.detect_margin_m;
     // Relative positions change by at most 2 v_max T over the horizon.
     let reach = 2.0 * t_end * p.vel_max_mps.norm() * (1.0 / p.z_scale).max(1.0);
     let mut out = Vec::new();
     for nb in neighbours.iter().filter(|nb| nb.id != me) {
         let theirs = Track::of_plan(nb.plan, t_ns);
-        if ellipsoidal_distance(&(own[0] - theirs.position(0.0)), p.z_scale) > r_detect + reach + 0.5 {
+        if ellipsoidal_distance(&(own_prev.position(0.0) - theirs.position(0.0)), p.z_scale) > r_detect + reach + 0.5 {
             continue;
         }
+        let own: Vec<Vec3> = grid.iter().map(|&s| own_prev.position(s)).collect();
         let predicted_min_m = grid
             .iter()
             .zip(&own)

@@ -148,6 +148,12 @@ impl DmpcController {
         self.prev.as_ref()
     }
 
+    /// Start from `plan` as if this controller had made it (the runtime seeds every drone
+    /// with a plan of holding its start position, shared with the neighbours too).
+    pub fn seed(&mut self, plan: Plan) {
+        self.prev = Some(plan);
+    }
+
     /// Run one round: check conflicts, solve, and return the new plan.
     pub fn step(&mut self, input: &StepInput<'_>) -> Result<StepOutput, StepError> {
         let t = input.t_ns;

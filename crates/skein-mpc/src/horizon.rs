@@ -59,7 +59,7 @@ impl Horizon {
                 }
             }
         }
-        let (greville, pos_reach, vel_reach) = reach(&knots, &m1, &m2)?;
+        let Reach { greville, pos_reach, vel_reach } = reach(&knots, &m1, &m2)?;
         let c = m1.column(m1.ncols() - 1);
         let vel_end_outer = c * c.transpose();
         let deg = p.degree;
@@ -90,21 +90,25 @@ impl Horizon {
     }
 }
 
+/// See the fields of the same names in [`Horizon`].
+struct Reach {
+    greville: Vec<f64>,
+    pos_reach: Vec<f64>,
+    vel_reach: Vec<f64>,
+}
+
 /// Greville abscissae and the reach of position and velocity control points under unit
 /// input bounds, from the inverse of the input map restricted to the free control points.
-fn reach(knots: &Knots, m1: &DMatrix<f64>, m2: &DMatrix<f64>) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>), SplineError> {
+fn reach(knots: &Knots, m1: &DMatrix<f64>, m2: &DMatrix<f64>) -> Result<Reach, SplineError> {
     let (n, p, k) = (knots.n_ctrl(), knots.degree(), knots.as_slice());
     let greville = (0..n).map(|l| k[l + 1..=l + p].iter().sum::<f64>() / p as f64).collect();
     // With P_0 = P_1 = 0, input control points a = M2_free^T x, so x = (M2_free^T)^-1 a.
     let m2_free_t = m2.rows(2, n - 2).transpose();
     let inv = m2_free_t.try_inverse().ok_or_else(|| SplineError::InvalidArgument("singular input map".into()))?;
-    let mut pos_reach = vec![0.0; n];
-    for l in 2..n {
-        pos_reach[l] = inv.row(l - 2).iter().map(|v| v.abs()).sum();
-    }
+    let pos_reach = (0..n).map(|l| if l < 2 { 0.0 } else { inv.row(l - 2).iter().map(|v| v.abs()).sum() }).collect();
     let vel_of_a = m1.rows(2, n - 2).transpose() * &inv;
     let vel_reach = (0..m1.ncols()).map(|j| vel_of_a.row(j).iter().map(|v| v.abs()).sum()).collect();
-    Ok((greville, pos_reach, vel_reach))
+    Ok(Reach { greville, pos_reach, vel_reach })
 }
 
 #[cfg(test)]
@@ -127,8 +131,8 @@ mod tests {
                 (0..n - 2).map(|j| a[j] - (h.m2[(0, j)] * fixed[0] + h.m2[(1, j)] * fixed[1])).collect();
             let x = m2f.lu().solve(&nalgebra::DVector::from_vec(rhs)).unwrap();
             let ctrl: Vec<f64> = fixed.iter().copied().chain(x.iter().copied()).collect();
-            for l in 2..n {
-                let dev = ctrl[l] - p0 - v0 * h.greville[l];
+            for (l, c) in ctrl.iter().enumerate().skip(2) {
+                let dev = c - p0 - v0 * h.greville[l];
                 assert!(dev.abs() <= h.pos_reach[l] + 1e-9, "l={l}: {dev} > {}", h.pos_reach[l]);
             }
             for j in 0..h.m1.ncols() {

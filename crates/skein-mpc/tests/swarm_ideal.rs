@@ -1,6 +1,8 @@
 //! Controllers flying each other with perfect tracking (the plant follows the plan exactly):
 //! checks the DMPC on its own, before any SITL or runtime.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use skein_mpc::{DmpcController, DmpcParams, Neighbour, Outcome, Plan, StepInput};
 use skein_types::{DroneId, State, Vec3, ellipsoidal_distance, s_to_ns};
 
@@ -34,7 +36,7 @@ fn fly(params: &DmpcParams, starts: &[Vec3], goals: &[Vec3], max_s: f64) -> Run 
             .zip(&states)
             .map(|(c, s)| c.step(&StepInput { t_ns: t, measured: *s, neighbours: &nbs }).unwrap())
             .collect();
-        for (i, o) in outs.iter().enumerate() {
+        for o in &outs {
             fallbacks += matches!(o.outcome, Outcome::Fallback { .. }) as usize;
             max_slack = max_slack.max(o.max_slack_m);
         }
@@ -48,9 +50,9 @@ fn fly(params: &DmpcParams, starts: &[Vec3], goals: &[Vec3], max_s: f64) -> Run 
                 }
             }
         }
-        for (i, o) in outs.iter().enumerate() {
+        for (state, o) in states.iter_mut().zip(&outs) {
             let s = o.plan.sample(t + h_ns);
-            states[i] = State { pos_world: s.pos_world, vel_world: s.vel_world };
+            *state = State { pos_world: s.pos_world, vel_world: s.vel_world };
         }
         shared = outs.into_iter().map(|o| Some(o.plan)).collect();
         let all = states.iter().zip(goals).all(|(s, g)| (s.pos_world - g).norm() < 0.05 && s.vel_world.norm() < 0.05);

@@ -11,7 +11,7 @@ use std::{collections::BTreeMap, sync::Arc};
 use rand::{Rng, RngExt, SeedableRng, rngs::Xoshiro256PlusPlus};
 use serde::Serialize;
 use skein_link::LinkUri;
-use skein_metrics::{QpStats, percentile};
+use skein_metrics::QpStats;
 use skein_types::{Vec3, ellipsoidal_distance};
 
 use crate::{
@@ -212,11 +212,4 @@ fn mean_std(v: &[f64]) -> (Option<f64>, Option<f64>) {
     let mean = v.iter().sum::<f64>() / v.len() as f64;
     let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
     (Some(mean), Some(var.sqrt()))
-}
-
-/// Median of a sample (for printing).
-pub fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    percentile(&s, 50.0)
 }

@@ -9,5 +9,5 @@ pub mod sim;
 pub mod swarm;
 
 pub use config::{ConfigError, FlightConfig};
-pub use sim::{SimError, SimOutcome, run_sim};
+pub use sim::{SimError, SimOutcome, SitlRig, fly_sitl, run_sim};
 pub use swarm::{FlightError, FlightReport, Swarm};

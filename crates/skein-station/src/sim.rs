@@ -4,6 +4,7 @@ use std::{sync::Arc, time::Instant};
 
 use skein_link::{Link, LinkUri};
 use skein_metrics::{FlightMetrics, MetricsConfig, Summary};
+use skein_mocap::MocapSource;
 use skein_sitl::{MocapSim, Sitl, SitlWorld};
 use skein_types::Clock;
 
@@ -63,29 +64,55 @@ pub fn run_sim(cfg: &FlightConfig, seed: u64, threads: Option<usize>) -> Result<
     rt.block_on(fly_sitl(cfg, seed))
 }
 
+/// The SITL plant of a config, with the station's seams cut out of it: fly it with
+/// [`SitlRig::fly`], or take its seams apart to wrap one (tests inject faults this way).
+pub struct SitlRig {
+    /// The simulated world.
+    pub sitl: Sitl,
+    /// One link per drone, in config order.
+    pub links: Vec<Box<dyn Link>>,
+    /// The simulated clock.
+    pub clock: Arc<dyn Clock>,
+    /// The simulated mocap system.
+    pub mocap: Box<dyn MocapSource>,
+}
+
+impl SitlRig {
+    /// Build the plant for `cfg` (every drone must have a `sitl://` URI), noise seeded by `seed`.
+    pub fn new(cfg: &FlightConfig, seed: u64) -> Result<Self, SimError> {
+        for d in &cfg.drones {
+            if !matches!(d.uri, LinkUri::Sitl { .. }) {
+                return Err(SimError::NotSitl(d.name.clone(), d.uri.to_string()));
+            }
+        }
+        let bodies: Vec<_> = cfg.drones.iter().map(|d| (d.rigid_body.clone(), d.start_world)).collect();
+        let mocap = MocapSim { rate_hz: cfg.mocap.rate_hz, noise_m: cfg.mocap.noise_m };
+        let mut world =
+            SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
+        world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
+        let sitl = Sitl::new(world);
+        let links = (0..cfg.drones.len()).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect();
+        let clock: Arc<dyn Clock> = Arc::new(sitl.clock());
+        let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
+        Ok(Self { sitl, links, clock, mocap })
+    }
+
+    /// Fly `cfg` through this rig's seams and collect the ground truth.
+    pub async fn fly(self, cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimError> {
+        let started = Instant::now();
+        let swarm = Swarm::new(cfg.clone(), self.clock, self.mocap, self.links, seed)?;
+        let report = swarm.run().await?;
+        let (metrics, final_pos_world) = {
+            let mut w = self.sitl.world();
+            let finals = w.drones().iter().map(|d| d.state.pos_world).collect();
+            (w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?, finals)
+        };
+        let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
+        Ok(SimOutcome { summary, report, metrics, final_pos_world })
+    }
+}
+
 /// Fly `cfg` in SITL on the current runtime.
 pub async fn fly_sitl(cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimError> {
-    let started = Instant::now();
-    for d in &cfg.drones {
-        if !matches!(d.uri, LinkUri::Sitl { .. }) {
-            return Err(SimError::NotSitl(d.name.clone(), d.uri.to_string()));
-        }
-    }
-    let bodies: Vec<_> = cfg.drones.iter().map(|d| (d.rigid_body.clone(), d.start_world)).collect();
-    let mocap = MocapSim { rate_hz: cfg.mocap.rate_hz, noise_m: cfg.mocap.noise_m };
-    let mut world =
-        SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
-    world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
-    let sitl = Sitl::new(world);
-    let links: Vec<Box<dyn Link>> = (0..cfg.drones.len()).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect();
-    let clock: Arc<dyn Clock> = Arc::new(sitl.clock());
-    let swarm = Swarm::new(cfg.clone(), clock, Box::new(sitl.mocap()), links, seed)?;
-    let report = swarm.run().await?;
-    let (metrics, final_pos_world) = {
-        let mut w = sitl.world();
-        let finals = w.drones().iter().map(|d| d.state.pos_world).collect();
-        (w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?, finals)
-    };
-    let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
-    Ok(SimOutcome { summary, report, metrics, final_pos_world })
+    SitlRig::new(cfg, seed)?.fly(cfg, seed).await
 }

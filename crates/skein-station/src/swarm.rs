@@ -82,10 +82,12 @@ pub struct FlightReport {
     pub non_finite_setpoints: u64,
 }
 
-struct RoundInput {
-    t_ns: u64,
-    measured: State,
-    inbox: Vec<(DroneId, Arc<Plan>)>,
+/// What the coordinator tells a drone task.
+enum TaskMsg {
+    /// Adopt this plan as the controller's own (the initial hold plan).
+    Seed(Arc<Plan>),
+    /// Run a round.
+    Round { t_ns: u64, measured: State, inbox: Vec<(DroneId, Arc<Plan>)> },
 }
 
 struct RoundOutput {
@@ -96,7 +98,7 @@ struct RoundOutput {
 struct DroneSlot {
     name: String,
     link: Box<dyn Link>,
-    tx: mpsc::Sender<RoundInput>,
+    tx: mpsc::Sender<TaskMsg>,
     rx: mpsc::Receiver<RoundOutput>,
     estimator: AlphaBeta,
     plan: Option<Arc<Plan>>,
@@ -146,7 +148,7 @@ impl Swarm {
         let end_ns = t0 + s_to_ns(self.cfg.mission.max_time_s);
         let settle_ns = s_to_ns(self.cfg.mission.settle_s);
         let mut report = FlightReport { t0_ns: t0, ..FlightReport::default() };
-        self.share_initial_plans(t0);
+        self.share_initial_plans(t0).await?;
         let mut arrived_since: Option<u64> = None;
         let mut round = 0u64;
         loop {
@@ -208,14 +210,18 @@ impl Swarm {
         }
     }
 
-    /// Before the first round every drone "shares" a plan of holding where it is, so that
-    /// the first round already plans against its neighbours (the bus delivers these at once).
-    fn share_initial_plans(&mut self, t0: u64) {
+    /// Before the first round every drone adopts and "shares" a plan of holding where it is,
+    /// so that the first round already plans against its neighbours. The hold plans start
+    /// one round before the flight, so no real plan has their time stamp.
+    async fn share_initial_plans(&mut self, t0: u64) -> Result<(), FlightError> {
+        let t_hold = t0.saturating_sub(s_to_ns(self.cfg.mpc.h_s));
         for (i, d) in self.drones.iter().enumerate() {
             let pos = d.estimator.predict(t0).map_or(self.cfg.drones[i].start_world, |s| s.pos_world);
-            let hold = Arc::new(Plan::brake(t0, pos, skein_types::Vec3::zeros(), self.cfg.mpc.acc_max_mps2));
+            let hold = Arc::new(Plan::brake(t_hold, pos, skein_types::Vec3::zeros(), self.cfg.mpc.acc_max_mps2));
+            d.tx.send(TaskMsg::Seed(hold.clone())).await.map_err(|_| FlightError::TaskStopped(d.name.clone()))?;
             self.bus.seed(i, hold);
         }
+        Ok(())
     }
 
     fn ingest_mocap(&mut self, report: &mut FlightReport) -> Result<(), FlightError> {
@@ -237,7 +243,7 @@ impl Swarm {
         self.bus.advance(round);
         for (i, d) in self.drones.iter().enumerate() {
             let measured = d.estimator.predict(t_ns).unwrap_or(State::at_rest(self.cfg.drones[i].start_world));
-            let input = RoundInput { t_ns, measured, inbox: self.bus.inbox(i) };
+            let input = TaskMsg::Round { t_ns, measured, inbox: self.bus.inbox(i) };
             d.tx.send(input).await.map_err(|_| FlightError::TaskStopped(d.name.clone()))?;
         }
         for (i, d) in self.drones.iter_mut().enumerate() {
@@ -297,15 +303,22 @@ fn count(c: &mut OutcomeCounts, o: Outcome) {
 }
 
 /// Spawn the task that owns one controller; it solves each round it is handed.
-fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<RoundInput>, mpsc::Receiver<RoundOutput>) {
-    let (in_tx, mut in_rx) = mpsc::channel::<RoundInput>(1);
+fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<TaskMsg>, mpsc::Receiver<RoundOutput>) {
+    let (in_tx, mut in_rx) = mpsc::channel::<TaskMsg>(1);
     let (out_tx, out_rx) = mpsc::channel::<RoundOutput>(1);
     tokio::spawn(async move {
-        while let Some(input) = in_rx.recv().await {
+        while let Some(msg) = in_rx.recv().await {
+            let (t_ns, measured, inbox) = match msg {
+                TaskMsg::Seed(plan) => {
+                    ctrl.seed(plan.as_ref().clone());
+                    continue;
+                }
+                TaskMsg::Round { t_ns, measured, inbox } => (t_ns, measured, inbox),
+            };
             let neighbours: Vec<Neighbour<'_>> =
-                input.inbox.iter().map(|(id, plan)| Neighbour { id: *id, plan: plan.as_ref() }).collect();
+                inbox.iter().map(|(id, plan)| Neighbour { id: *id, plan: plan.as_ref() }).collect();
             let started = Instant::now();
-            let result = ctrl.step(&StepInput { t_ns: input.t_ns, measured: input.measured, neighbours: &neighbours });
+            let result = ctrl.step(&StepInput { t_ns, measured, neighbours: &neighbours });
             let step_us = started.elapsed().as_secs_f64() * 1e6;
             let result = result.map(|o| (Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m));
             if out_tx.send(RoundOutput { result, step_us }).await.is_err() {

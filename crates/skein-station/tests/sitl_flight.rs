@@ -1,5 +1,7 @@
 //! End-to-end: a small swarm flown through the station's runtime and the SITL plant.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use skein_station::{FlightConfig, run_sim};
 
 const PAIR: &str = r#"

@@ -1,0 +1,102 @@
+//! The `skein` binary, run as a user runs it, from the repository root.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Output},
+};
+
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn skein(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_skein")).args(args).current_dir(root()).output().expect("skein runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("skein-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn sim_summary(seed: &str, name: &str) -> (Value, String) {
+    let path = scratch(name);
+    let out = skein(&["sim", "--seed", seed, "--summary-json", path.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("reached      10/10"), "{stdout}");
+    let text = std::fs::read_to_string(path).unwrap();
+    (serde_json::from_str(&text).unwrap(), text)
+}
+
+/// The summary without the fields that measure this machine rather than the flight.
+fn flight_part(mut v: Value) -> Value {
+    let o = v.as_object_mut().unwrap();
+    o.remove("wall_time_s");
+    let qp = o["qp"].as_object_mut().unwrap();
+    for k in ["median_us", "p99_us", "max_us"] {
+        qp.remove(k);
+    }
+    v
+}
+
+#[test]
+fn default_sim_flies_the_poster_scenario_safely_and_deterministically() {
+    let (a, text) = sim_summary("7", "a.json");
+    let keys = ["agents", "reached", "transition_time_s", "min_distance_m", "collisions", "qp", "sim_time_s", "wall_time_s"];
+    let at: Vec<usize> = keys.iter().map(|k| text.find(&format!("\"{k}\"")).expect(k)).collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "field order in {text}");
+    assert_eq!(a["agents"], 10);
+    assert_eq!(a["reached"], 10);
+    assert_eq!(a["collisions"], 0);
+    assert!(a["min_distance_m"].as_f64().unwrap() >= 0.2, "{a}");
+    assert!(a["transition_time_s"].as_f64().unwrap() < 9.0, "slower than the poster: {a}");
+    assert!(a["qp"]["count"].as_u64().unwrap() > 100);
+    let (b, _) = sim_summary("7", "b.json");
+    assert_eq!(flight_part(a.clone()), flight_part(b), "same seed, different flight");
+    let (c, _) = sim_summary("8", "c.json");
+    assert_ne!(a["min_distance_m"], c["min_distance_m"], "the seed should change the noise");
+}
+
+#[test]
+fn validate_names_file_line_key_and_reason() {
+    let good = root().join("configs/sim/poster-10.toml");
+    let text = std::fs::read_to_string(&good).unwrap();
+    let bad = scratch("bad.toml");
+    std::fs::write(&bad, text.replacen("goal = [-1.5, 0.0, 1.0]", "goal = [-1.5, 0.0, 9.0]", 1).replacen("h_s = 0.2", "h_s = 0.2\nspeed = 2", 1))
+        .unwrap();
+    let out = skein(&["validate", good.to_str().unwrap(), bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("bad.toml:9:1: `mpc.speed`: unknown field `speed`"), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("poster-10.toml: ok"));
+    // Fix the first problem: the next one is reported, naming the drone.
+    std::fs::write(&bad, text.replacen("goal = [-1.5, 0.0, 1.0]", "goal = [-1.5, 0.0, 9.0]", 1)).unwrap();
+    let stderr = String::from_utf8_lossy(&skein(&["validate", bad.to_str().unwrap()]).stderr).into_owned();
+    assert!(stderr.contains("`drones[0].goal`") && stderr.contains("outside the workspace"), "{stderr}");
+}
+
+#[test]
+fn sim_without_a_config_file_says_so() {
+    let out = skein(&["sim", "configs/sim/nope.toml"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope.toml: cannot read"));
+}
+
+#[test]
+fn bench_transitions_writes_its_json() {
+    let path = scratch("bench.json");
+    let out = skein(&["bench", "transitions", "--agents", "4", "--trials", "2", "--json", path.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let four = &v["agents"]["4"];
+    assert_eq!(four["trials"], 2);
+    for k in ["success_rate", "transition_time_mean_s", "compute_time_total_s"] {
+        assert!(four.get(k).is_some(), "{k} missing in {v}");
+    }
+    assert!(four["qp"]["median_us"].as_f64().unwrap() > 0.0);
+}

@@ -1,0 +1,42 @@
+//! Small swarms flown end to end: station runtime, prediction bus, SITL plant, metrics.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use skein_e2e::circle_config;
+use skein_station::run_sim;
+
+#[test]
+fn four_drones_cross_with_delay_and_packet_loss() {
+    let cfg = circle_config(4, 1.2, "[bus]\ndelay_rounds = 2\ndrop_prob = 0.2\n");
+    let out = run_sim(&cfg, 3, Some(2)).unwrap();
+    let s = &out.summary;
+    assert_eq!(s.reached, 4, "{s:?}");
+    assert_eq!(s.collisions, 0, "{s:?}");
+    assert!(s.min_distance_m >= cfg.mpc.r_min_m, "{s:?}");
+    let bus = out.report.bus;
+    let loss = bus.dropped as f64 / bus.sent as f64;
+    assert!((0.1..0.3).contains(&loss), "loss rate {loss} ({bus:?})");
+}
+
+#[test]
+fn the_plant_is_checked_between_control_instants() {
+    let cfg = circle_config(2, 1.0, "");
+    let out = run_sim(&cfg, 1, Some(1)).unwrap();
+    // 500 Hz physics over h = 0.2 s: 100 ground-truth samples per control step.
+    let per_step = out.metrics.samples() as f64 / out.report.rounds as f64;
+    assert!(per_step >= 10.0, "{per_step} samples per control step");
+    assert!(out.report.completed);
+}
+
+#[test]
+fn same_seed_same_flight_other_seed_other_noise() {
+    let cfg = circle_config(3, 1.0, "");
+    let a = run_sim(&cfg, 5, Some(2)).unwrap();
+    let b = run_sim(&cfg, 5, Some(1)).unwrap();
+    let c = run_sim(&cfg, 6, Some(2)).unwrap();
+    // Thread count must not matter: rounds are barriers and the bus is order-free.
+    assert_eq!(a.final_pos_world, b.final_pos_world);
+    assert_eq!(a.summary.min_distance_m, b.summary.min_distance_m);
+    assert_eq!(a.summary.transition_time_s, b.summary.transition_time_s);
+    assert_ne!(a.final_pos_world, c.final_pos_world);
+}
