@@ -8,7 +8,7 @@ use crate::{
     collision::{self, Track},
     deadlock::Deadlock,
     horizon::Horizon,
-    qp::{self, QpStatus},
+    qp::{self, QpStatus, Walls},
 };
 
 /// A neighbour's latest plan as received over the bus.
@@ -164,7 +164,10 @@ impl DmpcController {
         };
         let conflicts = collision::conflicts(&self.horizon, &self.params, self.id, t, &own_prev, input.neighbours)?;
         let target = self.deadlock.target(&self.params, &x0, self.goal_world, !conflicts.is_empty());
-        let sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts);
+        let mut sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Hard);
+        if sol.status == QpStatus::Infeasible {
+            sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Soft);
+        }
         let max_slack_m = sol.slacks.iter().copied().fold(0.0, f64::max);
         let constraints = conflicts
             .iter()
@@ -289,9 +292,9 @@ mod tests {
                 _ => Track::ConstVel { pos_world: x0.pos_world, vel_world: x0.vel_world },
             };
             let conf = collision::conflicts(&c.horizon, &c.params, c.id, input.t_ns, &own, input.neighbours).unwrap();
-            let tuned = qp::solve(&c.horizon, &c.params, &x0, &c.goal_world, &conf);
+            let tuned = qp::solve(&c.horizon, &c.params, &x0, &c.goal_world, &conf, Walls::Soft);
             let reference_params = DmpcParams { solver: SolverParams::reference(), ..c.params.clone() };
-            let reference = qp::solve(&c.horizon, &reference_params, &x0, &c.goal_world, &conf);
+            let reference = qp::solve(&c.horizon, &reference_params, &x0, &c.goal_world, &conf, Walls::Soft);
             assert_eq!(reference.status, QpStatus::Solved);
             assert!(tuned.status.is_usable(), "tuned settings failed: {:?}", tuned.status);
             for d in 0..3 {

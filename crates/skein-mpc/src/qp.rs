@@ -4,10 +4,11 @@
 //! pinned by the initial position and velocity), one slack per neighbour in conflict, and
 //! one workspace slack. Cost, per axis d: `Q_d sum_k (z_d(k h) - g_d)^2 + q_a R_d P_d^(2) G
 //! P_d^(2)T`, plus `eta s^2 + slack_linear s` per slack. Constraints: input and velocity
-//! boxes (hard) and workspace box (soft) on control points, hence on the whole continuous
-//! curve, and the collision rows (soft). The workspace box is soft because a box on control
-//! points is stricter than one on the curve: a drone pushed towards a wall by its neighbours
-//! can have a stoppable curve whose control points poke out, and the QP must not fail then.
+//! boxes (hard) and workspace box on control points, hence on the whole continuous curve,
+//! and the collision rows (soft). The workspace box is hard, unless that makes the problem
+//! infeasible: a box on control points is stricter than one on the curve, and a drone pushed
+//! towards a wall by its neighbours can have a stoppable curve whose control points poke
+//! out. The controller then solves again with the workspace slack free ([`Walls::Soft`]).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -116,8 +117,24 @@ fn to_csc(n_rows: usize, mut cols: Vec<Vec<(usize, f64)>>) -> CscMatrix<f64> {
     CscMatrix::new(n_rows, cols.len(), colptr, rowval, nzval)
 }
 
+/// How the workspace box enters the QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Walls {
+    /// Hard: the workspace slack is pinned to zero.
+    Hard,
+    /// Soft: the slack is free, penalised like a collision slack.
+    Soft,
+}
+
 /// Build and solve the QP for initial state `x0` and goal `goal`.
-pub(crate) fn solve(h: &Horizon, p: &DmpcParams, x0: &State, goal: &Vec3, conflicts: &[Conflict]) -> QpSolution {
+pub(crate) fn solve(
+    h: &Horizon,
+    p: &DmpcParams,
+    x0: &State,
+    goal: &Vec3,
+    conflicts: &[Conflict],
+    walls: Walls,
+) -> QpSolution {
     let nf = h.n_free();
     let wall = 3 * nf + conflicts.len();
     let var = |d: usize, l: usize| d * nf + (l - 2);
@@ -131,6 +148,9 @@ pub(crate) fn solve(h: &Horizon, p: &DmpcParams, x0: &State, goal: &Vec3, confli
         bld.hess.push((s, s, 2.0 * p.eta));
         bld.q[s] = p.slack_linear;
         bld.row([(s, -1.0)], 0.0);
+    }
+    if walls == Walls::Hard {
+        bld.row([(wall, 1.0)], 0.0);
     }
     for (c, conflict) in conflicts.iter().enumerate() {
         let s = 3 * nf + c;
@@ -255,7 +275,7 @@ mod tests {
         let (h, p) = setup();
         let x0 = State { pos_world: Vec3::new(0.1, -0.2, 1.0), vel_world: Vec3::new(0.02, 0.0, -0.01) };
         let goal = Vec3::new(0.14, -0.23, 1.02);
-        let sol = solve(&h, &p, &x0, &goal, &[]);
+        let sol = solve(&h, &p, &x0, &goal, &[], Walls::Hard);
         assert_eq!(sol.status, QpStatus::Solved);
         for d in 0..3 {
             // Minimise P W P^T - 2 Q g sum_k b_k^T P over the free control points.
@@ -285,7 +305,7 @@ mod tests {
         let (h, p) = setup();
         // Near the +x wall and moving towards it, with a goal far beyond it in y and below.
         let x0 = State { pos_world: Vec3::new(1.8, 0.0, 1.0), vel_world: Vec3::new(0.5, 0.0, 0.0) };
-        let sol = solve(&h, &p, &x0, &Vec3::new(5.0, -9.0, -3.0), &[]);
+        let sol = solve(&h, &p, &x0, &Vec3::new(5.0, -9.0, -3.0), &[], Walls::Hard);
         assert!(sol.status.is_usable(), "{:?}", sol.status);
         let tol = 1e-5;
         for d in 0..3 {
@@ -305,7 +325,8 @@ mod tests {
         let (h, p) = setup();
         // Control points cannot all stay inside, so the soft workspace box must bend.
         let x0 = State { pos_world: Vec3::new(1.8, 0.0, 1.0), vel_world: Vec3::new(0.8, 0.0, 0.0) };
-        let sol = solve(&h, &p, &x0, &Vec3::new(1.9, 0.0, 1.0), &[]);
+        assert_eq!(solve(&h, &p, &x0, &Vec3::new(1.9, 0.0, 1.0), &[], Walls::Hard).status, QpStatus::Infeasible);
+        let sol = solve(&h, &p, &x0, &Vec3::new(1.9, 0.0, 1.0), &[], Walls::Soft);
         assert!(sol.status.is_usable(), "{:?}", sol.status);
         assert!(sol.wall_slack > 0.0 && sol.wall_slack < 0.1, "wall slack {}", sol.wall_slack);
         let k = skein_spline::Knots::clamped_uniform(3, 5, p.horizon_s()).unwrap();

@@ -47,7 +47,8 @@ fn flight_part(mut v: Value) -> Value {
 #[test]
 fn default_sim_flies_the_poster_scenario_safely_and_deterministically() {
     let (a, text) = sim_summary("7", "a.json");
-    let keys = ["agents", "reached", "transition_time_s", "min_distance_m", "collisions", "qp", "sim_time_s", "wall_time_s"];
+    let keys =
+        ["agents", "reached", "transition_time_s", "min_distance_m", "collisions", "qp", "sim_time_s", "wall_time_s"];
     let at: Vec<usize> = keys.iter().map(|k| text.find(&format!("\"{k}\"")).expect(k)).collect();
     assert!(at.windows(2).all(|w| w[0] < w[1]), "field order in {text}");
     assert_eq!(a["agents"], 10);
@@ -67,8 +68,15 @@ fn validate_names_file_line_key_and_reason() {
     let good = root().join("configs/sim/poster-10.toml");
     let text = std::fs::read_to_string(&good).unwrap();
     let bad = scratch("bad.toml");
-    std::fs::write(&bad, text.replacen("goal = [-1.5, 0.0, 1.0]", "goal = [-1.5, 0.0, 9.0]", 1).replacen("h_s = 0.2", "h_s = 0.2\nspeed = 2", 1))
-        .unwrap();
+    std::fs::write(
+        &bad,
+        text.replacen("goal = [-1.5, 0.0, 1.0]", "goal = [-1.5, 0.0, 9.0]", 1).replacen(
+            "h_s = 0.2",
+            "h_s = 0.2\nspeed = 2",
+            1,
+        ),
+    )
+    .unwrap();
     let out = skein(&["validate", good.to_str().unwrap(), bad.to_str().unwrap()]);
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
