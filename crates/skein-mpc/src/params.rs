@@ -1,10 +1,15 @@
 //! Tuning parameters of the point-to-point DMPC (poster Table 1 plus the safety choices).
 
+use serde::Deserialize;
 use skein_types::Vec3;
 
 /// Parameters of [`crate::DmpcController`]. Defaults are the poster's Table 1 where it has
 /// a value, and the documented choices of `docs/dmpc.md` where it does not.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Deserialises from a config's `[mpc]` table (every key optional, unknown keys rejected);
+/// the workspace corners come from `[workspace]` and are set by the config loader.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct DmpcParams {
     /// Sampling time h (s): one control round.
     pub h_s: f64,
@@ -15,8 +20,10 @@ pub struct DmpcParams {
     /// Number N of control points of the position B-spline.
     pub n_ctrl: usize,
     /// Diagonal of Q_p, weight of the goal-tracking error at each step (1/m^2).
+    #[serde(with = "vec3")]
     pub q_pos: Vec3,
     /// Diagonal of R: the input energy term is `q_a * integral of u^T R u dt`.
+    #[serde(with = "vec3")]
     pub r_acc: Vec3,
     /// Scalar q_a of the energy term (the poster leaves it unlisted).
     pub q_acc: f64,
@@ -38,14 +45,18 @@ pub struct DmpcParams {
     /// Ellipsoid z scale: distance is measured as ||diag(1, 1, 1/z_scale) d||; 1 = sphere.
     pub z_scale: f64,
     /// Per-axis acceleration bound (m/s^2), enforced on the input spline's control points.
+    #[serde(with = "vec3")]
     pub acc_max_mps2: Vec3,
     /// Per-axis velocity bound (m/s), enforced on the velocity spline's control points.
+    #[serde(with = "vec3")]
     pub vel_max_mps: Vec3,
     /// Plans keep this far inside the workspace walls (m), covering tracking error.
     pub workspace_margin_m: f64,
     /// Workspace lower corner (m).
+    #[serde(skip)]
     pub workspace_min: Vec3,
     /// Workspace upper corner (m).
+    #[serde(skip)]
     pub workspace_max: Vec3,
     /// Right-hand rule: collision-constraint normals are turned by this angle about +z
     /// (degrees), so that drones meeting head-on both pass on their right.
@@ -67,8 +78,9 @@ pub struct DmpcParams {
     pub solver: SolverParams,
 }
 
-/// Settings handed to clarabel.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Settings handed to clarabel (`[mpc.solver]` in a config).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SolverParams {
     /// Absolute and relative duality-gap and feasibility tolerance.
     pub tol: f64,
@@ -108,7 +120,7 @@ impl Default for DmpcParams {
             slack_linear: 1e4,
             r_min_m: 0.2,
             margin_m: 0.05,
-            detect_margin_m: 0.3,
+            detect_margin_m: 0.2,
             z_scale: 1.0,
             acc_max_mps2: Vec3::new(2.0, 2.0, 1.0),
             vel_max_mps: Vec3::new(1.5, 1.5, 1.5),
@@ -124,6 +136,16 @@ impl Default for DmpcParams {
             replan_vel_mps: 0.3,
             solver: SolverParams::default(),
         }
+    }
+}
+
+/// `[f64; 3]` in configs for `Vec3` fields.
+mod vec3 {
+    use serde::{Deserialize, Deserializer};
+    use skein_types::Vec3;
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+        <[f64; 3]>::deserialize(d).map(Vec3::from)
     }
 }
 

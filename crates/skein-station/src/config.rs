@@ -4,7 +4,7 @@ use std::{collections::HashSet, fmt, path::Path, sync::Arc};
 
 use serde::Deserialize;
 use skein_link::LinkUri;
-use skein_mpc::{DmpcParams, SolverParams};
+use skein_mpc::DmpcParams;
 use skein_sitl::SitlConfig;
 use skein_types::{Vec3, ellipsoidal_distance};
 
@@ -31,74 +31,6 @@ impl fmt::Display for ConfigError {
             write!(f, ": `{}`", self.key)?;
         }
         write!(f, ": {}", self.reason)
-    }
-}
-
-/// `[mpc]`: the controller's parameters (see `skein_mpc::DmpcParams`); every key optional.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-struct MpcSection {
-    h_s: f64,
-    horizon_steps: usize,
-    degree: usize,
-    n_ctrl: usize,
-    q_pos: [f64; 3],
-    r_acc: [f64; 3],
-    q_acc: f64,
-    q_vel_end: f64,
-    eta: f64,
-    slack_linear: f64,
-    r_min_m: f64,
-    margin_m: f64,
-    detect_margin_m: f64,
-    z_scale: f64,
-    acc_max_mps2: [f64; 3],
-    vel_max_mps: [f64; 3],
-    right_hand_deg: f64,
-    deadlock_speed_mps: f64,
-    deadlock_dist_m: f64,
-    deadlock_rounds: u32,
-    deadlock_offset_m: f64,
-    workspace_margin_m: f64,
-    replan_pos_m: f64,
-    replan_vel_mps: f64,
-    solver_tol: f64,
-    solver_max_iter: u32,
-    solver_refine: bool,
-}
-
-impl Default for MpcSection {
-    fn default() -> Self {
-        let p = DmpcParams::default();
-        Self {
-            h_s: p.h_s,
-            horizon_steps: p.horizon_steps,
-            degree: p.degree,
-            n_ctrl: p.n_ctrl,
-            q_pos: p.q_pos.into(),
-            r_acc: p.r_acc.into(),
-            q_acc: p.q_acc,
-            q_vel_end: p.q_vel_end,
-            eta: p.eta,
-            slack_linear: p.slack_linear,
-            r_min_m: p.r_min_m,
-            margin_m: p.margin_m,
-            detect_margin_m: p.detect_margin_m,
-            z_scale: p.z_scale,
-            acc_max_mps2: p.acc_max_mps2.into(),
-            vel_max_mps: p.vel_max_mps.into(),
-            right_hand_deg: p.right_hand_deg,
-            deadlock_speed_mps: p.deadlock_speed_mps,
-            deadlock_dist_m: p.deadlock_dist_m,
-            deadlock_rounds: p.deadlock_rounds,
-            deadlock_offset_m: p.deadlock_offset_m,
-            workspace_margin_m: p.workspace_margin_m,
-            replan_pos_m: p.replan_pos_m,
-            replan_vel_mps: p.replan_vel_mps,
-            solver_tol: p.solver.tol,
-            solver_max_iter: p.solver.max_iter,
-            solver_refine: p.solver.refine,
-        }
     }
 }
 
@@ -202,7 +134,7 @@ struct DroneSection {
 struct FileConfig {
     name: Option<String>,
     #[serde(default)]
-    mpc: MpcSection,
+    mpc: DmpcParams,
     workspace: WorkspaceSection,
     #[serde(default)]
     bus: BusConfig,
@@ -331,40 +263,12 @@ fn toml_error(file: &str, text: &str, key: &str, e: &toml::de::Error) -> ConfigE
 type Invalid = (String, String);
 
 fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<FlightConfig, Invalid> {
-    let m = &raw.mpc;
-    let mpc = DmpcParams {
-        h_s: m.h_s,
-        horizon_steps: m.horizon_steps,
-        degree: m.degree,
-        n_ctrl: m.n_ctrl,
-        q_pos: m.q_pos.into(),
-        r_acc: m.r_acc.into(),
-        q_acc: m.q_acc,
-        q_vel_end: m.q_vel_end,
-        eta: m.eta,
-        slack_linear: m.slack_linear,
-        r_min_m: m.r_min_m,
-        margin_m: m.margin_m,
-        detect_margin_m: m.detect_margin_m,
-        z_scale: m.z_scale,
-        acc_max_mps2: m.acc_max_mps2.into(),
-        vel_max_mps: m.vel_max_mps.into(),
-        workspace_min: raw.workspace.min.into(),
-        workspace_max: raw.workspace.max.into(),
-        right_hand_deg: m.right_hand_deg,
-        deadlock_speed_mps: m.deadlock_speed_mps,
-        deadlock_dist_m: m.deadlock_dist_m,
-        deadlock_rounds: m.deadlock_rounds,
-        deadlock_offset_m: m.deadlock_offset_m,
-        workspace_margin_m: m.workspace_margin_m,
-        replan_pos_m: m.replan_pos_m,
-        replan_vel_mps: m.replan_vel_mps,
-        solver: SolverParams { tol: m.solver_tol, max_iter: m.solver_max_iter, refine: m.solver_refine },
-    };
+    let mpc =
+        DmpcParams { workspace_min: raw.workspace.min.into(), workspace_max: raw.workspace.max.into(), ..raw.mpc };
     mpc.validate().map_err(|e| {
         let key = match e.field {
             "workspace" => "workspace".to_string(),
-            f => format!("mpc.{}", f.replace('.', "_")),
+            f => format!("mpc.{f}"),
         };
         (key, e.reason)
     })?;
@@ -528,15 +432,14 @@ mod tests {
     fn shipped_configs_are_valid() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let mut n = 0;
-        for sub in ["sim", "bench"] {
-            let Ok(entries) = std::fs::read_dir(dir.join(sub)) else { continue };
-            for e in entries.flatten() {
+        for (sub, load) in [("sim", FlightConfig::load as fn(&Path) -> _), ("bench", FlightConfig::load_template)] {
+            for e in std::fs::read_dir(dir.join(sub)).unwrap().flatten() {
                 if e.path().extension().is_some_and(|x| x == "toml") {
-                    FlightConfig::load(&e.path()).unwrap_or_else(|err| panic!("{err}"));
+                    load(&e.path()).unwrap_or_else(|err| panic!("{err}"));
                     n += 1;
                 }
             }
         }
-        assert!(n >= 1);
+        assert!(n >= 2);
     }
 }
