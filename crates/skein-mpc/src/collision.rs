@@ -126,9 +126,10 @@ pub(crate) fn conflicts(
         let half = 0.5 * p.r_plan_m();
         let normal = separating_normal(p, (me, nb.id), now);
         let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
+        let range = anchor_range(p, w, half);
         for (q, c) in cuts.windows(2).enumerate() {
             let e = bezier_map(&h.knots, c[0], c[1])?;
-            let mid = midpoint_bezier(h, p.degree, w, (c[0], c[1]), own_prev, &theirs);
+            let mid = midpoint_bezier(h, p.degree, w, (c[0], c[1]), range, own_prev, &theirs);
             // Both curves are continuous, so a piece's first Bezier point repeats the
             // previous piece's last one: skip it.
             let first = usize::from(q > 0);
@@ -149,20 +150,40 @@ fn piece_bounds(h: &Horizon, t_end: f64, theirs: impl Iterator<Item = f64>) -> V
 }
 
 /// `w . M_m` for the Bezier points `M_m` of the midpoint of the two tracks on `[a, b]`
-/// (a single polynomial there, as `[a, b]` crosses no knot of either).
+/// (a single polynomial there, as `[a, b]` crosses no knot of either), its samples clamped
+/// into `[lo, hi]` (see [`anchor_range`]).
 fn midpoint_bezier(
     h: &Horizon,
     deg: usize,
     w: Vec3,
     (a, b): (f64, f64),
+    (lo, hi): (f64, f64),
     own: &Track<'_>,
     theirs: &Track<'_>,
 ) -> Vec<f64> {
     let samples: Vec<f64> = (0..=deg)
         .map(|m| a + (b - a) * m as f64 / deg as f64)
-        .map(|s| w.dot(&((own.position(s) + theirs.position(s)) * 0.5)))
+        .map(|s| w.dot(&((own.position(s) + theirs.position(s)) * 0.5)).clamp(lo, hi))
         .collect();
     (0..=deg).map(|m| (0..=deg).map(|r| h.colloc_inv[(m, r)] * samples[r]).sum()).collect()
+}
+
+/// Range of `w . M` that leaves both drones room inside the workspace (shrunk by its
+/// margin): we need `w . x >= w . M + half` and the neighbour `w . x <= w . M - half` for
+/// some `x` in the box. Without it the moving midpoint can push a drone at a wall into the
+/// wall; the hard workspace box then wins and the collision row takes the slack. The range
+/// is symmetric (the neighbour, with `-w`, gets the negated range), so both drones still
+/// compute the same plane, and the clamped midpoint is still a single polynomial per piece
+/// (the one through the clamped samples), so the continuous-time guarantee is unchanged.
+fn anchor_range(p: &DmpcParams, w: Vec3, half: f64) -> (f64, f64) {
+    let (mut sup, mut inf) = (0.0, 0.0);
+    for d in 0..3 {
+        let (lo, hi) = (p.workspace_min[d] + p.workspace_margin_m, p.workspace_max[d] - p.workspace_margin_m);
+        sup += (w[d] * lo).max(w[d] * hi);
+        inf += (w[d] * lo).min(w[d] * hi);
+    }
+    let (lo, hi) = (inf + half, sup - half);
+    if lo <= hi { (lo, hi) } else { (f64::NEG_INFINITY, f64::INFINITY) }
 }
 
 fn row(e: &nalgebra::DMatrix<f64>, m: usize) -> Vec<f64> {
