@@ -233,6 +233,18 @@ mod tests {
     }
 
     #[test]
+    fn anchor_range_is_antisymmetric_and_leaves_room_at_the_walls() {
+        let p = DmpcParams::default();
+        let w = Vec3::new(0.6, -0.8, 0.0);
+        let (lo, hi) = anchor_range(&p, w, 0.125);
+        let (nlo, nhi) = anchor_range(&p, -w, 0.125);
+        assert!((lo + nhi).abs() < 1e-12 && (hi + nlo).abs() < 1e-12);
+        // Along +x the shrunk box is [-1.97, 1.97]: the anchor keeps 0.125 m inside it.
+        let (lo, hi) = anchor_range(&p, Vec3::x(), 0.125);
+        assert!((lo + 1.845).abs() < 1e-12 && (hi - 1.845).abs() < 1e-12, "{lo} {hi}");
+    }
+
+    #[test]
     fn only_neighbours_predicted_close_get_constraints() {
         let p = DmpcParams::default();
         let h = Horizon::new(&p).unwrap();
