@@ -30,6 +30,8 @@ pub(crate) struct CollisionRow {
     pub w: Vec3,
     /// `r_plan / 2 + w . M_m`, `M_m` the matching Bezier point of the midpoint.
     pub rhs: f64,
+    /// True for pieces starting within `slack_near_s`: they share the near-term slack.
+    pub near: bool,
 }
 
 /// The constraints against one neighbour in conflict.
@@ -124,20 +126,40 @@ pub(crate) fn conflicts(
         let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
         let mut rows = Vec::new();
         let half = 0.5 * p.r_plan_m();
-        let normal = separating_normal(p, (me, nb.id), now);
-        let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
-        let range = anchor_range(p, w, half);
+        let mut sep = now;
+        let mut last_w = None;
         for (q, c) in cuts.windows(2).enumerate() {
+            sep = piece_separation(p, (c[0], c[1]), own_prev, &theirs, sep);
+            let normal = separating_normal(p, (me, nb.id), sep);
+            let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
+            let range = anchor_range(p, w, half);
             let e = bezier_map(&h.knots, c[0], c[1])?;
             let mid = midpoint_bezier(h, p.degree, w, (c[0], c[1]), range, own_prev, &theirs);
-            // Both curves are continuous, so a piece's first Bezier point repeats the
-            // previous piece's last one: skip it.
-            let first = usize::from(q > 0);
-            rows.extend((first..=p.degree).map(|m| CollisionRow { e: row(&e, m), w, rhs: half + mid[m] }));
+            // Both curves are continuous, so with the same plane a piece's first Bezier
+            // point repeats the previous piece's last one: skip it.
+            let first = usize::from(q > 0 && last_w == Some(w));
+            last_w = Some(w);
+            let near = c[0] < p.slack_near_s - 1e-9;
+            rows.extend((first..=p.degree).map(|m| CollisionRow { e: row(&e, m), w, rhs: half + mid[m], near }));
         }
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }
     Ok(out)
+}
+
+/// The separation (world frame, from them to us) whose direction gives a piece its plane
+/// normal: the predicted separation at the middle of the piece, if the predictions are at
+/// least `r_plan` apart there and it turns by at most `normal_turn_max_deg` from the
+/// previous piece's (`prev`, the current separation for the first piece); `prev` otherwise.
+/// Planes then follow the drones round each other over the horizon, smoothly enough to be
+/// feasible, and never flip where predictions cross.
+fn piece_separation(p: &DmpcParams, (a, b): (f64, f64), own: &Track<'_>, theirs: &Track<'_>, prev: Vec3) -> Vec3 {
+    let t = 0.5 * (a + b);
+    let d = own.position(t) - theirs.position(t);
+    let scale = |v: Vec3| Vec3::new(v.x, v.y, v.z / p.z_scale);
+    let (ds, ps) = (scale(d), scale(prev));
+    let turn_ok = ds.dot(&ps) >= p.normal_turn_max_deg.to_radians().cos() * ds.norm() * ps.norm();
+    if ds.norm() >= p.r_plan_m() && turn_ok { d } else { prev }
 }
 
 /// Sorted, de-duplicated cut points in `[0, t_end]`: our knots and the neighbour's.
@@ -256,8 +278,11 @@ mod tests {
         assert_eq!(c.len(), 1);
         assert_eq!(c[0].id, DroneId(2));
         assert!(c[0].predicted_min_m < 0.25);
-        // Cut at our knot and the neighbour's (same times here): 2 pieces, 4 + 3 rows.
-        assert_eq!(c[0].rows.len(), 7);
+        // Cut at our knot and the neighbour's (same times here): 2 pieces of 4 rows each
+        // (the plane turns as the neighbour goes by, so no row is shared).
+        assert_eq!(c[0].rows.len(), 8);
+        assert!(c[0].rows[..4].iter().all(|r| r.near) && c[0].rows[4..].iter().all(|r| !r.near));
+        assert_ne!(c[0].rows[0].w, c[0].rows[4].w);
     }
 
     #[test]

@@ -35,6 +35,10 @@ pub struct DmpcParams {
     /// Linear (exact-penalty) slack weight: makes slack zero whenever the constraints
     /// can be met, which eta alone does not.
     pub slack_linear: f64,
+    /// Collision rows of pieces starting within this time (s) share a near-term slack ...
+    pub slack_near_s: f64,
+    /// ... weighted this many times more than the far one.
+    pub slack_near_weight: f64,
     /// Safety distance r_min (m): no two drones closer than this.
     pub r_min_m: f64,
     /// Planning margin added to r_min for the constraints (m), covering tracking error.
@@ -58,6 +62,9 @@ pub struct DmpcParams {
     /// Workspace upper corner (m).
     #[serde(skip)]
     pub workspace_max: Vec3,
+    /// Largest turn of a collision plane's normal from one piece of the horizon to the next
+    /// (degrees); 0 keeps the current separation for the whole horizon.
+    pub normal_turn_max_deg: f64,
     /// Right-hand rule: collision-constraint normals are turned by this angle about +z
     /// (degrees), so that drones meeting head-on both pass on their right.
     pub right_hand_deg: f64,
@@ -118,6 +125,8 @@ impl Default for DmpcParams {
             q_vel_end: 0.0,
             eta: 100.0,
             slack_linear: 1e4,
+            slack_near_s: 0.4,
+            slack_near_weight: 10.0,
             r_min_m: 0.2,
             margin_m: 0.05,
             detect_margin_m: 0.2,
@@ -127,6 +136,7 @@ impl Default for DmpcParams {
             workspace_margin_m: 0.03,
             workspace_min: Vec3::new(-2.0, -2.0, 0.2),
             workspace_max: Vec3::new(2.0, 2.0, 2.0),
+            normal_turn_max_deg: 45.0,
             right_hand_deg: 20.0,
             deadlock_speed_mps: 0.1,
             deadlock_dist_m: 0.1,
@@ -204,6 +214,11 @@ impl DmpcParams {
         non_negative("q_vel_end", self.q_vel_end)?;
         positive("eta", self.eta)?;
         non_negative("slack_linear", self.slack_linear)?;
+        non_negative("slack_near_s", self.slack_near_s)?;
+        positive("slack_near_weight", self.slack_near_weight)?;
+        if !(0.0..=90.0).contains(&self.normal_turn_max_deg) {
+            return Err(err("normal_turn_max_deg", "must be within [0, 90] degrees"));
+        }
         positive("r_min_m", self.r_min_m)?;
         non_negative("margin_m", self.margin_m)?;
         non_negative("detect_margin_m", self.detect_margin_m)?;

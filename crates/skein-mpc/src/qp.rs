@@ -1,9 +1,10 @@
 //! The per-drone QP (poster's DMPC problem) assembled for clarabel, and its solution.
 //!
 //! Variables: the free position control points `P_2..P_{N-1}` per axis (`P_0`, `P_1` are
-//! pinned by the initial position and velocity), one slack per neighbour in conflict, and
-//! one workspace slack. Cost, per axis d: `Q_d sum_k (z_d(k h) - g_d)^2 + q_a R_d P_d^(2) G
-//! P_d^(2)T`, plus `eta s^2 + slack_linear s` per slack. Constraints: input and velocity
+//! pinned by the initial position and velocity), a near-term and a far slack per neighbour
+//! in conflict, and one workspace slack. Cost, per axis d: `Q_d sum_k (z_d(k h) - g_d)^2 +
+//! q_a R_d P_d^(2) G P_d^(2)T`, plus `w (eta s^2 + slack_linear s)` per slack, w =
+//! `slack_near_weight` for near-term and workspace slacks and 1 for far ones. Constraints: input and velocity
 //! boxes (hard) and workspace box on control points, hence on the whole continuous curve,
 //! and the collision rows (soft). The workspace box is hard, unless that makes the problem
 //! infeasible: a box on control points is stricter than one on the curve, and a drone pushed
@@ -136,7 +137,9 @@ pub(crate) fn solve(
     walls: Walls,
 ) -> QpSolution {
     let nf = h.n_free();
-    let wall = 3 * nf + conflicts.len();
+    let nc = conflicts.len();
+    // Variables: free control points, near slacks, far slacks, workspace slack.
+    let wall = 3 * nf + 2 * nc;
     let var = |d: usize, l: usize| d * nf + (l - 2);
     let mut bld = Builder::new(wall + 1);
     let mut fixed = [[0.0; 2]; 3];
@@ -144,17 +147,19 @@ pub(crate) fn solve(
         fixed[d] = [x0.pos_world[d], x0.pos_world[d] + h.p1_gain * x0.vel_world[d]];
         axis_terms(h, p, d, (&fixed[d], x0.vel_world[d]), goal[d], (&var, wall), &mut bld);
     }
-    for s in (3 * nf..wall).chain([wall]) {
-        bld.hess.push((s, s, 2.0 * p.eta));
-        bld.q[s] = p.slack_linear;
+    for s in 3 * nf..=wall {
+        let far = s >= 3 * nf + nc && s < wall;
+        let weight = if far { 1.0 } else { p.slack_near_weight };
+        bld.hess.push((s, s, 2.0 * p.eta * weight));
+        bld.q[s] = p.slack_linear * weight;
         bld.row([(s, -1.0)], 0.0);
     }
     if walls == Walls::Hard {
         bld.row([(wall, 1.0)], 0.0);
     }
     for (c, conflict) in conflicts.iter().enumerate() {
-        let s = 3 * nf + c;
         for row in &conflict.rows {
+            let s = if row.near { 3 * nf + c } else { 3 * nf + nc + c };
             // sum_l e_l (w . P_l) + s >= rhs  <=>  -sum_free ... - s <= fixed part - rhs
             let fixed_part: f64 = (0..3).map(|d| row.w[d] * (row.e[0] * fixed[d][0] + row.e[1] * fixed[d][1])).sum();
             let coefs: Vec<(usize, f64)> = (0..3)
@@ -168,7 +173,13 @@ pub(crate) fn solve(
             bld.row(coefs.into_iter().chain([(s, -1.0)]), fixed_part - row.rhs);
         }
     }
-    run_clarabel(h, p, &bld, &fixed, conflicts.len())
+    let mut sol = run_clarabel(h, p, &bld, &fixed, 2 * nc);
+    // Report one slack per neighbour: the larger of its two.
+    if sol.slacks.len() == 2 * nc {
+        let far = sol.slacks.split_off(nc);
+        sol.slacks.iter_mut().zip(far).for_each(|(a, b)| *a = a.max(b));
+    }
+    sol
 }
 
 /// Cost and box constraints of one axis; `(fixed, v0)` are the pinned control points and the
