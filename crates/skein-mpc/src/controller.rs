@@ -63,8 +63,10 @@ pub struct ActiveConstraint {
     pub neighbour: DroneId,
     /// Smallest distance predicted by the check (m, ellipsoidal metric).
     pub predicted_min_m: f64,
-    /// Slack used (m).
+    /// Slack used in the near term, the part flown before the next plans (m).
     pub slack_m: f64,
+    /// Slack used further out in the horizon (m).
+    pub far_slack_m: f64,
 }
 
 /// Result of one round.
@@ -76,7 +78,8 @@ pub struct StepOutput {
     pub outcome: Outcome,
     /// Neighbours that got collision constraints this round.
     pub constraints: Vec<ActiveConstraint>,
-    /// Largest collision slack used (m); 0 when every collision constraint holds.
+    /// Largest near-term collision slack used (m); 0 when every collision constraint on the
+    /// part of the plan flown before the next round's plans holds.
     pub max_slack_m: f64,
     /// Workspace slack used (m): how far the plan's control points poke out of the
     /// workspace (shrunk by its margin); 0 normally.
@@ -176,6 +179,7 @@ impl DmpcController {
                 neighbour: c.id,
                 predicted_min_m: c.predicted_min_m,
                 slack_m: sol.slacks.get(i).copied().unwrap_or(0.0),
+                far_slack_m: sol.far_slacks.get(i).copied().unwrap_or(0.0),
             })
             .collect();
         let (plan, outcome) = match self.plan_from(t, &sol.ctrl, sol.status) {

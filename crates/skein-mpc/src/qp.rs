@@ -57,8 +57,10 @@ pub(crate) struct QpSolution {
     pub status: QpStatus,
     /// Position control points per axis, pinned ones included (`[axis][l]`).
     pub ctrl: [Vec<f64>; 3],
-    /// Slack values per conflict.
+    /// Near-term slack per conflict (m).
     pub slacks: Vec<f64>,
+    /// Far slack per conflict (m): the part of the horizon that is not flown before replanning.
+    pub far_slacks: Vec<f64>,
     /// Workspace slack (m): how far control points lie outside the (shrunk) workspace.
     pub wall_slack: f64,
     pub iterations: u32,
@@ -174,10 +176,8 @@ pub(crate) fn solve(
         }
     }
     let mut sol = run_clarabel(h, p, &bld, &fixed, 2 * nc);
-    // Report one slack per neighbour: the larger of its two.
     if sol.slacks.len() == 2 * nc {
-        let far = sol.slacks.split_off(nc);
-        sol.slacks.iter_mut().zip(far).for_each(|(a, b)| *a = a.max(b));
+        sol.far_slacks = sol.slacks.split_off(nc);
     }
     sol
 }
@@ -236,8 +236,14 @@ fn axis_terms(
 
 fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
     let nf = h.n_free();
-    let failed =
-        |status| QpSolution { status, ctrl: [vec![], vec![], vec![]], slacks: vec![], wall_slack: 0.0, iterations: 0 };
+    let failed = |status| QpSolution {
+        status,
+        ctrl: [vec![], vec![], vec![]],
+        slacks: vec![],
+        far_slacks: vec![],
+        wall_slack: 0.0,
+        iterations: 0,
+    };
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(p.solver.max_iter)
@@ -268,7 +274,7 @@ fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3
     });
     let slacks = sol.x[3 * nf..3 * nf + n_slack].iter().map(|s| s.max(0.0)).collect();
     let wall_slack = sol.x[3 * nf + n_slack].max(0.0);
-    QpSolution { status, ctrl, slacks, wall_slack, iterations: sol.iterations }
+    QpSolution { status, ctrl, slacks, far_slacks: vec![], wall_slack, iterations: sol.iterations }
 }
 
 #[cfg(test)]

@@ -14,6 +14,14 @@ use skein_station::{
     run_sim,
 };
 
+/// `println!` that returns the write error instead of panicking (a closed pipe is not a bug).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($arg)*)?
+    }};
+}
+
 /// The default flight: the poster's 10-drone transition.
 const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";
 /// Template of the transitions benchmark.
@@ -84,11 +92,17 @@ enum BenchCmd {
 fn main() -> std::process::ExitCode {
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) if is_broken_pipe(&e) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// True when the error is stdout having been closed by the reader (e.g. `skein sim | head`).
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -109,37 +123,46 @@ fn run(cli: Cli) -> Result<()> {
 
 fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, threads: Option<usize>) -> Result<()> {
     let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
-    println!("skein sim: {} ({} drones, seed {seed})", cfg.name, cfg.drones.len());
+    say!("skein sim: {} ({} drones, seed {seed})", cfg.name, cfg.drones.len());
     let out = run_sim(&cfg, seed, threads).with_context(|| format!("flying {}", config.display()))?;
-    print_summary(&out.summary, cfg.mpc.r_min_m);
+    print_summary(&out.summary, cfg.mpc.r_min_m)?;
     let r = &out.report;
-    println!(
-        "  rounds {}: {} optimal, {} reduced accuracy, {} kept previous plan, {} braked; max slack {:.4} m",
-        r.rounds, r.outcomes.optimal, r.outcomes.reduced, r.outcomes.keep_previous, r.outcomes.brake, r.max_slack_m
+    say!(
+        "  rounds {}: {} optimal, {} reduced accuracy, {} kept previous plan, {} braked; max near-term slack {:.4} m",
+        r.rounds,
+        r.outcomes.optimal,
+        r.outcomes.reduced,
+        r.outcomes.keep_previous,
+        r.outcomes.brake,
+        r.max_slack_m
     );
     if let Some(path) = summary_json {
         write_json(path, &out.summary)?;
-        println!("  summary written to {}", path.display());
+        say!("  summary written to {}", path.display());
     }
     Ok(())
 }
 
-fn print_summary(s: &Summary, r_min: f64) {
+fn print_summary(s: &Summary, r_min: f64) -> Result<()> {
     let tt = s.transition_time_s.map_or("not all arrived".to_string(), |t| format!("{t:.2} s"));
-    println!("  reached      {}/{} (transition time {tt})", s.reached, s.agents);
-    println!("  separation   min {:.3} m (r_min {r_min} m), {} colliding pairs", s.min_distance_m, s.collisions);
-    println!(
+    say!("  reached      {}/{} (transition time {tt})", s.reached, s.agents);
+    say!("  separation   min {:.3} m (r_min {r_min} m), {} colliding pairs", s.min_distance_m, s.collisions);
+    say!(
         "  controller   {} steps, median {:.0} us, p99 {:.0} us, max {:.0} us",
-        s.qp.count, s.qp.median_us, s.qp.p99_us, s.qp.max_us
+        s.qp.count,
+        s.qp.median_us,
+        s.qp.p99_us,
+        s.qp.max_us
     );
-    println!("  time         {:.2} s simulated in {:.2} s", s.sim_time_s, s.wall_time_s);
+    say!("  time         {:.2} s simulated in {:.2} s", s.sim_time_s, s.wall_time_s);
+    Ok(())
 }
 
 fn validate(configs: &[PathBuf]) -> Result<()> {
     let mut bad = 0;
     for path in configs {
         match FlightConfig::load(path) {
-            Ok(cfg) => println!("{}: ok ({}, {} drones)", path.display(), cfg.name, cfg.drones.len()),
+            Ok(cfg) => say!("{}: ok ({}, {} drones)", path.display(), cfg.name, cfg.drones.len()),
             Err(e) => {
                 eprintln!("{e}");
                 bad += 1;
@@ -162,26 +185,32 @@ fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: 
     );
     let results = run_transitions(&template, &spec, agents, trials, seed, |done, _| bar.set_position(done as u64))?;
     bar.finish_and_clear();
-    print_transitions(&results);
+    print_transitions(&results)?;
     if let Some(path) = json {
         let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
         write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
-        println!("results written to {}", path.display());
+        say!("results written to {}", path.display());
     }
     Ok(())
 }
 
-fn print_transitions(results: &BTreeMap<usize, SizeResult>) {
-    println!(
+fn print_transitions(results: &BTreeMap<usize, SizeResult>) -> Result<()> {
+    say!(
         "{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}",
-        "N", "trials", "success", "transition s", "compute s", "med us", "p99 us"
+        "N",
+        "trials",
+        "success",
+        "transition s",
+        "compute s",
+        "med us",
+        "p99 us"
     );
     for (n, r) in results {
         let tt = match (r.transition_time_mean_s, r.transition_time_std_s) {
             (Some(m), Some(s)) => format!("{m:.2} +- {s:.2}"),
             _ => "-".into(),
         };
-        println!(
+        say!(
             "{n:>4} {:>7} {:>8.0}% {tt:>14} {:>10.2} {:>9.0} {:>9.0}",
             r.trials,
             100.0 * r.success_rate,
@@ -190,6 +219,7 @@ fn print_transitions(results: &BTreeMap<usize, SizeResult>) {
             r.qp.p99_us
         );
     }
+    Ok(())
 }
 
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
