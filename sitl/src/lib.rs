@@ -12,7 +12,7 @@ mod world;
 
 pub use crazyflie::{CrazyflieSim, OnboardGains};
 pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
-pub use world::SitlWorld;
+pub use world::{SitlWorld, TruthSample};
 
 use serde::Deserialize;
 

@@ -27,8 +27,20 @@ pub struct SitlWorld {
     frames: VecDeque<MocapFrame>,
     rng: Xoshiro256PlusPlus,
     metrics: Option<FlightMetrics>,
+    truth: Option<Vec<TruthSample>>,
     pos_buf: Vec<Vec3>,
     vel_buf: Vec<Vec3>,
+}
+
+/// Ground truth of every drone at one physics step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruthSample {
+    /// Time (ns).
+    pub t_ns: u64,
+    /// Positions (m).
+    pub pos_world: Vec<Vec3>,
+    /// Velocities (m/s).
+    pub vel_world: Vec<Vec3>,
 }
 
 impl SitlWorld {
@@ -52,6 +64,7 @@ impl SitlWorld {
             frames: VecDeque::new(),
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
             metrics: None,
+            truth: None,
             pos_buf: Vec::new(),
             vel_buf: Vec::new(),
             mocap,
@@ -72,6 +85,18 @@ impl SitlWorld {
     /// Feed ground truth into `metrics` at every physics step from now on.
     pub fn attach_metrics(&mut self, metrics: FlightMetrics) {
         self.metrics = Some(metrics);
+    }
+
+    /// Keep every physics step's ground truth until [`Self::drain_truth`] takes it (flight logs).
+    pub fn record_truth(&mut self) {
+        self.truth.get_or_insert_with(Vec::new);
+    }
+
+    /// Move the recorded ground truth to `out`.
+    pub fn drain_truth(&mut self, out: &mut Vec<TruthSample>) {
+        if let Some(t) = self.truth.as_mut() {
+            out.append(t);
+        }
     }
 
     /// Take the metrics back.
@@ -120,12 +145,18 @@ impl SitlWorld {
             *gust = *gust * decay + kick * (self.cfg.gust_n * drive);
             cf.step(self.t_ns, dt_s, gust);
         }
+        if self.metrics.is_none() && self.truth.is_none() {
+            return;
+        }
+        self.pos_buf.clear();
+        self.vel_buf.clear();
+        self.pos_buf.extend(self.drones.iter().map(|d| d.state.pos_world));
+        self.vel_buf.extend(self.drones.iter().map(|d| d.state.vel_world));
         if let Some(m) = self.metrics.as_mut() {
-            self.pos_buf.clear();
-            self.vel_buf.clear();
-            self.pos_buf.extend(self.drones.iter().map(|d| d.state.pos_world));
-            self.vel_buf.extend(self.drones.iter().map(|d| d.state.vel_world));
             m.observe(self.t_ns, &self.pos_buf, &self.vel_buf);
+        }
+        if let Some(t) = self.truth.as_mut() {
+            t.push(TruthSample { t_ns: self.t_ns, pos_world: self.pos_buf.clone(), vel_world: self.vel_buf.clone() });
         }
     }
 

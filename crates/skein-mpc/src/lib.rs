@@ -19,5 +19,5 @@ pub use controller::{
     ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, StepError, StepInput, StepOutput,
 };
 pub use params::{DmpcParams, ParamError, SolverParams};
-pub use plan::{Plan, PlanSample};
+pub use plan::{Plan, PlanRecord, PlanSample};
 pub use qp::QpStatus;

@@ -1,10 +1,15 @@
 //! Plans: the time-stamped trajectory a controller commits to and shares with neighbours.
 
-use skein_spline::Spline3;
+use serde::{Deserialize, Serialize};
+use skein_spline::{Knots, Spline3};
 use skein_types::{NonFinite, Setpoint, Vec3, s_to_ns};
 
 /// A drone's planned trajectory, starting at `t0_ns`; it holds its end point after its end.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Serialises to [`PlanRecord`] (flight logs store plans exactly, so a replay can compare
+/// them bit for bit: JSON numbers round-trip `f64` exactly).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "PlanRecord", try_from = "PlanRecord")]
 pub struct Plan {
     /// Start time of the plan on the station clock (ns).
     pub t0_ns: u64,
@@ -17,6 +22,82 @@ enum Trajectory {
     Spline { pos: Spline3, vel: Spline3, acc: Spline3 },
     /// Straight-line braking at constant deceleration until rest.
     Brake { p0: Vec3, v0: Vec3, acc: Vec3, t_stop_s: f64 },
+}
+
+/// The stored form of a [`Plan`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PlanRecord {
+    /// A position B-spline.
+    Spline {
+        /// Start time (ns).
+        t0_ns: u64,
+        /// Degree.
+        degree: usize,
+        /// Knots (local time, s).
+        knots: Vec<f64>,
+        /// Control points (m).
+        ctrl: Vec<[f64; 3]>,
+    },
+    /// A braking manoeuvre.
+    Brake {
+        /// Start time (ns).
+        t0_ns: u64,
+        /// Start position (m).
+        p0: [f64; 3],
+        /// Start velocity (m/s).
+        v0: [f64; 3],
+        /// Constant acceleration until the stop (m/s^2).
+        acc: [f64; 3],
+        /// Time of the stop (s).
+        t_stop_s: f64,
+    },
+}
+
+impl PlanRecord {
+    /// Start time (ns).
+    pub fn t0_ns(&self) -> u64 {
+        match self {
+            PlanRecord::Spline { t0_ns, .. } | PlanRecord::Brake { t0_ns, .. } => *t0_ns,
+        }
+    }
+}
+
+impl From<Plan> for PlanRecord {
+    fn from(p: Plan) -> Self {
+        match p.traj {
+            Trajectory::Spline { pos, .. } => PlanRecord::Spline {
+                t0_ns: p.t0_ns,
+                degree: pos.knots().degree(),
+                knots: pos.knots().as_slice().to_vec(),
+                ctrl: pos.ctrl().iter().map(|c| [c.x, c.y, c.z]).collect(),
+            },
+            Trajectory::Brake { p0, v0, acc, t_stop_s } => {
+                PlanRecord::Brake { t0_ns: p.t0_ns, p0: p0.into(), v0: v0.into(), acc: acc.into(), t_stop_s }
+            }
+        }
+    }
+}
+
+impl TryFrom<PlanRecord> for Plan {
+    type Error = skein_spline::SplineError;
+
+    fn try_from(r: PlanRecord) -> Result<Self, Self::Error> {
+        match r {
+            PlanRecord::Spline { t0_ns, degree, knots, ctrl } => {
+                let knots = Knots::new(degree, knots)?;
+                Plan::from_spline(t0_ns, Spline3::new(knots, ctrl.into_iter().map(Vec3::from).collect())?)
+            }
+            PlanRecord::Brake { t0_ns, p0, v0, acc, t_stop_s } => {
+                let finite = p0.iter().chain(&v0).chain(&acc).chain([&t_stop_s]).all(|v| v.is_finite());
+                if !finite || t_stop_s < 0.0 {
+                    return Err(skein_spline::SplineError::InvalidArgument("brake plan must be finite".into()));
+                }
+                let traj = Trajectory::Brake { p0: p0.into(), v0: v0.into(), acc: acc.into(), t_stop_s };
+                Ok(Plan { t0_ns, traj })
+            }
+        }
+    }
 }
 
 /// Position, velocity and acceleration of a plan at one instant.
@@ -161,6 +242,24 @@ mod tests {
         let a = p.sample(1_000).acc_world.norm();
         let d = 1.25 / (2.0 * a);
         assert!(((end.pos_world - s0.pos_world).norm() - d).abs() < 1e-6);
+    }
+
+    #[test]
+    fn plans_round_trip_through_json_bit_for_bit() {
+        let k = Knots::clamped_uniform(3, 5, 1.0).unwrap();
+        let ctrl = (0..5).map(|i| Vec3::new(0.1 * i as f64, 1.0 / 3.0, -2.0f64.sqrt() * i as f64)).collect();
+        let plans = [
+            Plan::from_spline(42, Spline3::new(k, ctrl).unwrap()).unwrap(),
+            Plan::brake(7, Vec3::new(1.0, 2.0, 3.0), Vec3::new(0.3, -0.1, 0.7), Vec3::new(2.0, 2.0, 1.0)),
+        ];
+        for p in plans {
+            let json = serde_json::to_string(&p).unwrap();
+            let back: Plan = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, p, "{json}");
+        }
+        assert!(
+            serde_json::from_str::<Plan>(r#"{"kind":"spline","t0_ns":0,"degree":3,"knots":[0,1],"ctrl":[]}"#).is_err()
+        );
     }
 
     #[test]

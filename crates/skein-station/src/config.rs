@@ -184,6 +184,8 @@ pub struct FlightConfig {
     pub sitl: SitlConfig,
     /// The drones.
     pub drones: Vec<DroneConfig>,
+    /// The TOML text this config was parsed from (flight logs keep it, for replays).
+    pub source_toml: String,
 }
 
 impl FlightConfig {
@@ -248,7 +250,9 @@ impl FlightConfig {
             let key = e.path().to_string();
             toml_error(file, text, if key == "." { "" } else { &key }, e.inner())
         })?;
-        validate(raw, default_name, template).map_err(|(key, reason)| err(key, reason))
+        let mut cfg = validate(raw, default_name, template).map_err(|(key, reason)| err(key, reason))?;
+        cfg.source_toml = text.to_string();
+        Ok(cfg)
     }
 }
 
@@ -294,7 +298,17 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<Fligh
     raw.sitl.validate().map_err(|(f, why)| (format!("sitl.{f}"), why))?;
     let drones = validate_drones(&raw.drones, &mpc, template)?;
     let name = raw.name.unwrap_or_else(|| default_name.to_string());
-    Ok(FlightConfig { name, mpc, bus, link: raw.link, mission: raw.mission, mocap: mc, sitl: raw.sitl, drones })
+    Ok(FlightConfig {
+        name,
+        mpc,
+        bus,
+        link: raw.link,
+        mission: raw.mission,
+        mocap: mc,
+        sitl: raw.sitl,
+        drones,
+        source_toml: String::new(),
+    })
 }
 
 fn validate_mission(m: &MissionConfig) -> Result<(), Invalid> {

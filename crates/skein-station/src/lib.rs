@@ -5,9 +5,13 @@
 pub mod bench;
 pub mod bus;
 pub mod config;
+pub mod flightlog;
+pub mod observer;
+pub mod replay;
+pub mod report;
 pub mod sim;
 pub mod swarm;
 
 pub use config::{ConfigError, FlightConfig};
-pub use sim::{SimError, SimOutcome, SitlRig, fly_sitl, run_sim};
+pub use sim::{SimError, SimOptions, SimOutcome, SitlRig, fly_sitl, run_sim, run_sim_with};
 pub use swarm::{FlightError, FlightReport, Swarm};

@@ -1,6 +1,10 @@
 //! SITL flights: a [`Swarm`] flying simulated Crazyflies, with ground-truth metrics.
 
-use std::{sync::Arc, time::Instant};
+use std::{
+    path::{Path, PathBuf},
+    sync::Arc,
+    time::Instant,
+};
 
 use skein_link::{Link, LinkUri};
 use skein_metrics::{FlightMetrics, MetricsConfig, Summary};
@@ -8,8 +12,12 @@ use skein_mocap::MocapSource;
 use skein_sitl::{MocapSim, Sitl, SitlWorld};
 use skein_types::Clock;
 
+use skein_log::LogError;
+
 use crate::{
     config::FlightConfig,
+    flightlog::FlightLog,
+    observer::{FlightObserver, NoObserver},
     swarm::{FlightError, FlightReport, Swarm},
 };
 
@@ -24,6 +32,17 @@ pub struct SimOutcome {
     pub metrics: FlightMetrics,
     /// True final position of each drone (m).
     pub final_pos_world: Vec<skein_types::Vec3>,
+    /// The flight log, if one was written: its path and message count, or why it failed.
+    pub log: Option<(PathBuf, Result<u64, LogError>)>,
+}
+
+/// Options of a SITL flight.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SimOptions {
+    /// Worker threads for the controllers (`None`: one per core).
+    pub threads: Option<usize>,
+    /// Write the flight log here.
+    pub log: Option<PathBuf>,
 }
 
 /// Errors of a SITL flight.
@@ -38,6 +57,9 @@ pub enum SimError {
     /// The plant could not be set up.
     #[error("SITL setup: {0}")]
     Setup(String),
+    /// The flight log could not be created.
+    #[error("flight log: {0}")]
+    Log(#[from] LogError),
     /// The async runtime could not start.
     #[error("runtime: {0}")]
     Runtime(#[from] std::io::Error),
@@ -57,11 +79,25 @@ pub fn metrics_config(cfg: &FlightConfig) -> MetricsConfig {
 }
 
 /// Fly `cfg` in SITL with noise and losses seeded by `seed` on a runtime with `threads`
-/// worker threads (`None`: one per core).
+/// worker threads (`None`: one per core), without a log.
 pub fn run_sim(cfg: &FlightConfig, seed: u64, threads: Option<usize>) -> Result<SimOutcome, SimError> {
-    let workers = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    run_sim_with(cfg, seed, &SimOptions { threads, log: None })
+}
+
+/// Fly `cfg` in SITL with `options`.
+pub fn run_sim_with(cfg: &FlightConfig, seed: u64, options: &SimOptions) -> Result<SimOutcome, SimError> {
+    let workers = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_time().build()?;
-    rt.block_on(fly_sitl(cfg, seed))
+    rt.block_on(async {
+        let rig = SitlRig::new(cfg, seed)?;
+        match &options.log {
+            Some(path) => {
+                let log = FlightLog::create(path, cfg, seed)?.with_truth(rig.sitl.clone());
+                rig.fly_logged(cfg, seed, log, path).await
+            }
+            None => rig.fly(cfg, seed).await,
+        }
+    })
 }
 
 /// The SITL plant of a config, with the station's seams cut out of it: fly it with
@@ -99,16 +135,39 @@ impl SitlRig {
 
     /// Fly `cfg` through this rig's seams and collect the ground truth.
     pub async fn fly(self, cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimError> {
+        self.fly_observed(cfg, seed, &mut NoObserver).await
+    }
+
+    /// [`Self::fly`], writing the flight to `log` (created at `path`).
+    pub async fn fly_logged(
+        self,
+        cfg: &FlightConfig,
+        seed: u64,
+        mut log: FlightLog,
+        path: &Path,
+    ) -> Result<SimOutcome, SimError> {
+        let mut out = self.fly_observed(cfg, seed, &mut log).await?;
+        out.log = Some((path.to_path_buf(), log.finish(&out.summary, &out.report)));
+        Ok(out)
+    }
+
+    /// [`Self::fly`], telling `obs` what happens.
+    pub async fn fly_observed(
+        self,
+        cfg: &FlightConfig,
+        seed: u64,
+        obs: &mut dyn FlightObserver,
+    ) -> Result<SimOutcome, SimError> {
         let started = Instant::now();
         let swarm = Swarm::new(cfg.clone(), self.clock, self.mocap, self.links, seed)?;
-        let report = swarm.run().await?;
+        let report = swarm.run_observed(obs).await?;
         let (metrics, final_pos_world) = {
             let mut w = self.sitl.world();
             let finals = w.drones().iter().map(|d| d.state.pos_world).collect();
             (w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?, finals)
         };
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
-        Ok(SimOutcome { summary, report, metrics, final_pos_world })
+        Ok(SimOutcome { summary, report, metrics, final_pos_world, log: None })
     }
 }
 

@@ -18,6 +18,7 @@ use tokio::sync::mpsc;
 use crate::{
     bus::{Bus, BusStats},
     config::FlightConfig,
+    observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters, NoObserver},
 };
 
 /// Errors that end a flight.
@@ -76,6 +77,8 @@ pub struct FlightReport {
     pub t0_ns: u64,
     /// End of the flight (ns).
     pub t_end_ns: u64,
+    /// Mocap frames received.
+    pub mocap_frames: u64,
     /// Mocap measurements the estimators rejected.
     pub rejected_measurements: u64,
     /// Setpoints replaced by the previous one because the plan was not finite.
@@ -90,8 +93,11 @@ enum TaskMsg {
     Round { t_ns: u64, measured: State, inbox: Vec<(DroneId, Arc<Plan>)> },
 }
 
+/// A controller step's result: plan, outcome, active constraints, near-term slack.
+type StepResult = (Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64);
+
 struct RoundOutput {
-    result: Result<(Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64), StepError>,
+    result: Result<StepResult, StepError>,
     step_us: f64,
 }
 
@@ -141,28 +147,33 @@ impl Swarm {
     }
 
     /// Fly until every drone has arrived and settled, or `mission.max_time_s` passes.
-    pub async fn run(mut self) -> Result<FlightReport, FlightError> {
+    pub async fn run(self) -> Result<FlightReport, FlightError> {
+        self.run_observed(&mut NoObserver).await
+    }
+
+    /// [`Self::run`], telling `obs` what happens.
+    pub async fn run_observed(mut self, obs: &mut dyn FlightObserver) -> Result<FlightReport, FlightError> {
         let t0 = self.wait_for_mocap().await?;
         let h_ns = s_to_ns(self.cfg.mpc.h_s);
         let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
         let end_ns = t0 + s_to_ns(self.cfg.mission.max_time_s);
         let settle_ns = s_to_ns(self.cfg.mission.settle_s);
         let mut report = FlightReport { t0_ns: t0, ..FlightReport::default() };
-        self.share_initial_plans(t0).await?;
+        self.share_initial_plans(t0, obs).await?;
         let mut arrived_since: Option<u64> = None;
         let mut round = 0u64;
         loop {
             let t_round = t0 + round * h_ns;
             self.clock.sleep_until(t_round).await;
             self.ingest_mocap(&mut report)?;
-            self.run_round(round, t_round, &mut report).await?;
+            self.run_round(round, t_round, &mut report, obs).await?;
             report.rounds += 1;
             let next_round = t_round + h_ns;
             let mut t = t_round;
             while t < next_round {
                 self.clock.sleep_until(t).await;
                 self.ingest_mocap(&mut report)?;
-                self.stream(t, &mut report);
+                self.stream(t, &mut report, obs);
                 t += tick_ns;
             }
             round += 1;
@@ -182,6 +193,7 @@ impl Swarm {
         }
         report.bus = self.bus.stats();
         report.links = self.drones.iter().map(|d| d.link.stats()).collect();
+        obs.on_end(&report);
         Ok(report)
     }
 
@@ -213,20 +225,24 @@ impl Swarm {
     /// Before the first round every drone adopts and "shares" a plan of holding where it is,
     /// so that the first round already plans against its neighbours. The hold plans start
     /// one round before the flight, so no real plan has their time stamp.
-    async fn share_initial_plans(&mut self, t0: u64) -> Result<(), FlightError> {
+    async fn share_initial_plans(&mut self, t0: u64, obs: &mut dyn FlightObserver) -> Result<(), FlightError> {
         let t_hold = t0.saturating_sub(s_to_ns(self.cfg.mpc.h_s));
+        let mut holds = Vec::with_capacity(self.drones.len());
         for (i, d) in self.drones.iter().enumerate() {
             let pos = d.estimator.predict(t0).map_or(self.cfg.drones[i].start_world, |s| s.pos_world);
             let hold = Arc::new(Plan::brake(t_hold, pos, skein_types::Vec3::zeros(), self.cfg.mpc.acc_max_mps2));
             d.tx.send(TaskMsg::Seed(hold.clone())).await.map_err(|_| FlightError::TaskStopped(d.name.clone()))?;
-            self.bus.seed(i, hold);
+            self.bus.seed(i, hold.clone());
+            holds.push(hold);
         }
+        obs.on_start(t0, &holds);
         Ok(())
     }
 
     fn ingest_mocap(&mut self, report: &mut FlightReport) -> Result<(), FlightError> {
         let mut frames: Vec<MocapFrame> = Vec::new();
         self.mocap.poll(&mut frames)?;
+        report.mocap_frames += frames.len() as u64;
         for frame in &frames {
             for body in frame.bodies.iter().filter(|b| b.tracked) {
                 let Some(&i) = self.body_index.get(&body.name) else { continue };
@@ -239,32 +255,63 @@ impl Swarm {
     }
 
     /// One synchronous DMPC round: inputs out to every task, then wait for all (barrier).
-    async fn run_round(&mut self, round: u64, t_ns: u64, report: &mut FlightReport) -> Result<(), FlightError> {
+    async fn run_round(
+        &mut self,
+        round: u64,
+        t_ns: u64,
+        report: &mut FlightReport,
+        obs: &mut dyn FlightObserver,
+    ) -> Result<(), FlightError> {
         self.bus.advance(round);
+        let mut inputs = Vec::with_capacity(self.drones.len());
         for (i, d) in self.drones.iter().enumerate() {
             let measured = d.estimator.predict(t_ns).unwrap_or(State::at_rest(self.cfg.drones[i].start_world));
-            let input = TaskMsg::Round { t_ns, measured, inbox: self.bus.inbox(i) };
+            let inbox = self.bus.inbox(i);
+            let input = TaskMsg::Round { t_ns, measured, inbox: inbox.clone() };
             d.tx.send(input).await.map_err(|_| FlightError::TaskStopped(d.name.clone()))?;
+            inputs.push((measured, inbox));
         }
-        for (i, d) in self.drones.iter_mut().enumerate() {
+        let mut outputs = Vec::with_capacity(self.drones.len());
+        for d in &mut self.drones {
             let out = d.rx.recv().await.ok_or_else(|| FlightError::TaskStopped(d.name.clone()))?;
-            let (plan, outcome, _constraints, slack) =
-                out.result.map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
-            report.step_us.push(out.step_us);
-            report.max_slack_m = report.max_slack_m.max(slack);
-            if let Outcome::Fallback { status, action } = outcome {
-                tracing::info!(drone = %d.name, round, ?status, ?action, "no usable QP solution");
-            }
-            count(&mut report.outcomes, outcome);
-            self.bus.publish(round, i, plan.clone());
-            d.plan = Some(plan);
+            let step = out.result.map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
+            outputs.push((step, out.step_us));
         }
+        for (i, ((plan, outcome, _, slack), step_us)) in outputs.iter().enumerate() {
+            report.step_us.push(*step_us);
+            report.max_slack_m = report.max_slack_m.max(*slack);
+            count(&mut report.outcomes, *outcome);
+            if let Outcome::Fallback { status, action } = outcome {
+                let msg = format!("round {round}: no usable QP solution ({status:?}), {action:?}");
+                tracing::info!(drone = %self.drones[i].name, "{msg}");
+                obs.on_event(t_ns, EventLevel::Warning, &self.drones[i].name, &msg);
+            }
+            self.bus.publish(round, i, plan.clone());
+            self.drones[i].plan = Some(plan.clone());
+        }
+        let views: Vec<DroneRoundView<'_>> = inputs
+            .iter()
+            .zip(&outputs)
+            .map(|((measured, inbox), ((plan, outcome, constraints, _), step_us))| DroneRoundView {
+                measured: *measured,
+                inbox,
+                plan,
+                outcome: *outcome,
+                step_us: *step_us,
+                constraints,
+            })
+            .collect();
+        let links: Vec<LinkStats> = self.drones.iter().map(|d| d.link.stats()).collect();
+        let mocap = MocapCounters { frames: report.mocap_frames, rejected: report.rejected_measurements };
+        obs.on_round(round, t_ns, &views, &links, mocap);
         Ok(())
     }
 
     /// Send every drone the setpoint of its plan at `t_ns`; never a non-finite one.
-    fn stream(&mut self, t_ns: u64, report: &mut FlightReport) {
+    fn stream(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        let mut sent = Vec::with_capacity(self.drones.len());
         for d in &mut self.drones {
+            sent.push(None);
             let Some(plan) = d.plan.as_ref() else { continue };
             let sp = match plan.setpoint(t_ns) {
                 Ok(sp) => sp,
@@ -280,7 +327,12 @@ impl Swarm {
             if let Err(e) = d.link.send(t_ns, &Command::Setpoint(sp)) {
                 tracing::warn!(drone = %d.name, error = %e, "setpoint not sent");
             }
+            if let Some(last) = sent.last_mut() {
+                *last = Some(sp);
+            }
         }
+        let estimates: Vec<Option<State>> = self.drones.iter().map(|d| d.estimator.predict(t_ns)).collect();
+        obs.on_tick(t_ns, &sent, &estimates);
     }
 
     fn all_arrived(&self, t_ns: u64) -> bool {

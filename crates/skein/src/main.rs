@@ -9,9 +9,10 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use skein_metrics::Summary;
 use skein_station::{
-    FlightConfig,
+    FlightConfig, SimOptions,
     bench::{SizeResult, TransitionSpec, run_transitions},
-    run_sim,
+    report::LoggedFlight,
+    run_sim_with,
 };
 
 /// `println!` that returns the write error instead of panicking (a closed pipe is not a bug).
@@ -53,6 +54,34 @@ enum Cmd {
         /// Worker threads for the controllers (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
+        /// Write the flight log here (default: runs/<config>-<UTC time>.mcap).
+        #[arg(long, conflicts_with = "no_log")]
+        log: Option<PathBuf>,
+        /// Do not write a flight log.
+        #[arg(long)]
+        no_log: bool,
+    },
+    /// Recompute a flight's summary from its log, and draw its plots.
+    Report {
+        /// The flight log (.mcap).
+        log: PathBuf,
+        /// Write the summary as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write PNG and SVG plots into this directory.
+        #[arg(long)]
+        plots: Option<PathBuf>,
+    },
+    /// Re-run the controllers on a log's inputs.
+    Replay {
+        /// The flight log (.mcap).
+        log: PathBuf,
+        /// Compare every replayed plan with the logged one, bit for bit; fail at the first difference.
+        #[arg(long)]
+        check: bool,
+        /// Replay with this config instead of the one in the log (to see what a change does).
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Check configs and report every problem with file, key and reason.
     Validate {
@@ -113,7 +142,11 @@ fn run(cli: Cli) -> Result<()> {
     };
     tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).init();
     match cli.command {
-        Cmd::Sim { config, seed, summary_json, threads } => sim(&config, seed, summary_json.as_deref(), threads),
+        Cmd::Sim { config, seed, summary_json, threads, log, no_log } => {
+            sim(&config, seed, summary_json.as_deref(), threads, log, no_log)
+        }
+        Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
+        Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
         Cmd::Validate { configs } => validate(&configs),
         Cmd::Bench { bench: BenchCmd::Transitions { agents, trials, seed, json, config } } => {
             transitions(&config, &agents, trials, seed, json.as_deref())
@@ -121,10 +154,19 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, threads: Option<usize>) -> Result<()> {
+fn sim(
+    config: &Path,
+    seed: u64,
+    summary_json: Option<&Path>,
+    threads: Option<usize>,
+    log: Option<PathBuf>,
+    no_log: bool,
+) -> Result<()> {
     let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
     say!("skein sim: {} ({} drones, seed {seed})", cfg.name, cfg.drones.len());
-    let out = run_sim(&cfg, seed, threads).with_context(|| format!("flying {}", config.display()))?;
+    let log = if no_log { None } else { Some(log.unwrap_or_else(|| default_log_path(&cfg.name))) };
+    let options = SimOptions { threads, log };
+    let out = run_sim_with(&cfg, seed, &options).with_context(|| format!("flying {}", config.display()))?;
     print_summary(&out.summary, cfg.mpc.r_min_m)?;
     let r = &out.report;
     say!(
@@ -136,11 +178,73 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, threads: Option<us
         r.outcomes.brake,
         r.max_slack_m
     );
+    match &out.log {
+        Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
+        Some((path, Err(e))) => eprintln!("warning: flight log {} incomplete: {e}", path.display()),
+        None => {}
+    }
     if let Some(path) = summary_json {
         write_json(path, &out.summary)?;
         say!("  summary written to {}", path.display());
     }
     Ok(())
+}
+
+/// `runs/<config name>-<UTC time>.mcap`.
+fn default_log_path(name: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    let (h, m, s) = (rem / 3600, rem / 60 % 60, rem % 60);
+    PathBuf::from(format!("runs/{name}-{year:04}{month:02}{day:02}T{h:02}{m:02}{s:02}Z.mcap"))
+}
+
+fn report(log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
+    let flight = LoggedFlight::open(log).with_context(|| format!("reading {}", log.display()))?;
+    if let Some(why) = &flight.log.truncated {
+        eprintln!("warning: {} ends early ({why}); reporting what it holds", log.display());
+    }
+    let summary = flight.summary().with_context(|| format!("summarising {}", log.display()))?;
+    say!("skein report: {} ({} drones)", flight.cfg.name, flight.cfg.drones.len());
+    print_summary(&summary, flight.cfg.mpc.r_min_m)?;
+    if let Some(path) = json {
+        write_json(path, &summary)?;
+        say!("  summary written to {}", path.display());
+    }
+    if let Some(dir) = plots {
+        let files = flight.write_plots(dir).with_context(|| format!("plotting into {}", dir.display()))?;
+        say!("  {} plot files written to {}", files.len(), dir.display());
+    }
+    Ok(())
+}
+
+fn replay(log: &Path, check: bool, config: Option<&Path>) -> Result<()> {
+    let flight = LoggedFlight::open(log).with_context(|| format!("reading {}", log.display()))?;
+    let cfg = match config {
+        Some(path) => FlightConfig::load(path).map_err(anyhow::Error::msg)?,
+        None => flight.cfg.clone(),
+    };
+    let (steps, divergence) = skein_station::replay::check(&flight, &cfg)?;
+    match divergence {
+        None => {
+            say!("skein replay: {steps} controller steps reproduced bit for bit");
+            Ok(())
+        }
+        Some(d) if check => bail!("replay diverges at round {} ({}): {}", d.round, d.drone, d.what),
+        Some(d) => {
+            say!("skein replay: {steps} steps reproduced, then round {} ({}): {}", d.round, d.drone, d.what);
+            Ok(())
+        }
+    }
 }
 
 fn print_summary(s: &Summary, r_min: f64) -> Result<()> {

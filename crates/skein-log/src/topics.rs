@@ -1,0 +1,37 @@
+//! Topic names of a skein flight log.
+
+/// `skein.Round`: every round's inputs and plans.
+pub const ROUNDS: &str = "/rounds";
+/// `skein.Start`: the initial hold plans.
+pub const START: &str = "/start";
+/// `skein.Truth`: SITL ground truth at every physics step.
+pub const TRUTH: &str = "/sitl/truth";
+/// `skein.Setpoints`: streamed setpoints.
+pub const SETPOINTS: &str = "/setpoints";
+/// `foxglove.FrameTransform`: world -> each drone (estimate).
+pub const TF: &str = "/tf";
+/// `foxglove.SceneUpdate`: plans, goals, safety spheres, active constraints.
+pub const SCENE: &str = "/scene";
+/// `skein.LinkStats`.
+pub const LINK_STATS: &str = "/link_stats";
+/// `skein.MocapStats`.
+pub const MOCAP_STATS: &str = "/mocap_stats";
+/// `foxglove.Log`: supervisor events.
+pub const EVENTS: &str = "/events";
+/// `skein.End`.
+pub const END: &str = "/end";
+
+/// `foxglove.PoseInFrame` of a drone's estimated pose.
+pub fn pose(drone: &str) -> String {
+    format!("/drones/{drone}/pose")
+}
+
+/// `skein.RawPacket` of a drone's link.
+pub fn raw(drone: &str) -> String {
+    format!("/links/{drone}/raw")
+}
+
+/// Metadata record holding the flight config (`toml`, `name`, `path`).
+pub const META_CONFIG: &str = "config";
+/// Metadata record holding the software version and the seed.
+pub const META_SOFTWARE: &str = "software";

@@ -1,0 +1,308 @@
+//! The flight log observer: everything a flight does, into one MCAP file (see `docs/logs.md`).
+
+use std::{collections::BTreeMap, path::Path, sync::Arc};
+
+use skein_link::LinkStats;
+use skein_log::{
+    LogError, LogWriter, SchemaId,
+    foxglove::{
+        Color, Duration, FrameTransform, LinePrimitive, Log, Pose, PoseInFrame, Quaternion, SceneEntity, SceneUpdate,
+        SpherePrimitive, Time, Vector3,
+    },
+    records::{
+        ConstraintRecord, DroneRound, EndRecord, LinkStatsEntry, LinkStatsRecord, MocapStatsRecord, PlanRef,
+        RoundRecord, SetpointEntry, SetpointsRecord, StartRecord, StateRecord, TruthRecord,
+    },
+    topics,
+};
+use skein_metrics::Summary;
+use skein_mpc::{FallbackAction, Outcome, Plan};
+use skein_sitl::{Sitl, TruthSample};
+use skein_types::{Setpoint, State, Vec3};
+
+use crate::{
+    config::FlightConfig,
+    observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters},
+    swarm::FlightReport,
+};
+
+/// Writes a flight to an MCAP file as it flies.
+pub struct FlightLog {
+    w: LogWriter,
+    names: Vec<String>,
+    goals: Vec<Vec3>,
+    r_min_m: f64,
+    z_scale: f64,
+    sitl: Option<Sitl>,
+    truth: Vec<TruthSample>,
+    error_reported: bool,
+}
+
+impl FlightLog {
+    /// Create the log at `path` and write the config and software version as metadata.
+    pub fn create(path: &Path, cfg: &FlightConfig, seed: u64) -> Result<Self, LogError> {
+        let mut w = LogWriter::create(path)?;
+        w.metadata(
+            topics::META_CONFIG,
+            BTreeMap::from([("name".to_string(), cfg.name.clone()), ("toml".to_string(), cfg.source_toml.clone())]),
+        );
+        w.metadata(
+            topics::META_SOFTWARE,
+            BTreeMap::from([
+                ("skein".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+                ("seed".to_string(), seed.to_string()),
+            ]),
+        );
+        Ok(Self {
+            w,
+            names: cfg.drones.iter().map(|d| d.name.clone()).collect(),
+            goals: cfg.drones.iter().map(|d| d.goal_world).collect(),
+            r_min_m: cfg.mpc.r_min_m,
+            z_scale: cfg.mpc.z_scale,
+            sitl: None,
+            truth: Vec::new(),
+            error_reported: false,
+        })
+    }
+
+    /// Also log the SITL plant's ground truth at every physics step (`/sitl/truth`).
+    pub fn with_truth(mut self, sitl: Sitl) -> Self {
+        sitl.world().record_truth();
+        self.sitl = Some(sitl);
+        self
+    }
+
+    /// Write how the flight ended and close the file; returns the number of messages.
+    pub fn finish(mut self, summary: &Summary, report: &FlightReport) -> Result<u64, LogError> {
+        self.drain_truth();
+        let end = EndRecord {
+            timestamp: Time::from_ns(report.t_end_ns),
+            t_ns: report.t_end_ns,
+            completed: report.completed,
+            summary: summary.clone(),
+        };
+        self.w.write(topics::END, SchemaId::End, report.t_end_ns, &end);
+        self.w.finish()
+    }
+
+    fn drain_truth(&mut self) {
+        let Some(sitl) = self.sitl.as_ref() else { return };
+        sitl.world().drain_truth(&mut self.truth);
+        for s in self.truth.drain(..) {
+            let rec = TruthRecord {
+                timestamp: Time::from_ns(s.t_ns),
+                t_ns: s.t_ns,
+                pos: s.pos_world.iter().map(|p| [p.x, p.y, p.z]).collect(),
+                vel: s.vel_world.iter().map(|v| [v.x, v.y, v.z]).collect(),
+            };
+            self.w.write(topics::TRUTH, SchemaId::Truth, s.t_ns, &rec);
+        }
+    }
+
+    fn check(&mut self) {
+        if let (Some(e), false) = (self.w.error(), self.error_reported) {
+            tracing::error!(path = %self.w.path().display(), error = %e, "flight log stopped; the flight goes on");
+            self.error_reported = true;
+        }
+    }
+
+    fn scene(&self, t_ns: u64, drones: &[DroneRoundView<'_>]) -> SceneUpdate {
+        let entities = drones
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let plan_pts = (0..=20).map(|k| d.plan.sample_local(k as f64 * 0.05).pos_world.into()).collect();
+                let mut lines = vec![line(0, plan_pts, BLUE, 0.01)];
+                let links: Vec<Vector3> = d
+                    .constraints
+                    .iter()
+                    .filter_map(|c| drones.get(c.neighbour.0 as usize))
+                    .flat_map(|n| [d.measured.pos_world.into(), n.measured.pos_world.into()])
+                    .collect();
+                if !links.is_empty() {
+                    lines.push(line(2, links, RED, 0.005));
+                }
+                let p = d.measured.pos_world;
+                let r = self.r_min_m;
+                SceneEntity {
+                    timestamp: Time::from_ns(t_ns),
+                    frame_id: "world".into(),
+                    id: self.names[i].clone(),
+                    lifetime: Duration { sec: 0, nsec: 0 },
+                    frame_locked: false,
+                    metadata: vec![],
+                    arrows: vec![],
+                    cubes: vec![],
+                    spheres: vec![
+                        sphere(p, Vector3 { x: 2.0 * r, y: 2.0 * r, z: 2.0 * r * self.z_scale }, SAFETY),
+                        sphere(self.goals[i], Vector3 { x: 0.06, y: 0.06, z: 0.06 }, GREEN),
+                    ],
+                    cylinders: vec![],
+                    lines,
+                    triangles: vec![],
+                    texts: vec![],
+                    models: vec![],
+                }
+            })
+            .collect();
+        SceneUpdate { deletions: vec![], entities }
+    }
+}
+
+const BLUE: Color = Color { r: 0.2, g: 0.5, b: 1.0, a: 1.0 };
+const RED: Color = Color { r: 1.0, g: 0.2, b: 0.2, a: 1.0 };
+const GREEN: Color = Color { r: 0.2, g: 0.9, b: 0.3, a: 0.9 };
+const SAFETY: Color = Color { r: 1.0, g: 0.6, b: 0.1, a: 0.15 };
+
+fn pose_at(p: Vec3) -> Pose {
+    Pose { position: p.into(), orientation: Quaternion::IDENTITY }
+}
+
+fn sphere(p: Vec3, size: Vector3, color: Color) -> SpherePrimitive {
+    SpherePrimitive { pose: pose_at(p), size, color }
+}
+
+fn line(kind: u8, points: Vec<Vector3>, color: Color, thickness: f64) -> LinePrimitive {
+    let pose = pose_at(Vec3::zeros());
+    LinePrimitive { kind, pose, thickness, scale_invariant: false, points, color, colors: vec![], indices: vec![] }
+}
+
+fn state(s: &State) -> StateRecord {
+    StateRecord { pos: s.pos_world.into(), vel: s.vel_world.into() }
+}
+
+/// The outcome as logged: `optimal`, `reduced_accuracy`, `keep_previous:<status>`, `brake:<status>`.
+pub fn outcome_name(o: Outcome) -> String {
+    match o {
+        Outcome::Optimal => "optimal".into(),
+        Outcome::ReducedAccuracy => "reduced_accuracy".into(),
+        Outcome::Fallback { status, action: FallbackAction::KeepPrevious } => format!("keep_previous:{status:?}"),
+        Outcome::Fallback { status, action: FallbackAction::Brake } => format!("brake:{status:?}"),
+    }
+}
+
+impl FlightObserver for FlightLog {
+    fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<Plan>]) {
+        let rec = StartRecord {
+            timestamp: Time::from_ns(t0_ns),
+            t0_ns,
+            plans: hold_plans.iter().map(|p| p.as_ref().clone()).collect(),
+        };
+        self.w.write(topics::START, SchemaId::Start, t0_ns, &rec);
+        self.check();
+    }
+
+    fn on_round(
+        &mut self,
+        round: u64,
+        t_ns: u64,
+        drones: &[DroneRoundView<'_>],
+        links: &[LinkStats],
+        mocap: MocapCounters,
+    ) {
+        let ts = Time::from_ns(t_ns);
+        let rec = RoundRecord {
+            timestamp: ts,
+            t_ns,
+            round,
+            drones: drones
+                .iter()
+                .enumerate()
+                .map(|(i, d)| DroneRound {
+                    drone: i as u32,
+                    measured: state(&d.measured),
+                    inbox: d.inbox.iter().map(|(id, p)| PlanRef { drone: id.0, t0_ns: p.t0_ns }).collect(),
+                    plan: d.plan.clone(),
+                    outcome: outcome_name(d.outcome),
+                    step_us: d.step_us,
+                    constraints: d
+                        .constraints
+                        .iter()
+                        .map(|c| ConstraintRecord {
+                            neighbour: c.neighbour.0,
+                            predicted_min_m: c.predicted_min_m,
+                            slack_m: c.slack_m,
+                            far_slack_m: c.far_slack_m,
+                        })
+                        .collect(),
+                })
+                .collect(),
+        };
+        self.w.write(topics::ROUNDS, SchemaId::Round, t_ns, &rec);
+        let scene = self.scene(t_ns, drones);
+        self.w.write(topics::SCENE, SchemaId::SceneUpdate, t_ns, &scene);
+        let links = LinkStatsRecord {
+            timestamp: ts,
+            links: links
+                .iter()
+                .enumerate()
+                .map(|(i, l)| LinkStatsEntry {
+                    drone: i as u32,
+                    sent: l.sent,
+                    acked: l.acked,
+                    lost: l.lost,
+                    received: l.received,
+                })
+                .collect(),
+        };
+        self.w.write(topics::LINK_STATS, SchemaId::LinkStats, t_ns, &links);
+        let m = MocapStatsRecord { timestamp: ts, frames: mocap.frames, rejected: mocap.rejected };
+        self.w.write(topics::MOCAP_STATS, SchemaId::MocapStats, t_ns, &m);
+        self.check();
+    }
+
+    fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
+        self.drain_truth();
+        let ts = Time::from_ns(t_ns);
+        let drones = setpoints
+            .iter()
+            .enumerate()
+            .filter_map(|(i, sp)| sp.map(|sp| (i, sp)))
+            .map(|(i, sp)| SetpointEntry {
+                drone: i as u32,
+                pos: sp.pos_world().into(),
+                vel: sp.vel_world().into(),
+                acc: sp.acc_world().into(),
+                yaw: sp.yaw_rad(),
+            })
+            .collect();
+        self.w.write(topics::SETPOINTS, SchemaId::Setpoints, t_ns, &SetpointsRecord { timestamp: ts, t_ns, drones });
+        for (i, est) in estimates.iter().enumerate() {
+            let Some(est) = est else { continue };
+            let name = &self.names[i];
+            let tf = FrameTransform {
+                timestamp: ts,
+                parent_frame_id: "world".into(),
+                child_frame_id: name.clone(),
+                translation: est.pos_world.into(),
+                rotation: Quaternion::IDENTITY,
+            };
+            self.w.write(topics::TF, SchemaId::FrameTransform, t_ns, &tf);
+            let pose = PoseInFrame { timestamp: ts, frame_id: "world".into(), pose: pose_at(est.pos_world) };
+            self.w.write(&topics::pose(name), SchemaId::PoseInFrame, t_ns, &pose);
+        }
+        self.check();
+    }
+
+    fn on_event(&mut self, t_ns: u64, level: EventLevel, source: &str, message: &str) {
+        let level = match level {
+            EventLevel::Info => 2,
+            EventLevel::Warning => 3,
+            EventLevel::Error => 4,
+        };
+        let log = Log {
+            timestamp: Time::from_ns(t_ns),
+            level,
+            message: message.into(),
+            name: source.into(),
+            file: String::new(),
+            line: 0,
+        };
+        self.w.write(topics::EVENTS, SchemaId::Log, t_ns, &log);
+    }
+
+    fn on_end(&mut self, _report: &FlightReport) {
+        self.drain_truth();
+        self.check();
+    }
+}

@@ -1,0 +1,75 @@
+//! What the flight loop tells the outside world (the flight log, a live view).
+
+use std::sync::Arc;
+
+use skein_link::LinkStats;
+use skein_mpc::{ActiveConstraint, Outcome, Plan};
+use skein_types::{DroneId, Setpoint, State};
+
+use crate::swarm::FlightReport;
+
+/// One drone's part of a round, as the observer sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct DroneRoundView<'a> {
+    /// State estimate handed to the controller.
+    pub measured: State,
+    /// Neighbour plans it was given.
+    pub inbox: &'a [(DroneId, Arc<Plan>)],
+    /// The plan it returned.
+    pub plan: &'a Plan,
+    /// How.
+    pub outcome: Outcome,
+    /// Controller step wall time (us).
+    pub step_us: f64,
+    /// Active collision constraints.
+    pub constraints: &'a [ActiveConstraint],
+}
+
+/// Mocap counters of a flight so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MocapCounters {
+    /// Frames received.
+    pub frames: u64,
+    /// Body measurements the estimators rejected.
+    pub rejected: u64,
+}
+
+/// Severity of a flight event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventLevel {
+    /// Routine.
+    Info,
+    /// Something went wrong and was handled.
+    Warning,
+    /// Something failed.
+    Error,
+}
+
+/// Callbacks from [`crate::Swarm::run_observed`]; every method has an empty default.
+/// Observers must be quick: they run inside the flight loop.
+pub trait FlightObserver: Send {
+    /// The flight starts at `t0_ns`; every drone holds `hold_plans[i]`.
+    fn on_start(&mut self, _t0_ns: u64, _hold_plans: &[Arc<Plan>]) {}
+    /// A round finished; `links` and `mocap` are the counters so far.
+    fn on_round(
+        &mut self,
+        _round: u64,
+        _t_ns: u64,
+        _drones: &[DroneRoundView<'_>],
+        _links: &[LinkStats],
+        _mocap: MocapCounters,
+    ) {
+    }
+    /// Setpoints were streamed at `t_ns`; `estimates` are the station's state estimates.
+    fn on_tick(&mut self, _t_ns: u64, _setpoints: &[Option<Setpoint>], _estimates: &[Option<State>]) {}
+    /// Something worth telling a reviewer happened.
+    fn on_event(&mut self, _t_ns: u64, _level: EventLevel, _source: &str, _message: &str) {}
+    /// The flight ended.
+    fn on_end(&mut self, _report: &FlightReport) {}
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoObserver;
+
+impl FlightObserver for NoObserver {}

@@ -1,0 +1,127 @@
+//! `skein report`: a flight's metrics and plots, recomputed from its log alone.
+
+use std::path::{Path, PathBuf};
+
+use skein_log::{
+    LogError, LogReader,
+    plots::{PlotData, write_plots},
+    records::{EndRecord, RoundRecord, TruthRecord},
+    topics,
+};
+use skein_metrics::{FlightMetrics, Summary, percentile};
+use skein_types::{Vec3, ellipsoidal_distance, ns_to_s};
+
+use crate::{
+    config::{ConfigError, FlightConfig},
+    sim::metrics_config,
+};
+
+/// Errors reading a flight back.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The log could not be read.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The config stored in the log is invalid.
+    #[error("config stored in the log: {0}")]
+    Config(#[from] ConfigError),
+}
+
+/// A flight log with its config.
+#[derive(Debug, Clone)]
+pub struct LoggedFlight {
+    /// The config the flight flew.
+    pub cfg: FlightConfig,
+    /// Everything readable in the log.
+    pub log: LogReader,
+}
+
+impl LoggedFlight {
+    /// Read a log and the config inside it.
+    pub fn open(path: &Path) -> Result<Self, ReportError> {
+        let log = LogReader::open(path)?;
+        let meta = log.metadata.get(topics::META_CONFIG).ok_or_else(|| LogError::Missing("config metadata".into()))?;
+        let toml = meta.get("toml").ok_or_else(|| LogError::Missing("config text".into()))?;
+        let name = meta.get("name").cloned().unwrap_or_else(|| "flight".into());
+        let cfg = FlightConfig::parse(toml, &format!("{} (config)", path.display()), &name)?;
+        Ok(Self { cfg, log })
+    }
+
+    /// The logged rounds.
+    pub fn rounds(&self) -> Result<Vec<RoundRecord>, LogError> {
+        self.log.decode_all(topics::ROUNDS)
+    }
+
+    /// The flight's summary, computed from the log with the code `skein sim` uses: ground
+    /// truth from `/sitl/truth`, step times from `/rounds`, wall time from `/end` (0 if the
+    /// log was cut short before it).
+    pub fn summary(&self) -> Result<Summary, LogError> {
+        let mut metrics = FlightMetrics::new(metrics_config(&self.cfg));
+        for t in self.log.decode_all::<TruthRecord>(topics::TRUTH)? {
+            let pos: Vec<Vec3> = t.pos.iter().map(|p| Vec3::from(*p)).collect();
+            let vel: Vec<Vec3> = t.vel.iter().map(|v| Vec3::from(*v)).collect();
+            if pos.len() == self.cfg.drones.len() && vel.len() == pos.len() {
+                metrics.observe(t.t_ns, &pos, &vel);
+            }
+        }
+        let steps: Vec<f64> = self.rounds()?.iter().flat_map(|r| r.drones.iter().map(|d| d.step_us)).collect();
+        let end: Option<EndRecord> = self.log.topic(topics::END).next().map(|m| m.decode()).transpose()?;
+        Ok(metrics.summary(&steps, end.map_or(0.0, |e| e.summary.wall_time_s)))
+    }
+
+    /// Data for the plots.
+    pub fn plot_data(&self) -> Result<PlotData, LogError> {
+        let truth: Vec<TruthRecord> = self.log.decode_all(topics::TRUTH)?;
+        let n = self.cfg.drones.len();
+        let z = self.cfg.mpc.z_scale;
+        let t0 = truth.first().map_or(0, |t| t.t_ns);
+        let mut tracks = vec![Vec::new(); n];
+        let mut min_distance = Vec::new();
+        // Tracks at 100 Hz; the closest pair as the minimum over each 20 ms window.
+        for chunk in truth.chunks(10) {
+            let mut closest = f64::INFINITY;
+            for t in chunk {
+                for i in 0..t.pos.len().min(n) {
+                    for j in i + 1..t.pos.len().min(n) {
+                        let d = Vec3::from(t.pos[i]) - Vec3::from(t.pos[j]);
+                        closest = closest.min(ellipsoidal_distance(&d, z));
+                    }
+                }
+            }
+            if let Some(first) = chunk.first() {
+                for (track, p) in tracks.iter_mut().zip(&first.pos) {
+                    track.push(*p);
+                }
+                if closest.is_finite() {
+                    min_distance.push((ns_to_s(first.t_ns.saturating_sub(t0)), closest));
+                }
+            }
+        }
+        let step_us = self
+            .rounds()?
+            .iter()
+            .map(|r| {
+                let mut us: Vec<f64> = r.drones.iter().map(|d| d.step_us).collect();
+                us.sort_by(f64::total_cmp);
+                (ns_to_s(r.t_ns.saturating_sub(t0)), percentile(&us, 50.0), us.last().copied().unwrap_or(0.0))
+            })
+            .collect();
+        let distance_label = if z == 1.0 { "Euclidean".to_string() } else { format!("ellipsoid, z scaled 1/{z}") };
+        Ok(PlotData {
+            title: self.cfg.name.clone(),
+            names: self.cfg.drones.iter().map(|d| d.name.clone()).collect(),
+            tracks,
+            starts: self.cfg.drones.iter().map(|d| d.start_world.into()).collect(),
+            goals: self.cfg.drones.iter().map(|d| d.goal_world.into()).collect(),
+            min_distance,
+            r_min_m: self.cfg.mpc.r_min_m,
+            distance_label,
+            step_us,
+        })
+    }
+
+    /// Write the plots into `dir`.
+    pub fn write_plots(&self, dir: &Path) -> Result<Vec<PathBuf>, LogError> {
+        write_plots(&self.plot_data()?, dir)
+    }
+}
