@@ -31,6 +31,10 @@ pub struct MocapSim {
 pub struct SitlConfig {
     /// Physics integration rate (Hz), at least 500.
     pub physics_hz: f64,
+    /// Ground-truth sampling rate for metrics and logs (Hz); divides `physics_hz`. At 100 Hz
+    /// a closest approach between samples is missed by under a millimetre (the distance is
+    /// quadratic near its minimum: error <= v_rel^2 dt^2 / (8 d)).
+    pub truth_hz: f64,
     /// Standard deviation of the gust force on each drone (N), a first-order Gauss-Markov process.
     pub gust_n: f64,
     /// Correlation time of gusts (s).
@@ -41,7 +45,7 @@ pub struct SitlConfig {
 
 impl Default for SitlConfig {
     fn default() -> Self {
-        Self { physics_hz: 500.0, gust_n: 0.002, gust_tau_s: 1.0, tilt_max_deg: 25.0 }
+        Self { physics_hz: 500.0, truth_hz: 100.0, gust_n: 0.002, gust_tau_s: 1.0, tilt_max_deg: 25.0 }
     }
 }
 
@@ -50,6 +54,9 @@ impl SitlConfig {
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let check = |name: &'static str, ok: bool, why: &str| if ok { Ok(()) } else { Err((name, why.to_string())) };
         check("physics_hz", self.physics_hz.is_finite() && self.physics_hz >= 500.0, "must be >= 500")?;
+        let ratio = self.physics_hz / self.truth_hz;
+        let divides = ratio.is_finite() && ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9;
+        check("truth_hz", self.truth_hz >= 50.0 && divides, "must be >= 50 and divide physics_hz")?;
         check("gust_n", self.gust_n.is_finite() && self.gust_n >= 0.0, "must be >= 0")?;
         check("gust_tau_s", self.gust_tau_s.is_finite() && self.gust_tau_s > 0.0, "must be > 0")?;
         check("tilt_max_deg", self.tilt_max_deg > 0.0 && self.tilt_max_deg < 60.0, "must be in (0, 60)")

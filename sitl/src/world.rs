@@ -28,6 +28,8 @@ pub struct SitlWorld {
     rng: Xoshiro256PlusPlus,
     metrics: Option<FlightMetrics>,
     truth: Option<Vec<TruthSample>>,
+    steps: u64,
+    truth_every: u64,
     pos_buf: Vec<Vec3>,
     vel_buf: Vec<Vec3>,
 }
@@ -65,6 +67,8 @@ impl SitlWorld {
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
             metrics: None,
             truth: None,
+            steps: 0,
+            truth_every: (cfg.physics_hz / cfg.truth_hz).round().max(1.0) as u64,
             pos_buf: Vec::new(),
             vel_buf: Vec::new(),
             mocap,
@@ -82,12 +86,12 @@ impl SitlWorld {
         &self.drones
     }
 
-    /// Feed ground truth into `metrics` at every physics step from now on.
+    /// Feed ground truth into `metrics` at `truth_hz` from now on.
     pub fn attach_metrics(&mut self, metrics: FlightMetrics) {
         self.metrics = Some(metrics);
     }
 
-    /// Keep every physics step's ground truth until [`Self::drain_truth`] takes it (flight logs).
+    /// Keep ground truth at `truth_hz` until [`Self::drain_truth`] takes it (flight logs).
     pub fn record_truth(&mut self) {
         self.truth.get_or_insert_with(Vec::new);
     }
@@ -145,7 +149,8 @@ impl SitlWorld {
             *gust = *gust * decay + kick * (self.cfg.gust_n * drive);
             cf.step(self.t_ns, dt_s, gust);
         }
-        if self.metrics.is_none() && self.truth.is_none() {
+        self.steps += 1;
+        if (self.metrics.is_none() && self.truth.is_none()) || self.steps % self.truth_every != 0 {
             return;
         }
         self.pos_buf.clear();

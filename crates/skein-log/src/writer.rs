@@ -39,6 +39,8 @@ impl LogWriter {
         let file = File::create(path).map_err(io)?;
         let writer = WriteOptions::new()
             .compression(Some(Compression::Zstd))
+            // Compress on the writing thread: worker threads would take cores from the solvers.
+            .compression_threads(0)
             .profile("skein")
             .library(concat!("skein ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
@@ -80,15 +82,22 @@ impl LogWriter {
         if self.writer.is_none() {
             return;
         }
-        let data = match serde_json::to_vec(msg) {
-            Ok(d) => d,
-            Err(e) => return self.fail(LogError::Encode(topic.to_string(), e.to_string())),
-        };
+        match serde_json::to_vec(msg) {
+            Ok(data) => self.write_json(topic, schema, t_ns, &data),
+            Err(e) => self.fail(LogError::Encode(topic.to_string(), e.to_string())),
+        }
+    }
+
+    /// Write an already encoded JSON message.
+    pub fn write_json(&mut self, topic: &str, schema: SchemaId, t_ns: u64, data: &[u8]) {
+        if self.writer.is_none() {
+            return;
+        }
         let Some(channel_id) = self.channel(topic, schema) else { return };
         let Some(entry) = self.channels.get_mut(topic) else { return };
         entry.1 = entry.1.wrapping_add(1);
         let header = MessageHeader { channel_id, sequence: entry.1, log_time: t_ns, publish_time: t_ns };
-        self.with_writer(|w| w.write_to_known_channel(&header, &data));
+        self.with_writer(|w| w.write_to_known_channel(&header, data));
         self.messages += 1;
         if self.last_flush.elapsed() >= FLUSH_EVERY {
             self.flush();

@@ -22,13 +22,15 @@ use skein_types::{Setpoint, State, Vec3};
 
 use crate::{
     config::FlightConfig,
+    live::LiveServer,
     observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters},
     swarm::FlightReport,
 };
 
-/// Writes a flight to an MCAP file as it flies.
+/// Records a flight as it flies: into an MCAP file, to a live Foxglove view, or both.
 pub struct FlightLog {
-    w: LogWriter,
+    file: Option<LogWriter>,
+    live: Option<LiveServer>,
     names: Vec<String>,
     goals: Vec<Vec3>,
     r_min_m: f64,
@@ -36,25 +38,15 @@ pub struct FlightLog {
     sitl: Option<Sitl>,
     truth: Vec<TruthSample>,
     error_reported: bool,
+    config: (String, String, u64),
 }
 
 impl FlightLog {
-    /// Create the log at `path` and write the config and software version as metadata.
-    pub fn create(path: &Path, cfg: &FlightConfig, seed: u64) -> Result<Self, LogError> {
-        let mut w = LogWriter::create(path)?;
-        w.metadata(
-            topics::META_CONFIG,
-            BTreeMap::from([("name".to_string(), cfg.name.clone()), ("toml".to_string(), cfg.source_toml.clone())]),
-        );
-        w.metadata(
-            topics::META_SOFTWARE,
-            BTreeMap::from([
-                ("skein".to_string(), env!("CARGO_PKG_VERSION").to_string()),
-                ("seed".to_string(), seed.to_string()),
-            ]),
-        );
-        Ok(Self {
-            w,
+    /// A recorder for a flight of `cfg` with noise seed `seed`, writing nowhere yet.
+    pub fn new(cfg: &FlightConfig, seed: u64) -> Self {
+        Self {
+            file: None,
+            live: None,
             names: cfg.drones.iter().map(|d| d.name.clone()).collect(),
             goals: cfg.drones.iter().map(|d| d.goal_world).collect(),
             r_min_m: cfg.mpc.r_min_m,
@@ -62,7 +54,31 @@ impl FlightLog {
             sitl: None,
             truth: Vec::new(),
             error_reported: false,
-        })
+            config: (cfg.name.clone(), cfg.source_toml.clone(), seed),
+        }
+    }
+
+    /// Also write an MCAP file at `path`, starting with the config and the software version
+    /// as metadata records.
+    pub fn with_file(mut self, path: &Path) -> Result<Self, LogError> {
+        let mut w = LogWriter::create(path)?;
+        let (name, toml, seed) = self.config.clone();
+        w.metadata(topics::META_CONFIG, BTreeMap::from([("name".to_string(), name), ("toml".to_string(), toml)]));
+        w.metadata(
+            topics::META_SOFTWARE,
+            BTreeMap::from([
+                ("skein".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+                ("seed".to_string(), seed.to_string()),
+            ]),
+        );
+        self.file = Some(w);
+        Ok(self)
+    }
+
+    /// Also serve the flight live (`skein sim --live`).
+    pub fn with_live(mut self, live: LiveServer) -> Self {
+        self.live = Some(live);
+        self
     }
 
     /// Also log the SITL plant's ground truth at every physics step (`/sitl/truth`).
@@ -72,7 +88,8 @@ impl FlightLog {
         self
     }
 
-    /// Write how the flight ended and close the file; returns the number of messages.
+    /// Write how the flight ended and close the file; returns the number of messages written
+    /// to it (0 without a file).
     pub fn finish(mut self, summary: &Summary, report: &FlightReport) -> Result<u64, LogError> {
         self.drain_truth();
         let end = EndRecord {
@@ -81,27 +98,42 @@ impl FlightLog {
             completed: report.completed,
             summary: summary.clone(),
         };
-        self.w.write(topics::END, SchemaId::End, report.t_end_ns, &end);
-        self.w.finish()
+        self.emit(topics::END, SchemaId::End, report.t_end_ns, &end);
+        self.file.take().map_or(Ok(0), LogWriter::finish)
+    }
+
+    /// Encode `msg` once and hand it to the file and the live view.
+    fn emit<T: serde::Serialize>(&mut self, topic: &str, schema: SchemaId, t_ns: u64, msg: &T) {
+        let Ok(data) = serde_json::to_vec(msg) else {
+            tracing::warn!(topic, "record could not be encoded");
+            return;
+        };
+        if let Some(f) = self.file.as_mut() {
+            f.write_json(topic, schema, t_ns, &data);
+        }
+        if let Some(l) = self.live.as_mut() {
+            l.publish(topic, schema, t_ns, &data);
+        }
     }
 
     fn drain_truth(&mut self) {
         let Some(sitl) = self.sitl.as_ref() else { return };
         sitl.world().drain_truth(&mut self.truth);
-        for s in self.truth.drain(..) {
+        for s in std::mem::take(&mut self.truth) {
             let rec = TruthRecord {
                 timestamp: Time::from_ns(s.t_ns),
                 t_ns: s.t_ns,
                 pos: s.pos_world.iter().map(|p| [p.x, p.y, p.z]).collect(),
                 vel: s.vel_world.iter().map(|v| [v.x, v.y, v.z]).collect(),
             };
-            self.w.write(topics::TRUTH, SchemaId::Truth, s.t_ns, &rec);
+            self.emit(topics::TRUTH, SchemaId::Truth, s.t_ns, &rec);
         }
     }
 
     fn check(&mut self) {
-        if let (Some(e), false) = (self.w.error(), self.error_reported) {
-            tracing::error!(path = %self.w.path().display(), error = %e, "flight log stopped; the flight goes on");
+        let Some(f) = self.file.as_ref() else { return };
+        if let (Some(e), false) = (f.error(), self.error_reported) {
+            tracing::error!(path = %f.path().display(), error = %e, "flight log stopped; the flight goes on");
             self.error_reported = true;
         }
     }
@@ -188,7 +220,7 @@ impl FlightObserver for FlightLog {
             t0_ns,
             plans: hold_plans.iter().map(|p| p.as_ref().clone()).collect(),
         };
-        self.w.write(topics::START, SchemaId::Start, t0_ns, &rec);
+        self.emit(topics::START, SchemaId::Start, t0_ns, &rec);
         self.check();
     }
 
@@ -228,9 +260,9 @@ impl FlightObserver for FlightLog {
                 })
                 .collect(),
         };
-        self.w.write(topics::ROUNDS, SchemaId::Round, t_ns, &rec);
+        self.emit(topics::ROUNDS, SchemaId::Round, t_ns, &rec);
         let scene = self.scene(t_ns, drones);
-        self.w.write(topics::SCENE, SchemaId::SceneUpdate, t_ns, &scene);
+        self.emit(topics::SCENE, SchemaId::SceneUpdate, t_ns, &scene);
         let links = LinkStatsRecord {
             timestamp: ts,
             links: links
@@ -245,9 +277,9 @@ impl FlightObserver for FlightLog {
                 })
                 .collect(),
         };
-        self.w.write(topics::LINK_STATS, SchemaId::LinkStats, t_ns, &links);
+        self.emit(topics::LINK_STATS, SchemaId::LinkStats, t_ns, &links);
         let m = MocapStatsRecord { timestamp: ts, frames: mocap.frames, rejected: mocap.rejected };
-        self.w.write(topics::MOCAP_STATS, SchemaId::MocapStats, t_ns, &m);
+        self.emit(topics::MOCAP_STATS, SchemaId::MocapStats, t_ns, &m);
         self.check();
     }
 
@@ -266,10 +298,10 @@ impl FlightObserver for FlightLog {
                 yaw: sp.yaw_rad(),
             })
             .collect();
-        self.w.write(topics::SETPOINTS, SchemaId::Setpoints, t_ns, &SetpointsRecord { timestamp: ts, t_ns, drones });
+        self.emit(topics::SETPOINTS, SchemaId::Setpoints, t_ns, &SetpointsRecord { timestamp: ts, t_ns, drones });
         for (i, est) in estimates.iter().enumerate() {
             let Some(est) = est else { continue };
-            let name = &self.names[i];
+            let name = self.names[i].clone();
             let tf = FrameTransform {
                 timestamp: ts,
                 parent_frame_id: "world".into(),
@@ -277,9 +309,9 @@ impl FlightObserver for FlightLog {
                 translation: est.pos_world.into(),
                 rotation: Quaternion::IDENTITY,
             };
-            self.w.write(topics::TF, SchemaId::FrameTransform, t_ns, &tf);
+            self.emit(topics::TF, SchemaId::FrameTransform, t_ns, &tf);
             let pose = PoseInFrame { timestamp: ts, frame_id: "world".into(), pose: pose_at(est.pos_world) };
-            self.w.write(&topics::pose(name), SchemaId::PoseInFrame, t_ns, &pose);
+            self.emit(&topics::pose(&name), SchemaId::PoseInFrame, t_ns, &pose);
         }
         self.check();
     }
@@ -298,7 +330,7 @@ impl FlightObserver for FlightLog {
             file: String::new(),
             line: 0,
         };
-        self.w.write(topics::EVENTS, SchemaId::Log, t_ns, &log);
+        self.emit(topics::EVENTS, SchemaId::Log, t_ns, &log);
     }
 
     fn on_end(&mut self, _report: &FlightReport) {

@@ -4,8 +4,10 @@
 
 pub mod bench;
 pub mod bus;
+pub mod clock;
 pub mod config;
 pub mod flightlog;
+pub mod live;
 pub mod observer;
 pub mod replay;
 pub mod report;

@@ -1,10 +1,6 @@
 //! SITL flights: a [`Swarm`] flying simulated Crazyflies, with ground-truth metrics.
 
-use std::{
-    path::{Path, PathBuf},
-    sync::Arc,
-    time::Instant,
-};
+use std::{path::PathBuf, sync::Arc, time::Instant};
 
 use skein_link::{Link, LinkUri};
 use skein_metrics::{FlightMetrics, MetricsConfig, Summary};
@@ -15,8 +11,10 @@ use skein_types::Clock;
 use skein_log::LogError;
 
 use crate::{
+    clock::PacedClock,
     config::FlightConfig,
     flightlog::FlightLog,
+    live::LiveServer,
     observer::{FlightObserver, NoObserver},
     swarm::{FlightError, FlightReport, Swarm},
 };
@@ -43,6 +41,10 @@ pub struct SimOptions {
     pub threads: Option<usize>,
     /// Write the flight log here.
     pub log: Option<PathBuf>,
+    /// Serve the flight over Foxglove's WebSocket protocol at this address (implies realtime).
+    pub live: Option<std::net::SocketAddr>,
+    /// Pace the simulation at wall-clock speed.
+    pub realtime: bool,
 }
 
 /// Errors of a SITL flight.
@@ -60,6 +62,9 @@ pub enum SimError {
     /// The flight log could not be created.
     #[error("flight log: {0}")]
     Log(#[from] LogError),
+    /// The live view could not listen.
+    #[error("live view on {0}: {1}")]
+    Live(std::net::SocketAddr, String),
     /// The async runtime could not start.
     #[error("runtime: {0}")]
     Runtime(#[from] std::io::Error),
@@ -81,22 +86,34 @@ pub fn metrics_config(cfg: &FlightConfig) -> MetricsConfig {
 /// Fly `cfg` in SITL with noise and losses seeded by `seed` on a runtime with `threads`
 /// worker threads (`None`: one per core), without a log.
 pub fn run_sim(cfg: &FlightConfig, seed: u64, threads: Option<usize>) -> Result<SimOutcome, SimError> {
-    run_sim_with(cfg, seed, &SimOptions { threads, log: None })
+    run_sim_with(cfg, seed, &SimOptions { threads, ..SimOptions::default() })
 }
 
 /// Fly `cfg` in SITL with `options`.
 pub fn run_sim_with(cfg: &FlightConfig, seed: u64, options: &SimOptions) -> Result<SimOutcome, SimError> {
     let workers = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_time().build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_all().build()?;
     rt.block_on(async {
-        let rig = SitlRig::new(cfg, seed)?;
-        match &options.log {
-            Some(path) => {
-                let log = FlightLog::create(path, cfg, seed)?.with_truth(rig.sitl.clone());
-                rig.fly_logged(cfg, seed, log, path).await
-            }
-            None => rig.fly(cfg, seed).await,
+        let mut rig = SitlRig::new(cfg, seed)?;
+        if options.realtime || options.live.is_some() {
+            rig.clock = Arc::new(PacedClock::new(rig.clock));
         }
+        if options.log.is_none() && options.live.is_none() {
+            return rig.fly(cfg, seed).await;
+        }
+        let mut rec = FlightLog::new(cfg, seed).with_truth(rig.sitl.clone());
+        if let Some(path) = &options.log {
+            rec = rec.with_file(path)?;
+        }
+        if let Some(addr) = options.live {
+            let server = LiveServer::start(addr).await.map_err(|e| SimError::Live(addr, e.to_string()))?;
+            tracing::warn!("live view on ws://{} (open it in the Foxglove app)", server.addr());
+            rec = rec.with_live(server);
+        }
+        let mut out = rig.fly_observed(cfg, seed, &mut rec).await?;
+        let written = rec.finish(&out.summary, &out.report);
+        out.log = options.log.clone().map(|p| (p, written));
+        Ok(out)
     })
 }
 
@@ -136,19 +153,6 @@ impl SitlRig {
     /// Fly `cfg` through this rig's seams and collect the ground truth.
     pub async fn fly(self, cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimError> {
         self.fly_observed(cfg, seed, &mut NoObserver).await
-    }
-
-    /// [`Self::fly`], writing the flight to `log` (created at `path`).
-    pub async fn fly_logged(
-        self,
-        cfg: &FlightConfig,
-        seed: u64,
-        mut log: FlightLog,
-        path: &Path,
-    ) -> Result<SimOutcome, SimError> {
-        let mut out = self.fly_observed(cfg, seed, &mut log).await?;
-        out.log = Some((path.to_path_buf(), log.finish(&out.summary, &out.report)));
-        Ok(out)
     }
 
     /// [`Self::fly`], telling `obs` what happens.

@@ -60,6 +60,12 @@ enum Cmd {
         /// Do not write a flight log.
         #[arg(long)]
         no_log: bool,
+        /// Pace the simulation at wall-clock speed, as a real flight runs.
+        #[arg(long)]
+        realtime: bool,
+        /// Serve the flight live to the Foxglove app (WebSocket); implies --realtime.
+        #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_name = "ADDR")]
+        live: Option<std::net::SocketAddr>,
     },
     /// Recompute a flight's summary from its log, and draw its plots.
     Report {
@@ -142,8 +148,9 @@ fn run(cli: Cli) -> Result<()> {
     };
     tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).init();
     match cli.command {
-        Cmd::Sim { config, seed, summary_json, threads, log, no_log } => {
-            sim(&config, seed, summary_json.as_deref(), threads, log, no_log)
+        Cmd::Sim { config, seed, summary_json, threads, log, no_log, realtime, live } => {
+            let log = if no_log { None } else { Some(log) };
+            sim(&config, seed, summary_json.as_deref(), SimFlags { threads, log, realtime, live })
         }
         Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
@@ -154,18 +161,22 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn sim(
-    config: &Path,
-    seed: u64,
-    summary_json: Option<&Path>,
+/// How `skein sim` runs: threads, log (`None`: no log; `Some(None)`: default path), pacing.
+struct SimFlags {
     threads: Option<usize>,
-    log: Option<PathBuf>,
-    no_log: bool,
-) -> Result<()> {
+    log: Option<Option<PathBuf>>,
+    realtime: bool,
+    live: Option<std::net::SocketAddr>,
+}
+
+fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -> Result<()> {
     let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
     say!("skein sim: {} ({} drones, seed {seed})", cfg.name, cfg.drones.len());
-    let log = if no_log { None } else { Some(log.unwrap_or_else(|| default_log_path(&cfg.name))) };
-    let options = SimOptions { threads, log };
+    let log = flags.log.map(|l| l.unwrap_or_else(|| default_log_path(&cfg.name)));
+    if let Some(addr) = flags.live {
+        say!("  live view    ws://{addr} (Foxglove: Open connection, Foxglove WebSocket)");
+    }
+    let options = SimOptions { threads: flags.threads, log, live: flags.live, realtime: flags.realtime };
     let out = run_sim_with(&cfg, seed, &options).with_context(|| format!("flying {}", config.display()))?;
     print_summary(&out.summary, cfg.mpc.r_min_m)?;
     let r = &out.report;

@@ -25,7 +25,8 @@ fn scratch(name: &str) -> PathBuf {
 
 fn sim_summary(seed: &str, name: &str) -> (Value, String) {
     let path = scratch(name);
-    let out = skein(&["sim", "--seed", seed, "--summary-json", path.to_str().unwrap()]);
+    let log = scratch(&format!("{name}.mcap"));
+    let out = skein(&["sim", "--seed", seed, "--summary-json", path.to_str().unwrap(), "--log", log.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("reached      10/10"), "{stdout}");
@@ -61,6 +62,40 @@ fn default_sim_flies_the_poster_scenario_safely_and_deterministically() {
     assert_eq!(flight_part(a.clone()), flight_part(b), "same seed, different flight");
     let (c, _) = sim_summary("8", "c.json");
     assert_ne!(a["min_distance_m"], c["min_distance_m"], "the seed should change the noise");
+}
+
+#[test]
+fn report_and_replay_reproduce_a_flight_from_its_log() {
+    let (summary, _) = sim_summary("3", "r.json");
+    let log = scratch("r.json.mcap");
+    let json = scratch("report.json");
+    let plots = scratch("plots");
+    let out =
+        skein(&["report", log.to_str().unwrap(), "--json", json.to_str().unwrap(), "--plots", plots.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let reported: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(reported, summary, "the report must reproduce the live summary exactly");
+    for name in ["trajectories_top", "trajectories_side", "min_distance", "step_time"] {
+        for ext in ["png", "svg"] {
+            let f = plots.join(format!("{name}.{ext}"));
+            assert!(
+                std::fs::metadata(&f).map(|m| m.len() > 10_000).unwrap_or(false),
+                "{} missing or empty",
+                f.display()
+            );
+        }
+    }
+    let out = skein(&["replay", log.to_str().unwrap(), "--check"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("reproduced bit for bit"));
+    // A changed controller parameter is caught, naming the round.
+    let text = std::fs::read_to_string(root().join("configs/sim/poster-10.toml")).unwrap();
+    let changed = scratch("changed.toml");
+    std::fs::write(&changed, text.replace("q_acc = 0.1 ", "q_acc = 0.12 ")).unwrap();
+    let out = skein(&["replay", log.to_str().unwrap(), "--check", "--config", changed.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("replay diverges at round 0 (cf1): control point"), "{err}");
 }
 
 #[test]
