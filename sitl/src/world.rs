@@ -150,7 +150,7 @@ impl SitlWorld {
             cf.step(self.t_ns, dt_s, gust);
         }
         self.steps += 1;
-        if (self.metrics.is_none() && self.truth.is_none()) || self.steps % self.truth_every != 0 {
+        if (self.metrics.is_none() && self.truth.is_none()) || !self.steps.is_multiple_of(self.truth_every) {
             return;
         }
         self.pos_buf.clear();
