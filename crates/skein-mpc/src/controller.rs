@@ -7,7 +7,9 @@ use crate::{
     DmpcParams, ParamError, Plan,
     collision::{self, Track},
     deadlock::Deadlock,
+    give_way::GiveWay,
     horizon::Horizon,
+    plan::Intent,
     qp::{self, QpStatus, Walls},
 };
 
@@ -88,6 +90,8 @@ pub struct StepOutput {
     pub iterations: u32,
     /// True while the drone detours round a deadlock (aims beside its goal).
     pub detouring: bool,
+    /// True while the drone steps out of a blocked neighbour's way (aims beside its goal).
+    pub giving_way: bool,
     /// True when the initial state came from the measurement (the drone had drifted from
     /// its plan, or there was none) rather than from the previous plan.
     pub reset: bool,
@@ -116,6 +120,7 @@ pub struct DmpcController {
     goal_world: Vec3,
     prev: Option<Plan>,
     deadlock: Deadlock,
+    give_way: GiveWay,
 }
 
 impl DmpcController {
@@ -123,7 +128,15 @@ impl DmpcController {
     pub fn new(id: DroneId, params: DmpcParams, goal_world: Vec3) -> Result<Self, StepError> {
         params.validate()?;
         let horizon = Horizon::new(&params)?;
-        Ok(Self { id, params, horizon, goal_world, prev: None, deadlock: Deadlock::default() })
+        Ok(Self {
+            id,
+            params,
+            horizon,
+            goal_world,
+            prev: None,
+            deadlock: Deadlock::default(),
+            give_way: GiveWay::default(),
+        })
     }
 
     /// The drone this controller flies.
@@ -167,6 +180,15 @@ impl DmpcController {
         };
         let conflicts = collision::conflicts(&self.horizon, &self.params, self.id, t, &own_prev, input.neighbours)?;
         let target = self.deadlock.target(&self.params, &x0, self.goal_world, !conflicts.is_empty());
+        let stuck = self.deadlock.stuck();
+        let target = self.give_way.target(
+            &self.params,
+            t,
+            (self.id, x0.pos_world),
+            (self.goal_world, target),
+            stuck,
+            input.neighbours,
+        );
         let mut sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Hard);
         if sol.status == QpStatus::Infeasible {
             sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Soft);
@@ -189,6 +211,7 @@ impl DmpcController {
             }
             None => self.fallback(t, &x0, sol.status),
         };
+        let plan = plan.with_intent(Intent { goal_world: self.goal_world, stuck });
         self.prev = Some(plan.clone());
         let detouring = self.deadlock.detouring();
         Ok(StepOutput {
@@ -199,6 +222,7 @@ impl DmpcController {
             wall_slack_m: sol.wall_slack,
             iterations: sol.iterations,
             detouring,
+            giving_way: self.give_way.active(),
             reset,
         })
     }

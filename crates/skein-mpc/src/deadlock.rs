@@ -15,6 +15,7 @@ use crate::DmpcParams;
 pub(crate) struct Deadlock {
     blocked_rounds: u32,
     detour_rounds: u32,
+    blocked: bool,
 }
 
 impl Deadlock {
@@ -23,6 +24,7 @@ impl Deadlock {
     pub fn target(&mut self, p: &DmpcParams, x0: &State, goal: Vec3, constrained: bool) -> Vec3 {
         let to_goal = goal - x0.pos_world;
         let blocked = constrained && x0.vel_world.norm() < p.deadlock_speed_mps && to_goal.norm() > p.deadlock_dist_m;
+        self.blocked = blocked;
         self.blocked_rounds = if blocked { self.blocked_rounds + 1 } else { 0 };
         if self.blocked_rounds >= p.deadlock_rounds {
             self.detour_rounds = 2 * p.deadlock_rounds;
@@ -35,6 +37,11 @@ impl Deadlock {
         let horiz = Vec3::new(to_goal.x, to_goal.y, 0.0);
         let right = if horiz.norm() > 1e-3 { Vec3::new(horiz.y, -horiz.x, 0.0) / horiz.norm() } else { Vec3::x() };
         goal + right * p.deadlock_offset_m.min(to_goal.norm())
+    }
+
+    /// True when blocked in the last round or detouring: the drone needs room.
+    pub fn stuck(&self) -> bool {
+        self.blocked || self.detour_rounds > 0
     }
 
     /// True while detouring.

@@ -10,6 +10,7 @@
 mod collision;
 mod controller;
 mod deadlock;
+mod give_way;
 mod horizon;
 mod params;
 mod plan;
@@ -19,5 +20,5 @@ pub use controller::{
     ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, StepError, StepInput, StepOutput,
 };
 pub use params::{DmpcParams, ParamError, SolverParams};
-pub use plan::{Plan, PlanRecord, PlanSample};
+pub use plan::{Intent, IntentRecord, Plan, PlanRecord, PlanSample};
 pub use qp::QpStatus;

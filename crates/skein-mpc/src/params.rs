@@ -76,6 +76,13 @@ pub struct DmpcParams {
     pub deadlock_rounds: u32,
     /// ... towards a point this far to the right of its goal (m).
     pub deadlock_offset_m: f64,
+    /// Give way: a drone within `give_way_near_m` of its goal steps out of the straight path
+    /// of a neighbour seen stuck within this time (s); 0 disables.
+    pub give_way_hold_s: f64,
+    /// ... to this far beyond r_plan + margin from that path (m, ellipsoidal) ...
+    pub give_way_clearance_m: f64,
+    /// ... (the near-goal distance, m).
+    pub give_way_near_m: f64,
     /// Replanning starts from the previous plan unless the measured position is further
     /// than this from it (m) ...
     pub replan_pos_m: f64,
@@ -142,6 +149,9 @@ impl Default for DmpcParams {
             deadlock_dist_m: 0.1,
             deadlock_rounds: 5,
             deadlock_offset_m: 0.5,
+            give_way_hold_s: 2.0,
+            give_way_clearance_m: 0.05,
+            give_way_near_m: 0.3,
             replan_pos_m: 0.1,
             replan_vel_mps: 0.3,
             solver: SolverParams::default(),
@@ -238,6 +248,9 @@ impl DmpcParams {
         non_negative("deadlock_speed_mps", self.deadlock_speed_mps)?;
         non_negative("deadlock_dist_m", self.deadlock_dist_m)?;
         non_negative("deadlock_offset_m", self.deadlock_offset_m)?;
+        non_negative("give_way_hold_s", self.give_way_hold_s)?;
+        non_negative("give_way_clearance_m", self.give_way_clearance_m)?;
+        non_negative("give_way_near_m", self.give_way_near_m)?;
         positive("replan_pos_m", self.replan_pos_m)?;
         positive("replan_vel_mps", self.replan_vel_mps)?;
         positive("solver.tol", self.solver.tol)?;

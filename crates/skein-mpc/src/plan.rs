@@ -14,6 +14,17 @@ pub struct Plan {
     /// Start time of the plan on the station clock (ns).
     pub t0_ns: u64,
     traj: Trajectory,
+    intent: Option<Intent>,
+}
+
+/// What a drone tells its neighbours along with its plan: where it is going and whether it
+/// is blocked on the way (see `give_way.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intent {
+    /// The drone's goal (m).
+    pub goal_world: Vec3,
+    /// True while the drone is blocked far from its goal (or detouring round a deadlock).
+    pub stuck: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -32,6 +43,9 @@ pub enum PlanRecord {
     Spline {
         /// Start time (ns).
         t0_ns: u64,
+        /// Goal and stuck flag shared with the plan.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        intent: Option<IntentRecord>,
         /// Degree.
         degree: usize,
         /// Knots (local time, s).
@@ -43,6 +57,9 @@ pub enum PlanRecord {
     Brake {
         /// Start time (ns).
         t0_ns: u64,
+        /// Goal and stuck flag shared with the plan.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        intent: Option<IntentRecord>,
         /// Start position (m).
         p0: [f64; 3],
         /// Start velocity (m/s).
@@ -52,6 +69,16 @@ pub enum PlanRecord {
         /// Time of the stop (s).
         t_stop_s: f64,
     },
+}
+
+/// The stored form of an [`Intent`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntentRecord {
+    /// Goal (m).
+    pub goal: [f64; 3],
+    /// Stuck.
+    pub stuck: bool,
 }
 
 impl PlanRecord {
@@ -65,15 +92,17 @@ impl PlanRecord {
 
 impl From<Plan> for PlanRecord {
     fn from(p: Plan) -> Self {
+        let intent = p.intent.map(|i| IntentRecord { goal: i.goal_world.into(), stuck: i.stuck });
         match p.traj {
             Trajectory::Spline { pos, .. } => PlanRecord::Spline {
                 t0_ns: p.t0_ns,
+                intent,
                 degree: pos.knots().degree(),
                 knots: pos.knots().as_slice().to_vec(),
                 ctrl: pos.ctrl().iter().map(|c| [c.x, c.y, c.z]).collect(),
             },
             Trajectory::Brake { p0, v0, acc, t_stop_s } => {
-                PlanRecord::Brake { t0_ns: p.t0_ns, p0: p0.into(), v0: v0.into(), acc: acc.into(), t_stop_s }
+                PlanRecord::Brake { t0_ns: p.t0_ns, intent, p0: p0.into(), v0: v0.into(), acc: acc.into(), t_stop_s }
             }
         }
     }
@@ -83,18 +112,20 @@ impl TryFrom<PlanRecord> for Plan {
     type Error = skein_spline::SplineError;
 
     fn try_from(r: PlanRecord) -> Result<Self, Self::Error> {
+        let to_intent = |i: Option<IntentRecord>| i.map(|i| Intent { goal_world: i.goal.into(), stuck: i.stuck });
         match r {
-            PlanRecord::Spline { t0_ns, degree, knots, ctrl } => {
+            PlanRecord::Spline { t0_ns, intent, degree, knots, ctrl } => {
                 let knots = Knots::new(degree, knots)?;
-                Plan::from_spline(t0_ns, Spline3::new(knots, ctrl.into_iter().map(Vec3::from).collect())?)
+                let plan = Plan::from_spline(t0_ns, Spline3::new(knots, ctrl.into_iter().map(Vec3::from).collect())?)?;
+                Ok(Plan { intent: to_intent(intent), ..plan })
             }
-            PlanRecord::Brake { t0_ns, p0, v0, acc, t_stop_s } => {
+            PlanRecord::Brake { t0_ns, intent, p0, v0, acc, t_stop_s } => {
                 let finite = p0.iter().chain(&v0).chain(&acc).chain([&t_stop_s]).all(|v| v.is_finite());
                 if !finite || t_stop_s < 0.0 {
                     return Err(skein_spline::SplineError::InvalidArgument("brake plan must be finite".into()));
                 }
                 let traj = Trajectory::Brake { p0: p0.into(), v0: v0.into(), acc: acc.into(), t_stop_s };
-                Ok(Plan { t0_ns, traj })
+                Ok(Plan { t0_ns, traj, intent: to_intent(intent) })
             }
         }
     }
@@ -116,7 +147,7 @@ impl Plan {
     pub fn from_spline(t0_ns: u64, pos: Spline3) -> Result<Self, skein_spline::SplineError> {
         let vel = pos.derivative()?;
         let acc = vel.derivative()?;
-        Ok(Self { t0_ns, traj: Trajectory::Spline { pos, vel, acc } })
+        Ok(Self { t0_ns, traj: Trajectory::Spline { pos, vel, acc }, intent: None })
     }
 
     /// A plan that brakes from `(p0, v0)` along the velocity with per-axis deceleration
@@ -128,6 +159,7 @@ impl Plan {
             return Self {
                 t0_ns,
                 traj: Trajectory::Brake { p0, v0: Vec3::zeros(), acc: Vec3::zeros(), t_stop_s: 0.0 },
+                intent: None,
             };
         }
         let dir = v0 / speed;
@@ -137,7 +169,18 @@ impl Plan {
             .map(|d| acc_max_mps2[d] / dir[d].abs())
             .fold(f64::INFINITY, f64::min);
         let t_stop_s = speed / decel;
-        Self { t0_ns, traj: Trajectory::Brake { p0, v0, acc: -dir * decel, t_stop_s } }
+        Self { t0_ns, traj: Trajectory::Brake { p0, v0, acc: -dir * decel, t_stop_s }, intent: None }
+    }
+
+    /// This plan, carrying `intent`.
+    pub fn with_intent(mut self, intent: Intent) -> Self {
+        self.intent = Some(intent);
+        self
+    }
+
+    /// The intent shared with this plan, if any.
+    pub fn intent(&self) -> Option<&Intent> {
+        self.intent.as_ref()
     }
 
     /// Local time (s) of `t_ns`, clamped at 0.
@@ -250,7 +293,8 @@ mod tests {
         let ctrl = (0..5).map(|i| Vec3::new(0.1 * i as f64, 1.0 / 3.0, -2.0f64.sqrt() * i as f64)).collect();
         let plans = [
             Plan::from_spline(42, Spline3::new(k, ctrl).unwrap()).unwrap(),
-            Plan::brake(7, Vec3::new(1.0, 2.0, 3.0), Vec3::new(0.3, -0.1, 0.7), Vec3::new(2.0, 2.0, 1.0)),
+            Plan::brake(7, Vec3::new(1.0, 2.0, 3.0), Vec3::new(0.3, -0.1, 0.7), Vec3::new(2.0, 2.0, 1.0))
+                .with_intent(Intent { goal_world: Vec3::new(0.5, 0.25, 1.0), stuck: true }),
         ];
         for p in plans {
             let json = serde_json::to_string(&p).unwrap();

@@ -104,7 +104,7 @@ pub fn run_transitions(
         let (mut ok_times, mut steps, mut failures) = (Vec::new(), Vec::new(), Failures::default());
         let mut compute_s = 0.0;
         for trial in 0..trials {
-            let trial_seed = seed ^ ((n as u64) << 32) ^ trial as u64;
+            let trial_seed = trial_seed(seed, n, trial);
             let flight = cfg.with_drones(random_drones(&cfg, spec, n, trial_seed)?)?;
             let sim = run_sim(&flight, trial_seed, None)?;
             let m = &sim.metrics;
@@ -137,6 +137,17 @@ pub fn run_transitions(
         );
     }
     Ok(out)
+}
+
+/// The seed of one trial: a hash of (benchmark seed, swarm size, trial), so that different
+/// benchmark seeds draw different scenarios (an XOR of the three would repeat them).
+fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
+    let mix = |mut z: u64| {
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    mix(mix(mix(seed.wrapping_add(0x9E37_79B9_7F4A_7C15)) ^ n as u64) ^ trial as u64)
 }
 
 /// The template with the benchmark's workspace, tolerance and deadline imposed.

@@ -3,6 +3,7 @@
 //! The binary `skein` (crate `skein`) is a thin CLI over this library.
 
 pub mod bench;
+pub mod bench_logging;
 pub mod bus;
 pub mod clock;
 pub mod config;

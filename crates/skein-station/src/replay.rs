@@ -110,7 +110,10 @@ fn difference(replayed: &Plan, logged: &Plan, out_now: &str, out_logged: &str) -
                     }
                 }
             }
-            (a.t0_ns() != b.t0_ns()).then(|| format!("start {} ns instead of {} ns", a.t0_ns(), b.t0_ns()))
+            if a.t0_ns() != b.t0_ns() {
+                return Some(format!("start {} ns instead of {} ns", a.t0_ns(), b.t0_ns()));
+            }
+            (bits(&a) != bits(&b)).then(|| format!("plan {a:?} instead of {b:?}"))
         }
         _ if a == b && bits(&a) == bits(&b) => None,
         _ => Some(format!("plan {a:?} instead of {b:?}")),

@@ -104,6 +104,18 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// What a flight log costs: MB per drone-minute, recorder time per round.
+    Logging {
+        /// Swarm sizes.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![10, 100])]
+        agents: Vec<usize>,
+        /// Where the logs go (kept for inspection).
+        #[arg(long, default_value = "runs/bench-logging")]
+        dir: PathBuf,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Random point-to-point transitions (Luis & Schoellig, RA-L 2019).
     Transitions {
         /// Swarm sizes.
@@ -158,6 +170,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Bench { bench: BenchCmd::Transitions { agents, trials, seed, json, config } } => {
             transitions(&config, &agents, trials, seed, json.as_deref())
         }
+        Cmd::Bench { bench: BenchCmd::Logging { agents, dir, json } } => logging(&agents, &dir, json.as_deref()),
     }
 }
 
@@ -304,6 +317,38 @@ fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: 
     if let Some(path) = json {
         let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
         write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
+    let template = FlightConfig::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
+    let results = skein_station::bench_logging::run_logging(&template, agents, dir)?;
+    say!(
+        "{:>6} {:>9} {:>10} {:>10} {:>14} {:>16} {:>14}",
+        "N",
+        "flight s",
+        "log MB",
+        "messages",
+        "MB/drone-min",
+        "log us/round",
+        "step us mean"
+    );
+    for r in &results {
+        say!(
+            "{:>6} {:>9.2} {:>10.2} {:>10} {:>14.3} {:>16.0} {:>14.0}",
+            r.agents,
+            r.flight_s,
+            r.bytes as f64 / 1e6,
+            r.messages,
+            r.mb_per_drone_minute,
+            r.log_us_per_round,
+            r.step_us_mean
+        );
+    }
+    if let Some(path) = json {
+        write_json(path, &results)?;
         say!("results written to {}", path.display());
     }
     Ok(())
