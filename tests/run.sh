@@ -8,6 +8,18 @@ if ! cargo fmt --version >/dev/null 2>&1 || ! cargo clippy --version >/dev/null 
     rustup component add rustfmt clippy
 fi
 
+# Real peers for the interop tests (PyPI packages pinned in tests/python/requirements.txt),
+# in a venv under target/ made here; without python3 those tests say SKIPPED and pass.
+if command -v python3 >/dev/null 2>&1; then
+    if [ ! -x target/pyenv/bin/python ]; then
+        python3 -m venv target/pyenv
+    fi
+    target/pyenv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+    export SKEIN_PYTHON="$PWD/target/pyenv/bin/python"
+else
+    echo "tests/run.sh: python3 not found; the Python interop tests will be skipped" >&2
+fi
+
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo test --workspace --locked

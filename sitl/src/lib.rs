@@ -14,7 +14,7 @@ pub use crazyflie::{CrazyflieSim, OnboardGains};
 pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
 pub use world::{SitlWorld, TruthSample};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The simulated mocap system: frame rate (Hz) and position noise (m, standard deviation).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,7 +26,7 @@ pub struct MocapSim {
 }
 
 /// SITL settings (`[sitl]` in a config).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SitlConfig {
     /// Physics integration rate (Hz), at least 500.

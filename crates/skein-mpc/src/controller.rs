@@ -101,10 +101,10 @@ pub struct StepOutput {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StepError {
     /// Invalid parameters.
-    #[error("invalid MPC parameter {0}")]
+    #[error("invalid MPC parameter")]
     Params(#[from] ParamError),
     /// The spline machinery rejected the configuration.
-    #[error("spline setup: {0}")]
+    #[error("spline setup failed")]
     Spline(#[from] skein_spline::SplineError),
     /// The state estimate is not finite and there is no plan to fall back on.
     #[error("non-finite state estimate and no previous plan")]

@@ -1,6 +1,6 @@
 //! Tuning parameters of the point-to-point DMPC (poster Table 1 plus the safety choices).
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use skein_types::Vec3;
 
 /// Parameters of [`crate::DmpcController`]. Defaults are the poster's Table 1 where it has
@@ -8,7 +8,7 @@ use skein_types::Vec3;
 ///
 /// Deserialises from a config's `[mpc]` table (every key optional, unknown keys rejected);
 /// the workspace corners come from `[workspace]` and are set by the config loader.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DmpcParams {
     /// Sampling time h (s): one control round.
@@ -93,7 +93,7 @@ pub struct DmpcParams {
 }
 
 /// Settings handed to clarabel (`[mpc.solver]` in a config).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SolverParams {
     /// Absolute and relative duality-gap and feasibility tolerance.
@@ -161,11 +161,15 @@ impl Default for DmpcParams {
 
 /// `[f64; 3]` in configs for `Vec3` fields.
 mod vec3 {
-    use serde::{Deserialize, Deserializer};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
     use skein_types::Vec3;
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
         <[f64; 3]>::deserialize(d).map(Vec3::from)
+    }
+
+    pub fn serialize<S: Serializer>(v: &Vec3, s: S) -> Result<S::Ok, S::Error> {
+        <[f64; 3]>::from(*v).serialize(s)
     }
 }
 

@@ -2,7 +2,7 @@
 
 use std::{collections::HashSet, fmt, path::Path, sync::Arc};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use skein_link::LinkUri;
 use skein_mpc::DmpcParams;
 use skein_sitl::SitlConfig;
@@ -43,7 +43,7 @@ struct WorkspaceSection {
 }
 
 /// `[bus]`: how predictions travel between drone tasks.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BusConfig {
     /// Extra communication delay (rounds). 0: a plan shared at the end of round k is used
@@ -60,7 +60,7 @@ impl Default for BusConfig {
 }
 
 /// `[link]`: setpoint streaming.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkConfig {
     /// Setpoints per second per drone.
@@ -74,7 +74,7 @@ impl Default for LinkConfig {
 }
 
 /// `[mission]`: when a flight is done.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MissionConfig {
     /// Give up after this long (s).
@@ -94,7 +94,7 @@ impl Default for MissionConfig {
 }
 
 /// `[mocap]`: the motion-capture system.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MocapConfig {
     /// Which system: `sitl` (the simulated one; NatNet, Qualisys and VRPN come later).
@@ -106,7 +106,7 @@ pub struct MocapConfig {
 }
 
 /// Kinds of mocap systems.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MocapKind {
     /// Poses from the SITL plant.
@@ -228,13 +228,48 @@ impl FlightConfig {
                 rigid_body: Some(d.rigid_body.to_string()),
             })
             .collect();
-        let drones = validate_drones(&raw, &self.mpc, false).map_err(|(key, reason)| ConfigError {
-            file: self.name.clone(),
-            key,
-            line_col: None,
-            reason,
-        })?;
-        Ok(Self { drones, ..self.clone() })
+        let err = |key: String, reason: String| ConfigError { file: self.name.clone(), key, line_col: None, reason };
+        let drones = validate_drones(&raw, &self.mpc, false).map_err(|(k, r)| err(k, r))?;
+        let mut cfg = Self { drones, ..self.clone() };
+        cfg.source_toml = cfg.to_toml().map_err(|r| err(String::new(), r))?;
+        Ok(cfg)
+    }
+
+    /// This config as TOML text (what a generated flight's log keeps), parsing back to it.
+    pub fn to_toml(&self) -> Result<String, String> {
+        let e = |e: toml::ser::Error| e.to_string();
+        let mut t = toml::Table::new();
+        t.insert("name".into(), self.name.clone().into());
+        let sections: [(&str, toml::Table); 6] = [
+            ("mpc", toml::Table::try_from(&self.mpc).map_err(e)?),
+            ("bus", toml::Table::try_from(self.bus).map_err(e)?),
+            ("link", toml::Table::try_from(self.link).map_err(e)?),
+            ("mission", toml::Table::try_from(self.mission).map_err(e)?),
+            ("mocap", toml::Table::try_from(self.mocap).map_err(e)?),
+            ("sitl", toml::Table::try_from(&self.sitl).map_err(e)?),
+        ];
+        for (k, v) in sections {
+            t.insert(k.into(), v.into());
+        }
+        let mut ws = toml::Table::new();
+        ws.insert("min".into(), <[f64; 3]>::from(self.mpc.workspace_min).to_vec().into());
+        ws.insert("max".into(), <[f64; 3]>::from(self.mpc.workspace_max).to_vec().into());
+        t.insert("workspace".into(), ws.into());
+        let drones: Vec<toml::Value> = self
+            .drones
+            .iter()
+            .map(|d| {
+                let mut dt = toml::Table::new();
+                dt.insert("name".into(), d.name.clone().into());
+                dt.insert("uri".into(), d.uri.to_string().into());
+                dt.insert("start".into(), <[f64; 3]>::from(d.start_world).to_vec().into());
+                dt.insert("goal".into(), <[f64; 3]>::from(d.goal_world).to_vec().into());
+                dt.insert("rigid_body".into(), d.rigid_body.to_string().into());
+                toml::Value::Table(dt)
+            })
+            .collect();
+        t.insert("drones".into(), toml::Value::Array(drones));
+        toml::to_string(&t).map_err(e)
     }
 
     /// Parse and validate config text; `file` names it in errors, `default_name` is used
@@ -348,11 +383,9 @@ fn validate_drones(raw: &[DroneSection], p: &DmpcParams, template: bool) -> Resu
             let v = Vec3::from(v);
             let inside = (0..3).all(|a| v[a].is_finite() && v[a] >= p.workspace_min[a] && v[a] <= p.workspace_max[a]);
             if !inside {
-                return Err((
-                    key(field),
-                    format!("{v:?} is outside the workspace [{:?}, {:?}]", p.workspace_min, p.workspace_max)
-                        .replace('\n', ""),
-                ));
+                let f = |v: Vec3| format!("({:.3}, {:.3}, {:.3})", v.x, v.y, v.z);
+                let why = format!("{} is outside the workspace {} to {}", f(v), f(p.workspace_min), f(p.workspace_max));
+                return Err((key(field), why));
             }
         }
         let (start, goal) = (Vec3::from(d.start), Vec3::from(d.goal));
@@ -440,6 +473,27 @@ mod tests {
             assert_eq!(e.key, key, "{e}");
             assert!(e.to_string().starts_with("t.toml"), "{e}");
         }
+    }
+
+    #[test]
+    fn generated_flights_store_the_config_they_fly() {
+        let cfg = parse(OK).unwrap();
+        let mut drones = cfg.drones.clone();
+        drones.truncate(1);
+        drones[0].goal_world = Vec3::new(0.5, 0.5, 1.5);
+        let mut template = cfg.clone();
+        template.mpc.workspace_max.x = 2.5;
+        template.mission.max_time_s = 12.0;
+        let g = template.with_drones(drones).unwrap();
+        let again = FlightConfig::parse(&g.source_toml, "g", "g").unwrap();
+        assert_eq!(again.drones, g.drones);
+        assert_eq!(again.mpc, g.mpc);
+        assert_eq!(again.mission, g.mission);
+        assert_eq!(again.sitl, g.sitl);
+        assert_eq!(
+            FlightConfig { source_toml: String::new(), ..again },
+            FlightConfig { source_toml: String::new(), ..g }
+        );
     }
 
     #[test]

@@ -27,7 +27,7 @@ pub enum ReplayError {
     #[error(transparent)]
     Log(#[from] LogError),
     /// A controller could not be rebuilt or stepped.
-    #[error("controller: {0}")]
+    #[error("controller failed")]
     Controller(#[from] StepError),
     /// The log refers to a plan it does not contain.
     #[error("round {round}: drone {drone} had a plan of drone {of} from t = {t0_ns} ns that the log lacks")]

@@ -23,7 +23,7 @@ pub enum ReportError {
     #[error(transparent)]
     Log(#[from] LogError),
     /// The config stored in the log is invalid.
-    #[error("config stored in the log: {0}")]
+    #[error("config stored in the log is invalid")]
     Config(#[from] ConfigError),
 }
 

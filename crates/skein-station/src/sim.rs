@@ -60,13 +60,13 @@ pub enum SimError {
     #[error("SITL setup: {0}")]
     Setup(String),
     /// The flight log could not be created.
-    #[error("flight log: {0}")]
+    #[error("flight log")]
     Log(#[from] LogError),
     /// The live view could not listen.
     #[error("live view on {0}: {1}")]
     Live(std::net::SocketAddr, String),
     /// The async runtime could not start.
-    #[error("runtime: {0}")]
+    #[error("async runtime")]
     Runtime(#[from] std::io::Error),
 }
 

@@ -25,7 +25,7 @@ use crate::{
 #[derive(Debug, thiserror::Error)]
 pub enum FlightError {
     /// A controller could not run (bad parameters, or no state at all).
-    #[error("controller of {drone}: {source}")]
+    #[error("controller of {drone} failed")]
     Controller {
         /// Which drone.
         drone: String,
@@ -33,7 +33,7 @@ pub enum FlightError {
         source: StepError,
     },
     /// The mocap source failed.
-    #[error("mocap: {0}")]
+    #[error("mocap source failed")]
     Mocap(#[from] MocapError),
     /// Some rigid bodies were never seen.
     #[error("no mocap data for rigid bodies {0:?} within {1} s")]
@@ -335,12 +335,15 @@ impl Swarm {
         obs.on_tick(t_ns, &sent, &estimates);
     }
 
+    /// Every drone's estimate is within tolerance of its goal and its plan has come to rest
+    /// there (the plan's velocity, not the estimate's: with many drones, one noisy velocity
+    /// estimate over the threshold would otherwise keep resetting the settle timer).
     fn all_arrived(&self, t_ns: u64) -> bool {
         let m = &self.cfg.mission;
         self.drones.iter().zip(&self.cfg.drones).all(|(d, c)| {
-            d.estimator.predict(t_ns).is_some_and(|s| {
-                (s.pos_world - c.goal_world).norm() < m.goal_tol_m && s.vel_world.norm() < m.goal_vel_tol_mps
-            })
+            let near = d.estimator.predict(t_ns).is_some_and(|s| (s.pos_world - c.goal_world).norm() < m.goal_tol_m);
+            let resting = d.plan.as_ref().is_some_and(|p| p.sample(t_ns).vel_world.norm() < m.goal_vel_tol_mps);
+            near && resting
         })
     }
 }

@@ -99,6 +99,31 @@ fn report_and_replay_reproduce_a_flight_from_its_log() {
 }
 
 #[test]
+fn a_station_killed_mid_flight_leaves_a_log_readable_to_within_a_second_of_the_kill() {
+    use std::io::{BufRead, BufReader};
+    let log = scratch("killed.mcap");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_skein"))
+        .args(["sim", "--realtime", "--log", log.to_str().unwrap()])
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The first line is printed just before the flight starts.
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let started = std::time::Instant::now();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    child.kill().unwrap(); // SIGKILL
+    let killed_after = started.elapsed().as_secs_f64();
+    child.wait().unwrap();
+    let r = skein_log::LogReader::open(&log).unwrap();
+    assert!(r.topic(skein_log::topics::END).next().is_none(), "the flight should not have finished");
+    let last_s = r.last_t_ns().unwrap() as f64 * 1e-9;
+    assert!(last_s >= killed_after - 1.1, "readable up to {last_s:.2} s, killed at {killed_after:.2} s");
+    assert!(r.topic(skein_log::topics::ROUNDS).count() >= 5);
+}
+
+#[test]
 fn validate_names_file_line_key_and_reason() {
     let good = root().join("configs/sim/poster-10.toml");
     let text = std::fs::read_to_string(&good).unwrap();

@@ -1,0 +1,61 @@
+//! Our flight logs read by a reader no one here wrote: the official Python `mcap` package
+//! (installed into `target/pyenv` by `tests/run.sh`) opens them with CRC validation, decodes
+//! every message of every channel, and reads back the poses we logged.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::{collections::BTreeMap, path::PathBuf, process::Command};
+
+use serde_json::Value;
+use skein_e2e::circle_config;
+use skein_log::{LogReader, foxglove::FrameTransform, topics};
+use skein_station::{SimOptions, run_sim_with};
+
+/// The Python of the test venv: `$SKEIN_PYTHON`, else `target/pyenv/bin/python`.
+fn python() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("SKEIN_PYTHON") {
+        return Some(PathBuf::from(p));
+    }
+    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/pyenv/bin/python");
+    venv.exists().then_some(venv)
+}
+
+#[test]
+fn the_python_mcap_reader_validates_and_decodes_our_log() {
+    let Some(py) = python() else {
+        eprintln!("SKIPPED: no Python peers (run ./tests/run.sh, which installs them into target/pyenv)");
+        return;
+    };
+    let path = std::env::temp_dir().join(format!("skein-py-{}.mcap", std::process::id()));
+    let cfg = circle_config(3, 1.0, "");
+    let out = run_sim_with(&cfg, 2, &SimOptions { log: Some(path.clone()), ..SimOptions::default() }).unwrap();
+    assert!(out.log.as_ref().unwrap().1.is_ok());
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python/read_log.py");
+    let run = Command::new(&py).arg(&script).arg(&path).output().expect("python runs");
+    assert!(run.status.success(), "python reader failed: {}", String::from_utf8_lossy(&run.stderr));
+    let py_view: Value = serde_json::from_slice(&run.stdout).unwrap();
+
+    let ours = LogReader::open(&path).unwrap();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    for m in &ours.messages {
+        *counts.entry(m.topic.clone()).or_default() += 1;
+    }
+    let py_counts: BTreeMap<String, u64> =
+        py_view["counts"].as_object().unwrap().iter().map(|(k, v)| (k.clone(), v.as_u64().unwrap())).collect();
+    assert_eq!(py_counts, counts, "every message of every channel");
+    assert_eq!(py_view["schemas"]["/tf"], "foxglove.FrameTransform");
+    assert_eq!(py_view["schemas"]["/scene"], "foxglove.SceneUpdate");
+    assert_eq!(py_view["metadata"]["config"]["name"], "circle");
+
+    let tf: Vec<FrameTransform> = ours.decode_all(topics::TF).unwrap();
+    let py_tf = py_view["tf"].as_array().unwrap();
+    assert_eq!(py_tf.len(), tf.len());
+    let logged_times: Vec<u64> = ours.topic(topics::TF).map(|m| m.t_ns).collect();
+    for ((row, ours), t) in py_tf.iter().zip(&tf).zip(logged_times) {
+        assert_eq!(row[0].as_u64().unwrap(), t);
+        assert_eq!(row[1], ours.child_frame_id.as_str());
+        assert_eq!(row[2].as_f64().unwrap(), ours.translation.x, "poses must be equal to the bit");
+        assert_eq!(row[3].as_f64().unwrap(), ours.translation.y);
+        assert_eq!(row[4].as_f64().unwrap(), ours.translation.z);
+    }
+}
