@@ -40,3 +40,14 @@ fn same_seed_same_flight_other_seed_other_noise() {
     assert_eq!(a.summary.transition_time_s, b.summary.transition_time_s);
     assert_ne!(a.final_pos_world, c.final_pos_world);
 }
+
+#[test]
+fn a_full_disk_stops_the_log_not_the_flight() {
+    // /dev/full accepts the file but fails every write with ENOSPC.
+    let cfg = circle_config(2, 1.0, "");
+    let opts = skein_station::SimOptions { log: Some("/dev/full".into()), ..Default::default() };
+    let out = skein_station::run_sim_with(&cfg, 1, &opts).unwrap();
+    assert_eq!(out.summary.reached, 2, "the flight must go on");
+    let (_, written) = out.log.unwrap();
+    assert!(written.is_err(), "the write error must be reported");
+}

@@ -43,7 +43,8 @@ pub struct LogReader {
 
 impl LogReader {
     /// Read `path`. A damaged or truncated tail is not an error: everything before it is
-    /// returned and `truncated` says why reading stopped. Chunk CRCs are checked.
+    /// returned and `truncated` says why reading stopped. CRCs of complete chunks are checked;
+    /// of a partial last chunk, what still decompresses is returned unchecked.
     pub fn open(path: &Path) -> Result<Self, LogError> {
         let buf = std::fs::read(path).map_err(|e| LogError::Io(path.display().to_string(), e.to_string()))?;
         Self::from_bytes(&buf)

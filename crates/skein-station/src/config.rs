@@ -191,20 +191,16 @@ pub struct FlightConfig {
 impl FlightConfig {
     /// Read and validate a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: file.clone(),
-            key: String::new(),
-            line_col: None,
-            reason: format!("cannot read: {e}"),
-        })?;
-        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
-        Self::parse(&text, &file, &stem)
+        Self::read(path, false)
     }
 
     /// Read a template: a config whose drones a generator supplies (benchmarks); it may
     /// list none. Call [`Self::with_drones`] before flying it.
     pub fn load_template(path: &Path) -> Result<Self, ConfigError> {
+        Self::read(path, true)
+    }
+
+    fn read(path: &Path, template: bool) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: file.clone(),
@@ -213,7 +209,7 @@ impl FlightConfig {
             reason: format!("cannot read: {e}"),
         })?;
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
-        Self::parse_inner(&text, &file, &stem, true)
+        Self::parse_inner(&text, &file, &stem, template)
     }
 
     /// This config with `drones` instead of its own, validated as a flight.
