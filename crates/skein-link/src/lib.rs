@@ -5,6 +5,8 @@
 //! `send` queues or writes without waiting, `poll` drains what has arrived. The station
 //! cannot tell SITL from hardware except by the URI.
 
+pub mod crtp;
+pub mod mav;
 mod uri;
 
 pub use uri::{LinkUri, UriError};

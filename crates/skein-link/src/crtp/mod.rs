@@ -1,0 +1,1 @@
+//! CRTP codec (Crazyflie): pure, no I/O. See `docs/links.md`.
