@@ -11,17 +11,9 @@ use std::{
 };
 
 use serde_json::Value;
+use skein_e2e::python;
 use skein_log::{LogReader, foxglove::FrameTransform, topics};
 use skein_station::{FlightConfig, SimOptions, run_sim_with};
-
-/// The Python of the test venv: `$SKEIN_PYTHON`, else `target/pyenv/bin/python`.
-fn python() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os("SKEIN_PYTHON") {
-        return Some(PathBuf::from(p));
-    }
-    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/pyenv/bin/python");
-    venv.exists().then_some(venv)
-}
 
 /// Run the Python reader on `path` (with `--truncated` for a cut file).
 fn python_read(py: &Path, path: &Path, truncated: bool) -> Value {

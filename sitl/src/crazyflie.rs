@@ -40,6 +40,7 @@ pub struct CrazyflieSim {
     last_setpoint_ns: u64,
     vel_integral: Vec3,
     locked: bool,
+    ext_poses: u64,
 }
 
 impl CrazyflieSim {
@@ -55,6 +56,7 @@ impl CrazyflieSim {
             last_setpoint_ns: t_ns,
             vel_integral: zero,
             locked: false,
+            ext_poses: 0,
         })
     }
 
@@ -62,6 +64,17 @@ impl CrazyflieSim {
     pub fn set_setpoint(&mut self, t_ns: u64, sp: Setpoint) {
         self.setpoint = sp;
         self.last_setpoint_ns = t_ns;
+    }
+
+    /// An external pose arrived (mocap forwarded by the station). The simulated estimator is
+    /// perfect, so the pose is only counted: tests check that forwarding reaches the drone.
+    pub fn external_pose(&mut self) {
+        self.ext_poses += 1;
+    }
+
+    /// External poses received so far.
+    pub fn external_poses(&self) -> u64 {
+        self.ext_poses
     }
 
     /// Cut the motors (emergency stop); they stay off.

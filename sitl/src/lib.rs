@@ -7,6 +7,8 @@
 //! default), so a flight runs as fast as the computer allows and is deterministic for a seed.
 
 mod crazyflie;
+pub mod net;
+pub mod px4;
 mod seams;
 mod world;
 

@@ -56,7 +56,7 @@ impl Link for SitlLink {
         Ok(())
     }
 
-    fn poll(&mut self, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+    fn poll(&mut self, _t_ns: u64, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
         Ok(())
     }
 

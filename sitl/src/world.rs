@@ -121,6 +121,7 @@ impl SitlWorld {
                 }
             }
             Command::EmergencyStop => cf.lock(),
+            Command::ExternalPose { .. } => cf.external_pose(),
         }
     }
 

@@ -1,6 +1,22 @@
 //! Helpers for skein's end-to-end tests.
 
+use std::path::PathBuf;
+
 use skein_station::FlightConfig;
+
+/// The Python of the test venv: `$SKEIN_PYTHON`, else `target/pyenv/bin/python`.
+pub fn python() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("SKEIN_PYTHON") {
+        return Some(PathBuf::from(p));
+    }
+    let venv = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/pyenv/bin/python");
+    venv.exists().then_some(venv)
+}
+
+/// The repository's root (configs are found from here).
+pub fn root() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
 
 /// A config of `n` drones on a circle of `radius` (m) at 1 m height, each flying to the
 /// antipodal point, with `extra` TOML prepended (sections such as `[bus]`).

@@ -22,10 +22,17 @@ pub enum Command {
     NotifyStop,
     /// Cut the motors now.
     EmergencyStop,
+    /// The drone's pose from motion capture, forwarded as external position/pose.
+    ExternalPose {
+        /// Position (m, world frame).
+        pos_world: skein_types::Vec3,
+        /// Attitude, world from body.
+        quat_world_body: skein_types::UnitQuaternion<f64>,
+    },
 }
 
 /// Something a drone reported.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Telemetry {
     /// The drone's own state estimate.
     State {
@@ -33,6 +40,13 @@ pub enum Telemetry {
         t_ns: u64,
         /// The estimate.
         state: skein_types::State,
+    },
+    /// The drone's flight mode or arming state changed (human-readable, e.g. `offboard, armed`).
+    Mode {
+        /// Time the report was received (ns).
+        t_ns: u64,
+        /// What the drone reports.
+        mode: String,
     },
     /// Battery voltage (V).
     Battery {
@@ -54,6 +68,10 @@ pub struct LinkStats {
     pub lost: u64,
     /// Packets received from the drone.
     pub received: u64,
+    /// Received packets that did not decode (bad CRC, unknown message, refused signature).
+    pub rejected: u64,
+    /// Last measured round trip (us): command to acknowledgement; `None` where not measurable.
+    pub rtt_us: Option<u32>,
 }
 
 /// Errors of a link.
@@ -71,8 +89,17 @@ pub enum LinkError {
 pub trait Link: Send {
     /// Send a command at station time `t_ns`.
     fn send(&mut self, t_ns: u64, cmd: &Command) -> Result<(), LinkError>;
-    /// Append the telemetry received since the last call to `out`.
-    fn poll(&mut self, out: &mut Vec<Telemetry>) -> Result<(), LinkError>;
+    /// Append the telemetry received since the last call to `out`; `t_ns` is station time.
+    fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError>;
     /// Counters so far.
     fn stats(&self) -> LinkStats;
+    /// True once the drone follows streamed setpoints (a PX4 in offboard mode and armed; a
+    /// Crazyflie at once). The station streams hold setpoints until every link is ready.
+    fn ready(&self) -> bool {
+        true
+    }
+    /// Why the link is not ready and never will be (e.g. the vehicle refused offboard mode).
+    fn failure(&self) -> Option<String> {
+        None
+    }
 }

@@ -118,7 +118,11 @@ fn query<'a>(uri: &str, q: Option<&'a str>, known: &[&str]) -> Result<Vec<(&'a s
         .filter(|p| !p.is_empty())
         .map(|p| {
             let (k, v) = p.split_once('=').unwrap_or((p, ""));
-            if known.contains(&k) { Ok((k, v)) } else { Err(bad(uri, format!("unknown parameter `{k}` (known: {})", known.join(", ")))) }
+            if known.contains(&k) {
+                Ok((k, v))
+            } else {
+                Err(bad(uri, format!("unknown parameter `{k}` (known: {})", known.join(", "))))
+            }
         })
         .collect()
 }
@@ -256,7 +260,8 @@ mod tests {
             LinkUri::Radio { device: 0, channel: 80, rate: RadioRate::R2M, address: [0xE7; 5] }
         );
         assert_eq!(p("udp://localhost:1234").unwrap(), LinkUri::CrtpUdp { addr: "127.0.0.1:1234".parse().unwrap() });
-        let LinkUri::MavlinkSerial { path, baud, .. } = p("mavlink+serial:///dev/ttyACM0:921600?sysid=7").unwrap() else {
+        let LinkUri::MavlinkSerial { path, baud, .. } = p("mavlink+serial:///dev/ttyACM0:921600?sysid=7").unwrap()
+        else {
             panic!()
         };
         assert_eq!((path.as_str(), baud), ("/dev/ttyACM0", 921_600));

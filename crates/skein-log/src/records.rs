@@ -133,6 +133,12 @@ pub struct LinkStatsEntry {
     pub lost: u64,
     /// Packets received.
     pub received: u64,
+    /// Received packets that did not decode.
+    #[serde(default)]
+    pub rejected: u64,
+    /// Last measured command round trip (us), if the transport can measure one.
+    #[serde(default)]
+    pub rtt_us: Option<u32>,
 }
 
 /// `skein.LinkStats` on `/link_stats`, once per round.

@@ -148,6 +148,12 @@ impl FlightMetrics {
         }
     }
 
+    /// Measure the transition time from `t0_ns` (the flight's first round) instead of the first
+    /// sample: a flight may hover before it starts (e.g. while PX4 vehicles engage offboard).
+    pub fn set_start_ns(&mut self, t0_ns: u64) {
+        self.t0_ns = Some(t0_ns);
+    }
+
     /// Number of samples observed.
     pub fn samples(&self) -> u64 {
         self.samples
@@ -165,7 +171,7 @@ impl FlightMetrics {
         for r in &self.reached_since_ns {
             latest = latest.max((*r)?);
         }
-        Some(ns_to_s(latest - t0))
+        Some(ns_to_s(latest.saturating_sub(t0)))
     }
 
     /// Smallest Euclidean distance between two drones (m).

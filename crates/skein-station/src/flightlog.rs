@@ -274,6 +274,8 @@ impl FlightObserver for FlightLog {
                     acked: l.acked,
                     lost: l.lost,
                     received: l.received,
+                    rejected: l.rejected,
+                    rtt_us: l.rtt_us,
                 })
                 .collect(),
         };

@@ -3,6 +3,7 @@
 //! The binary `skein` (crate `skein`) is a thin CLI over this library.
 
 pub mod bench;
+pub mod bench_links;
 pub mod bench_logging;
 pub mod bus;
 pub mod clock;
@@ -13,8 +14,9 @@ pub mod observer;
 pub mod replay;
 pub mod report;
 pub mod sim;
+pub mod sitl_host;
 pub mod swarm;
 
 pub use config::{ConfigError, FlightConfig};
-pub use sim::{SimError, SimOptions, SimOutcome, SitlRig, fly_sitl, run_sim, run_sim_with};
+pub use sim::{SimError, SimOptions, SimOutcome, SimTransport, SitlRig, fly_sitl, run_sim, run_sim_with};
 pub use swarm::{FlightError, FlightReport, Swarm};

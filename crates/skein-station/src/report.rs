@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use skein_log::{
     LogError, LogReader,
     plots::{PlotData, write_plots},
-    records::{EndRecord, RoundRecord, TruthRecord},
+    records::{EndRecord, RoundRecord, StartRecord, TruthRecord},
     topics,
 };
 use skein_metrics::{FlightMetrics, Summary, percentile};
@@ -63,6 +63,10 @@ impl LoggedFlight {
             if pos.len() == self.cfg.drones.len() && vel.len() == pos.len() {
                 metrics.observe(t.t_ns, &pos, &vel);
             }
+        }
+        let start: Option<StartRecord> = self.log.topic(topics::START).next().map(|m| m.decode()).transpose()?;
+        if let Some(s) = start {
+            metrics.set_start_ns(s.t0_ns);
         }
         let steps: Vec<f64> = self.rounds()?.iter().flat_map(|r| r.drones.iter().map(|d| d.step_us)).collect();
         let end: Option<EndRecord> = self.log.topic(topics::END).next().map(|m| m.decode()).transpose()?;

@@ -5,8 +5,13 @@ use std::{path::PathBuf, sync::Arc, time::Instant};
 use skein_link::{Link, LinkUri};
 use skein_metrics::{FlightMetrics, MetricsConfig, Summary};
 use skein_mocap::MocapSource;
-use skein_sitl::{MocapSim, Sitl, SitlWorld};
+use skein_sitl::{
+    MocapSim, Sitl, SitlWorld,
+    net::{NetSitl, Vehicle},
+};
+use skein_transport::{TransportOptions, Transports};
 use skein_types::Clock;
+use std::net::SocketAddr;
 
 use skein_log::LogError;
 
@@ -45,6 +50,20 @@ pub struct SimOptions {
     pub live: Option<std::net::SocketAddr>,
     /// Pace the simulation at wall-clock speed.
     pub realtime: bool,
+    /// How the station reaches the simulated drones.
+    pub transport: SimTransport,
+}
+
+/// How the station reaches the simulated drones in `skein sim`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum SimTransport {
+    /// Function calls into the simulation (fastest; the default).
+    #[default]
+    InProcess,
+    /// Every drone a Crazyflie behind its own loopback UDP socket, spoken to in CRTP.
+    Udp,
+    /// Every drone a PX4 vehicle on one loopback MAVLink socket, told apart by system id.
+    Mavlink,
 }
 
 /// Errors of a SITL flight.
@@ -68,6 +87,9 @@ pub enum SimError {
     /// The async runtime could not start.
     #[error("async runtime")]
     Runtime(#[from] std::io::Error),
+    /// A socket of the SITL transport could not be opened.
+    #[error("SITL transport")]
+    Transport(#[from] skein_transport::TransportError),
 }
 
 /// Metrics configuration of a flight.
@@ -94,7 +116,7 @@ pub fn run_sim_with(cfg: &FlightConfig, seed: u64, options: &SimOptions) -> Resu
     let workers = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_all().build()?;
     rt.block_on(async {
-        let mut rig = SitlRig::new(cfg, seed)?;
+        let mut rig = SitlRig::with_transport(cfg, seed, options.transport)?;
         if options.realtime || options.live.is_some() {
             rig.clock = Arc::new(PacedClock::new(rig.clock));
         }
@@ -133,6 +155,11 @@ pub struct SitlRig {
 impl SitlRig {
     /// Build the plant for `cfg` (every drone must have a `sitl://` URI), noise seeded by `seed`.
     pub fn new(cfg: &FlightConfig, seed: u64) -> Result<Self, SimError> {
+        Self::with_transport(cfg, seed, SimTransport::InProcess)
+    }
+
+    /// [`Self::new`], with the drones reached through `transport`.
+    pub fn with_transport(cfg: &FlightConfig, seed: u64, transport: SimTransport) -> Result<Self, SimError> {
         for d in &cfg.drones {
             if !matches!(d.uri, LinkUri::Sitl { .. }) {
                 return Err(SimError::NotSitl(d.name.clone(), d.uri.to_string()));
@@ -144,9 +171,49 @@ impl SitlRig {
             SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
         world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
         let sitl = Sitl::new(world);
-        let links = (0..cfg.drones.len()).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect();
-        let clock: Arc<dyn Clock> = Arc::new(sitl.clock());
         let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
+        let n = cfg.drones.len();
+        let (links, clock): (Vec<Box<dyn Link>>, Arc<dyn Clock>) = match transport {
+            SimTransport::InProcess => {
+                let links = (0..n).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect();
+                (links, Arc::new(sitl.clock()))
+            }
+            SimTransport::Udp => {
+                let any: SocketAddr = ([127, 0, 0, 1], 0).into();
+                let host = NetSitl::bind(sitl.clone(), &vec![Vehicle::Crazyflie { bind: any }; n], None)
+                    .map_err(|e| SimError::Setup(format!("SITL sockets: {e}")))?;
+                let mut transports = Transports::new(TransportOptions::default());
+                let mut links = Vec::with_capacity(n);
+                for i in 0..n {
+                    let addr =
+                        host.local_addr(i).ok_or_else(|| SimError::Setup("SITL socket has no address".into()))?;
+                    links.push(transports.open(&LinkUri::CrtpUdp { addr })?);
+                }
+                (links, Arc::new(host.into_clock()))
+            }
+            SimTransport::Mavlink => {
+                // One station socket on a free loopback port, shared by every vehicle.
+                let uri =
+                    |sysid| LinkUri::MavlinkUdp { addr: ([127, 0, 0, 1], 0).into(), sysid, compid: 1, connect: false };
+                let mut transports = Transports::new(TransportOptions::default());
+                let mut links = Vec::with_capacity(n);
+                let mut vehicles = Vec::with_capacity(n);
+                for i in 0..n {
+                    let sysid = u8::try_from(i + 1)
+                        .ok()
+                        .filter(|s| *s < 255)
+                        .ok_or_else(|| SimError::Setup("MAVLink SITL flies at most 254 drones".into()))?;
+                    links.push(transports.open(&uri(sysid))?);
+                    let station = transports
+                        .mavlink_local_addr(&uri(sysid))
+                        .ok_or_else(|| SimError::Setup("the MAVLink socket has no address".into()))?;
+                    vehicles.push(Vehicle::Mavlink { station, sysid, autopilot: skein_link::mav::Autopilot::Px4 });
+                }
+                let host = NetSitl::bind(sitl.clone(), &vehicles, None)
+                    .map_err(|e| SimError::Setup(format!("SITL sockets: {e}")))?;
+                (links, Arc::new(host.into_clock()))
+            }
+        };
         Ok(Self { sitl, links, clock, mocap })
     }
 
@@ -170,6 +237,8 @@ impl SitlRig {
             let finals = w.drones().iter().map(|d| d.state.pos_world).collect();
             (w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?, finals)
         };
+        let mut metrics = metrics;
+        metrics.set_start_ns(report.t0_ns);
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
         Ok(SimOutcome { summary, report, metrics, final_pos_world, log: None })
     }

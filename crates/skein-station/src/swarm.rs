@@ -41,6 +41,9 @@ pub enum FlightError {
     /// A drone task stopped unexpectedly.
     #[error("task of {0} stopped")]
     TaskStopped(String),
+    /// Some links never became ready (e.g. a PX4 that would not enter offboard mode).
+    #[error("links not ready within {1} s: {0:?}")]
+    LinksNotReady(Vec<String>, f64),
 }
 
 /// How the rounds went, per outcome.
@@ -83,6 +86,10 @@ pub struct FlightReport {
     pub rejected_measurements: u64,
     /// Setpoints replaced by the previous one because the plan was not finite.
     pub non_finite_setpoints: u64,
+    /// Mocap poses forwarded to the drones as external pose.
+    pub poses_forwarded: u64,
+    /// Telemetry messages received from the drones.
+    pub telemetry: u64,
 }
 
 /// What the coordinator tells a drone task.
@@ -123,6 +130,9 @@ pub struct Swarm {
 
 /// How long to wait for the first mocap frame of every body (s).
 const MOCAP_WAIT_S: f64 = 2.0;
+/// How long to wait for every link to be ready (s): a PX4 needs 1 s of setpoints, then two
+/// acknowledged commands.
+const LINK_WAIT_S: f64 = 10.0;
 
 impl Swarm {
     /// Build the swarm and spawn one controller task per drone (call inside a tokio runtime).
@@ -153,7 +163,8 @@ impl Swarm {
 
     /// [`Self::run`], telling `obs` what happens.
     pub async fn run_observed(mut self, obs: &mut dyn FlightObserver) -> Result<FlightReport, FlightError> {
-        let t0 = self.wait_for_mocap().await?;
+        self.wait_for_mocap().await?;
+        let t0 = self.wait_for_links(obs).await?;
         let h_ns = s_to_ns(self.cfg.mpc.h_s);
         let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
         let end_ns = t0 + s_to_ns(self.cfg.mission.max_time_s);
@@ -173,6 +184,7 @@ impl Swarm {
             while t < next_round {
                 self.clock.sleep_until(t).await;
                 self.ingest_mocap(&mut report)?;
+                self.poll_links(t, &mut report, obs);
                 self.stream(t, &mut report, obs);
                 t += tick_ns;
             }
@@ -222,6 +234,63 @@ impl Swarm {
         }
     }
 
+    /// Stream hover setpoints where each drone is until every link is ready (a PX4 engages
+    /// offboard only under a setpoint stream); returns the time the flight starts.
+    async fn wait_for_links(&mut self, obs: &mut dyn FlightObserver) -> Result<u64, FlightError> {
+        let start = self.clock.now_ns();
+        let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
+        let mut scratch = FlightReport::default();
+        let mut t = start;
+        loop {
+            self.poll_links(t, &mut scratch, obs);
+            let waiting: Vec<String> = self
+                .drones
+                .iter()
+                .filter(|d| !d.link.ready())
+                .map(|d| match d.link.failure() {
+                    Some(why) => format!("{}: {why}", d.name),
+                    None => d.name.clone(),
+                })
+                .collect();
+            if waiting.is_empty() {
+                return Ok(t);
+            }
+            let failed = self.drones.iter().any(|d| d.link.failure().is_some());
+            if failed || t - start > s_to_ns(LINK_WAIT_S) {
+                return Err(FlightError::LinksNotReady(waiting, LINK_WAIT_S));
+            }
+            self.ingest_mocap(&mut scratch)?;
+            for (i, d) in self.drones.iter_mut().enumerate() {
+                let pos = d.estimator.predict(t).map_or(self.cfg.drones[i].start_world, |s| s.pos_world);
+                if let Ok(sp) = Setpoint::hover(pos)
+                    && let Err(e) = d.link.send(t, &Command::Setpoint(sp))
+                {
+                    tracing::warn!(drone = %d.name, error = %e, "hold setpoint not sent");
+                }
+            }
+            t += tick_ns;
+            self.clock.sleep_until(t).await;
+        }
+    }
+
+    /// Read every link; report mode changes as events.
+    fn poll_links(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        let mut telemetry = Vec::new();
+        for d in &mut self.drones {
+            telemetry.clear();
+            if let Err(e) = d.link.poll(t_ns, &mut telemetry) {
+                tracing::warn!(drone = %d.name, error = %e, "link poll failed");
+            }
+            report.telemetry += telemetry.len() as u64;
+            for tm in &telemetry {
+                if let skein_link::Telemetry::Mode { mode, .. } = tm {
+                    tracing::info!(drone = %d.name, "{mode}");
+                    obs.on_event(t_ns, EventLevel::Info, &d.name, mode);
+                }
+            }
+        }
+    }
+
     /// Before the first round every drone adopts and "shares" a plan of holding where it is,
     /// so that the first round already plans against its neighbours. The hold plans start
     /// one round before the flight, so no real plan has their time stamp.
@@ -243,11 +312,19 @@ impl Swarm {
         let mut frames: Vec<MocapFrame> = Vec::new();
         self.mocap.poll(&mut frames)?;
         report.mocap_frames += frames.len() as u64;
+        let now = self.clock.now_ns();
         for frame in &frames {
             for body in frame.bodies.iter().filter(|b| b.tracked) {
                 let Some(&i) = self.body_index.get(&body.name) else { continue };
-                if self.drones[i].estimator.update(frame.t_ns, body.pos_world).is_err() {
+                let d = &mut self.drones[i];
+                if d.estimator.update(frame.t_ns, body.pos_world).is_err() {
                     report.rejected_measurements += 1;
+                    continue;
+                }
+                let pose = Command::ExternalPose { pos_world: body.pos_world, quat_world_body: body.quat_world_body };
+                match d.link.send(now, &pose) {
+                    Ok(()) => report.poses_forwarded += 1,
+                    Err(e) => tracing::warn!(drone = %d.name, error = %e, "pose not forwarded"),
                 }
             }
         }

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use skein_metrics::Summary;
 use skein_station::{
-    FlightConfig, SimOptions,
+    FlightConfig, SimOptions, SimTransport,
     bench::{SizeResult, TransitionSpec, run_transitions},
     report::LoggedFlight,
     run_sim_with,
@@ -66,6 +66,22 @@ enum Cmd {
         /// Serve the flight live to the Foxglove app (WebSocket); implies --realtime.
         #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_name = "ADDR")]
         live: Option<std::net::SocketAddr>,
+        /// How the station reaches the simulated drones: function calls, CRTP over UDP
+        /// (Crazyflies, one socket each) or MAVLink over UDP (PX4 vehicles on one socket).
+        #[arg(long, value_enum, default_value_t = Transport::InProcess)]
+        transport: Transport,
+    },
+    /// Host the config's drones, simulated, behind real sockets on wall time (udp:// drones as
+    /// CRTP Crazyflies, mavlink+udp:// drones as PX4 vehicles), for cflib, a GCS or a station.
+    Sitl {
+        /// Flight config whose drones to host.
+        config: PathBuf,
+        /// Seed of gusts and noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Stop after this many seconds (default: run until interrupted).
+        #[arg(long)]
+        duration: Option<f64>,
     },
     /// Recompute a flight's summary from its log, and draw its plots.
     Report {
@@ -104,6 +120,18 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Setpoint streaming over real loopback sockets: throughput and plan-to-wire latency.
+    Links {
+        /// Drones streamed to.
+        #[arg(long, default_value_t = 100)]
+        drones: usize,
+        /// Wall time per wire format (s).
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// What a flight log costs: MB per drone-minute, recorder time per round.
     Logging {
         /// Swarm sizes.
@@ -160,10 +188,16 @@ fn run(cli: Cli) -> Result<()> {
     };
     tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).init();
     match cli.command {
-        Cmd::Sim { config, seed, summary_json, threads, log, no_log, realtime, live } => {
+        Cmd::Sim { config, seed, summary_json, threads, log, no_log, realtime, live, transport } => {
             let log = if no_log { None } else { Some(log) };
-            sim(&config, seed, summary_json.as_deref(), SimFlags { threads, log, realtime, live })
+            let transport = match transport {
+                Transport::InProcess => SimTransport::InProcess,
+                Transport::Udp => SimTransport::Udp,
+                Transport::Mavlink => SimTransport::Mavlink,
+            };
+            sim(&config, seed, summary_json.as_deref(), SimFlags { threads, log, realtime, live, transport })
         }
+        Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
         Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
         Cmd::Validate { configs } => validate(&configs),
@@ -171,6 +205,7 @@ fn run(cli: Cli) -> Result<()> {
             transitions(&config, &agents, trials, seed, json.as_deref())
         }
         Cmd::Bench { bench: BenchCmd::Logging { agents, dir, json } } => logging(&agents, &dir, json.as_deref()),
+        Cmd::Bench { bench: BenchCmd::Links { drones, seconds, json } } => links(drones, seconds, json.as_deref()),
     }
 }
 
@@ -180,6 +215,18 @@ struct SimFlags {
     log: Option<Option<PathBuf>>,
     realtime: bool,
     live: Option<std::net::SocketAddr>,
+    transport: SimTransport,
+}
+
+/// `skein sim --transport`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Transport {
+    /// Function calls into the simulation.
+    InProcess,
+    /// CRTP datagrams over loopback UDP, one socket per Crazyflie.
+    Udp,
+    /// MAVLink over loopback UDP, PX4 vehicles on one socket.
+    Mavlink,
 }
 
 fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -> Result<()> {
@@ -189,7 +236,13 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
     if let Some(addr) = flags.live {
         say!("  live view    ws://{addr} (Foxglove: Open connection, Foxglove WebSocket)");
     }
-    let options = SimOptions { threads: flags.threads, log, live: flags.live, realtime: flags.realtime };
+    let options = SimOptions {
+        threads: flags.threads,
+        log,
+        live: flags.live,
+        realtime: flags.realtime,
+        transport: flags.transport,
+    };
     let out = run_sim_with(&cfg, seed, &options).with_context(|| format!("flying {}", config.display()))?;
     print_summary(&out.summary, cfg.mpc.r_min_m)?;
     let r = &out.report;
@@ -317,6 +370,75 @@ fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: 
     if let Some(path) = json {
         let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
         write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
+    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let duration = match duration {
+        Some(d) if d.is_finite() && d > 0.0 => Some(std::time::Duration::from_secs_f64(d)),
+        Some(d) => bail!("--duration must be positive, got {d}"),
+        None => None,
+    };
+    say!("skein sitl: hosting {} drones of {}", cfg.drones.len(), cfg.name);
+    let mut first = true;
+    let last = skein_station::sitl_host::serve(&cfg, seed, duration, |st| {
+        if std::mem::take(&mut first) {
+            for (name, addr, _) in &st.drones {
+                say_err(&format!("  {name:<8} on {addr}"));
+            }
+        }
+        let line: Vec<String> =
+            st.drones.iter().map(|(n, _, p)| format!("{n} ({:.2}, {:.2}, {:.2})", p.x, p.y, p.z)).collect();
+        say_err(&format!("t {:6.1} s  {}", st.t_s, line.join("  ")));
+    })
+    .with_context(|| format!("hosting {}", config.display()))?;
+    for (name, _, p) in &last.drones {
+        say!("{name} {:.4} {:.4} {:.4}", p.x, p.y, p.z);
+    }
+    Ok(())
+}
+
+/// A status line on stderr (stdout carries results).
+fn say_err(line: &str) {
+    eprintln!("{line}");
+}
+
+fn links(drones: usize, seconds: f64, json: Option<&Path>) -> Result<()> {
+    use skein_station::bench_links::{Wire, run_links};
+    if !(drones > 0 && seconds > 0.0 && seconds.is_finite()) {
+        bail!("--drones and --seconds must be positive");
+    }
+    say!("streaming full-state setpoints to {drones} drones over loopback UDP for {seconds} s per wire");
+    say!(
+        "{:>8} {:>12} {:>12} {:>10} {:>12} {:>14} {:>12}",
+        "wire",
+        "sent/s",
+        "received/s",
+        "delivered",
+        "per drone Hz",
+        "latency med us",
+        "p99 us"
+    );
+    let mut results = Vec::new();
+    for wire in [Wire::Crtp, Wire::Mavlink] {
+        let r = run_links(wire, drones, seconds).with_context(|| format!("{wire:?} stream"))?;
+        say!(
+            "{:>8} {:>12.0} {:>12.0} {:>9.1}% {:>12.0} {:>14.1} {:>12.1}",
+            format!("{wire:?}").to_lowercase(),
+            r.sent_per_s,
+            r.received_per_s,
+            r.delivered * 100.0,
+            r.per_drone_hz,
+            r.latency_median_us,
+            r.latency_p99_us
+        );
+        results.push(r);
+    }
+    if let Some(path) = json {
+        write_json(path, &results)?;
         say!("results written to {}", path.display());
     }
     Ok(())

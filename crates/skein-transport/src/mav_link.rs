@@ -1,0 +1,167 @@
+//! One PX4 or ArduPilot vehicle on a [`MavHub`]: setpoints out as SET_POSITION_TARGET_LOCAL_NED,
+//! mocap out as ODOMETRY, a GCS heartbeat at 1 Hz, the offboard/GUIDED engagement sequence, and
+//! HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK and SYS_STATUS in.
+
+use std::time::Instant;
+
+use skein_link::{
+    Command, Link, LinkError, LinkStats, Telemetry,
+    mav::{self, Endpoint, MavMessage, OffboardSequencer, OffboardState, VehicleReport},
+};
+
+use crate::MavHub;
+
+/// GCS heartbeat period (ns): MAVLink's 1 Hz.
+const HEARTBEAT_PERIOD_NS: u64 = 1_000_000_000;
+
+/// The station's link to one MAVLink vehicle.
+#[derive(Debug)]
+pub struct MavVehicleLink {
+    hub: MavHub,
+    target: Endpoint,
+    sequencer: OffboardSequencer,
+    stats: LinkStats,
+    next_heartbeat_ns: u64,
+    t0_ns: Option<u64>,
+    /// Command sent and awaiting its COMMAND_ACK, with the wall time it left.
+    pending_ack: Option<(mav::MavCmd, Instant)>,
+    last_mode: Option<String>,
+}
+
+impl MavVehicleLink {
+    pub(crate) fn new(hub: MavHub, target: Endpoint) -> Self {
+        Self {
+            hub,
+            target,
+            sequencer: OffboardSequencer::new(target),
+            stats: LinkStats::default(),
+            next_heartbeat_ns: 0,
+            t0_ns: None,
+            pending_ack: None,
+            last_mode: None,
+        }
+    }
+
+    /// Where the engagement sequence stands.
+    pub fn offboard_state(&self) -> OffboardState {
+        self.sequencer.state()
+    }
+
+    /// Send one message to the vehicle; counts it.
+    fn send_message(&mut self, msg: &MavMessage) -> Result<(), LinkError> {
+        let sent = self.hub.lock().send(self.target.sysid, msg).map_err(|e| LinkError::Transport(e.to_string()))?;
+        if sent {
+            self.stats.sent += 1;
+        } else {
+            self.stats.lost += 1;
+        }
+        Ok(())
+    }
+
+    /// The heartbeat and whatever the engagement sequence wants to send now.
+    fn housekeeping(&mut self, t_ns: u64) -> Result<(), LinkError> {
+        if t_ns >= self.next_heartbeat_ns {
+            self.next_heartbeat_ns = t_ns + HEARTBEAT_PERIOD_NS;
+            self.send_message(&mav::heartbeat_gcs())?;
+        }
+        if let Some(msg) = self.sequencer.poll(t_ns) {
+            if let MavMessage::COMMAND_LONG(c) = &msg {
+                self.pending_ack = Some((c.command, Instant::now()));
+            }
+            self.send_message(&msg)?;
+        }
+        Ok(())
+    }
+
+    /// Milliseconds since this link's first command: the `time_boot_ms` we stamp setpoints with.
+    fn time_ms(&mut self, t_ns: u64) -> u32 {
+        let t0 = *self.t0_ns.get_or_insert(t_ns);
+        u32::try_from((t_ns - t0) / 1_000_000).unwrap_or(u32::MAX)
+    }
+
+    fn on_report(&mut self, t_ns: u64, report: &VehicleReport, at: Instant, out: &mut Vec<Telemetry>) {
+        self.sequencer.on_report(t_ns, report);
+        match report {
+            VehicleReport::LocalPosition { state, .. } => out.push(Telemetry::State { t_ns, state: *state }),
+            VehicleReport::Battery { volts, .. } => out.push(Telemetry::Battery { t_ns, volts: *volts }),
+            VehicleReport::CommandAck { command, .. } => {
+                if let Some((_, when)) = self.pending_ack.take_if(|(c, _)| c == command) {
+                    let us = at.saturating_duration_since(when).as_micros();
+                    self.stats.rtt_us = Some(u32::try_from(us).unwrap_or(u32::MAX));
+                    self.stats.acked += 1;
+                }
+            }
+            VehicleReport::Heartbeat { armed, offboard_or_guided, .. } => {
+                let mode = format!(
+                    "{}, {}",
+                    if *offboard_or_guided { "offboard/guided" } else { "not offboard" },
+                    if *armed { "armed" } else { "disarmed" }
+                );
+                if self.last_mode.as_deref() != Some(mode.as_str()) {
+                    out.push(Telemetry::Mode { t_ns, mode: mode.clone() });
+                    self.last_mode = Some(mode);
+                }
+            }
+        }
+    }
+}
+
+impl Link for MavVehicleLink {
+    fn send(&mut self, t_ns: u64, cmd: &Command) -> Result<(), LinkError> {
+        self.housekeeping(t_ns)?;
+        let time_ms = self.time_ms(t_ns);
+        let msg = match cmd {
+            Command::Setpoint(sp) => {
+                self.sequencer.on_setpoint_sent(t_ns);
+                mav::setpoint_local_ned(sp, self.target, time_ms)
+            }
+            Command::ExternalPose { pos_world, quat_world_body } => {
+                mav::odometry(*pos_world, *quat_world_body, None, t_ns / 1_000)
+            }
+            // PX4/ArduPilot have no "hand back to the onboard planner" message: stop streaming
+            // and the vehicle's offboard-loss failsafe (COM_OF_LOSS_T) takes over.
+            Command::NotifyStop => return Ok(()),
+            // Flight termination: MAV_CMD_COMPONENT_ARM_DISARM with the force magic 21196.
+            Command::EmergencyStop => mav::command_long(
+                self.target,
+                mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [0.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                0,
+            ),
+        };
+        self.send_message(&msg)
+    }
+
+    fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+        let frames: Vec<_> = {
+            let mut hub = self.hub.lock();
+            hub.pump().map_err(|e| LinkError::Transport(e.to_string()))?;
+            hub.queue(self.target.sysid).map(|q| q.frames.drain(..).collect()).unwrap_or_default()
+        };
+        for f in frames {
+            if f.header.component_id != self.target.compid && f.header.component_id != 0 {
+                continue;
+            }
+            self.stats.received += 1;
+            if let Some(report) = mav::vehicle_report(&f.msg) {
+                self.on_report(t_ns, &report, f.at, out);
+            }
+        }
+        self.housekeeping(t_ns)
+    }
+
+    fn stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    fn ready(&self) -> bool {
+        matches!(self.sequencer.state(), OffboardState::Engaged)
+    }
+
+    fn failure(&self) -> Option<String> {
+        match self.sequencer.state() {
+            OffboardState::Failed(why) => Some(format!("{why:?}")),
+            _ => None,
+        }
+    }
+}

@@ -1,0 +1,160 @@
+//! The SITL world behind real sockets: every byte between the station and a simulated drone
+//! crosses a real encoder, the loopback network and a real decoder.
+//!
+//! [`NetSitl`] binds one UDP socket per simulated Crazyflie (raw CRTP, cflib `udp://`
+//! compatible) and one per simulated PX4/ArduPilot vehicle (MAVLink, sending to the station's
+//! address as PX4 SITL does). Advancing time first applies every datagram that has arrived,
+//! then integrates the physics in slices of [`SLICE_NS`], emitting vehicle telemetry on the way.
+//! On simulated time ([`NetClock`]) the station sends, then sleeps, and the sleep delivers, so a
+//! flight is as reproducible as in-process; on wall time (`skein sitl`) it runs live.
+
+mod crtp_port;
+mod mav_port;
+
+pub use crtp_port::{CrtpPort, CrtpPortStats};
+pub use mav_port::{MavPort, MavPortStats};
+
+use std::{
+    net::SocketAddr,
+    sync::{Arc, Mutex, MutexGuard},
+};
+
+use skein_types::{BoxFuture, Clock};
+
+use skein_link::mav::Autopilot;
+
+use crate::Sitl;
+
+/// Physics slice between socket reads and telemetry (ns): 2 ms, one physics step at 500 Hz.
+pub const SLICE_NS: u64 = 2_000_000;
+
+/// How a simulated drone is reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Vehicle {
+    /// A Crazyflie listening for CRTP datagrams on `bind` (port 0: any free port).
+    Crazyflie {
+        /// Address to listen on.
+        bind: SocketAddr,
+    },
+    /// A PX4 or ArduPilot vehicle sending MAVLink to the station at `station` as system `sysid`.
+    Mavlink {
+        /// The station's MAVLink address.
+        station: SocketAddr,
+        /// System id.
+        sysid: u8,
+        /// Autopilot behaviour (PX4 or ArduPilot).
+        autopilot: Autopilot,
+    },
+}
+
+#[derive(Debug)]
+enum Port {
+    Crtp(CrtpPort),
+    Mav(Box<MavPort>),
+}
+
+/// A SITL world whose drones are reached over UDP.
+#[derive(Debug)]
+pub struct NetSitl {
+    sitl: Sitl,
+    ports: Vec<Port>,
+}
+
+impl NetSitl {
+    /// Put drone `i` of `sitl` behind `vehicles[i]`.
+    pub fn bind(sitl: Sitl, vehicles: &[Vehicle], signing_key: Option<[u8; 32]>) -> std::io::Result<Self> {
+        let mut ports = Vec::with_capacity(vehicles.len());
+        for (i, v) in vehicles.iter().enumerate() {
+            ports.push(match *v {
+                Vehicle::Crazyflie { bind } => Port::Crtp(CrtpPort::bind(i, bind)?),
+                Vehicle::Mavlink { station, sysid, autopilot } => {
+                    let start = sitl.world().drones()[i].state.pos_world;
+                    Port::Mav(Box::new(MavPort::bind(i, station, sysid, autopilot, start, signing_key)?))
+                }
+            });
+        }
+        Ok(Self { sitl, ports })
+    }
+
+    /// The address drone `i` listens on (its local socket address).
+    pub fn local_addr(&self, i: usize) -> Option<SocketAddr> {
+        match self.ports.get(i)? {
+            Port::Crtp(p) => p.local_addr().ok(),
+            Port::Mav(p) => p.local_addr().ok(),
+        }
+    }
+
+    /// The shared world.
+    pub fn sitl(&self) -> &Sitl {
+        &self.sitl
+    }
+
+    /// Counters of drone `i`'s CRTP socket, if it is a Crazyflie.
+    pub fn crtp_stats(&self, i: usize) -> Option<CrtpPortStats> {
+        match self.ports.get(i)? {
+            Port::Crtp(p) => Some(p.stats()),
+            Port::Mav(_) => None,
+        }
+    }
+
+    /// Counters of drone `i`'s MAVLink socket, if it is a MAVLink vehicle.
+    pub fn mav_stats(&self, i: usize) -> Option<MavPortStats> {
+        match self.ports.get(i)? {
+            Port::Mav(p) => Some(p.stats()),
+            Port::Crtp(_) => None,
+        }
+    }
+
+    /// Apply what has arrived, then integrate to `t_ns` slice by slice.
+    pub fn advance_to(&mut self, t_ns: u64) {
+        let mut world = self.sitl.world();
+        loop {
+            for p in &mut self.ports {
+                match p {
+                    Port::Crtp(p) => p.pump(&mut world),
+                    Port::Mav(p) => p.pump(&mut world),
+                }
+            }
+            let now = world.t_ns();
+            if now >= t_ns {
+                return;
+            }
+            world.advance_to((now + SLICE_NS).min(t_ns).max(now + 1));
+            for p in &mut self.ports {
+                if let Port::Mav(p) = p {
+                    p.tick(&mut world);
+                }
+            }
+            if world.t_ns() == now {
+                return; // t_ns falls inside a physics step
+            }
+        }
+    }
+
+    /// A clock on simulated time that pumps the sockets while it advances.
+    pub fn into_clock(self) -> NetClock {
+        NetClock(Arc::new(Mutex::new(self)))
+    }
+}
+
+/// Simulated time for a [`NetSitl`]: `sleep_until` delivers the datagrams, then advances.
+#[derive(Debug, Clone)]
+pub struct NetClock(Arc<Mutex<NetSitl>>);
+
+impl NetClock {
+    /// The hosted world.
+    pub fn host(&self) -> MutexGuard<'_, NetSitl> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Clock for NetClock {
+    fn now_ns(&self) -> u64 {
+        self.host().sitl.world().t_ns()
+    }
+
+    fn sleep_until(&self, t_ns: u64) -> BoxFuture<'_, ()> {
+        self.host().advance_to(t_ns);
+        Box::pin(std::future::ready(()))
+    }
+}
