@@ -67,14 +67,33 @@ fn one_drone() -> Sitl {
     Sitl::new(SitlWorld::new(cfg, mocap, &[(Arc::from("cf1"), Vec3::new(0.0, 0.0, 1.0))], 1).unwrap())
 }
 
-/// Stream hover setpoints to a MAVLink vehicle for `seconds` of simulated time; true once ready.
+/// Stream hover setpoints to a PX4 vehicle for `seconds` of simulated time; true once ready.
 fn engage(vehicle_key: Option<[u8; 32]>, station_key: Option<[u8; 32]>, seconds: f64) -> (bool, NetSitl, Transports) {
+    let e = engage_autopilot(mav::Autopilot::Px4, vehicle_key, station_key, seconds);
+    (e.ready, e.host, e.transports)
+}
+
+/// A MAVLink vehicle after the engagement attempt.
+struct Engaged {
+    ready: bool,
+    host: NetSitl,
+    transports: Transports,
+    link: Box<dyn skein_link::Link>,
+    t_ns: u64,
+}
+
+fn engage_autopilot(
+    autopilot: mav::Autopilot,
+    vehicle_key: Option<[u8; 32]>,
+    station_key: Option<[u8; 32]>,
+    seconds: f64,
+) -> Engaged {
     let uri = LinkUri::MavlinkUdp { addr: ([127, 0, 0, 1], 0).into(), sysid: 1, compid: 1, connect: false };
     let mut transports = Transports::new(TransportOptions { mavlink_key: station_key });
     let mut link = transports.open(&uri).unwrap();
     let station = transports.mavlink_local_addr(&uri).unwrap();
     let vehicles = [
-        Vehicle::Mavlink { station, sysid: 1, autopilot: mav::Autopilot::Px4 },
+        Vehicle::Mavlink { station, sysid: 1, autopilot },
         // A vehicle no drone is configured with: dropped and counted by the station.
         Vehicle::Mavlink { station, sysid: 7, autopilot: mav::Autopilot::Px4 },
     ];
@@ -92,13 +111,13 @@ fn engage(vehicle_key: Option<[u8; 32]>, station_key: Option<[u8; 32]>, seconds:
     while (t as f64) < seconds * 1e9 {
         link.poll(t, &mut telemetry).unwrap();
         if link.ready() {
-            return (true, host, transports);
+            return Engaged { ready: true, host, transports, link, t_ns: t };
         }
         link.send(t, &LinkCommand::Setpoint(sp)).unwrap();
         t += 20_000_000;
         host.advance_to(t);
     }
-    (false, host, transports)
+    Engaged { ready: false, host, transports, link, t_ns: t }
 }
 
 #[test]
@@ -120,6 +139,43 @@ fn mavlink_signing_accepts_the_right_key_and_refuses_a_wrong_one() {
     let (ready, _, transports) = engage(None, Some(key), 3.0);
     assert!(!ready);
     assert!(transports.hub_stats()[0].1.rejected > 0);
+}
+
+#[test]
+fn an_ardupilot_vehicle_is_flown_in_guided_mode() {
+    let Engaged { ready, mut host, mut link, t_ns, .. } = engage_autopilot(mav::Autopilot::ArduPilot, None, None, 15.0);
+    assert!(ready, "ArduCopter did not engage GUIDED: {:?}", link.failure());
+    // Now it flies our targets.
+    let goal = Vec3::new(0.5, 0.3, 1.5);
+    let sp = Setpoint::hover(goal).unwrap();
+    let mut t = t_ns;
+    for _ in 0..200 {
+        link.poll(t, &mut Vec::new()).unwrap();
+        link.send(t, &LinkCommand::Setpoint(sp)).unwrap();
+        t += 20_000_000;
+        host.advance_to(t);
+    }
+    let world = host.sitl().world();
+    assert!((world.drones()[0].state.pos_world - goal).norm() < 0.05, "{:?}", world.drones()[0].state.pos_world);
+}
+
+#[test]
+fn a_px4_that_loses_the_setpoint_stream_falls_back_to_hold_and_the_station_knows() {
+    let Engaged { ready, mut host, mut link, t_ns, .. } = engage_autopilot(mav::Autopilot::Px4, None, None, 5.0);
+    assert!(ready);
+    // Silence for 1.5 s: longer than COM_OF_LOSS_T = 1 s.
+    let mut t = t_ns;
+    for _ in 0..75 {
+        t += 20_000_000;
+        host.advance_to(t);
+        link.poll(t, &mut Vec::new()).unwrap();
+    }
+    let model = host.mav_model(0).unwrap();
+    assert_eq!((model.mode(), model.offboard_losses()), (skein_sitl::px4::FlightMode::Hold, 1));
+    assert!(!link.ready());
+    assert!(link.failure().is_some_and(|f| f.contains("stream")), "{:?}", link.failure());
+    let pos = host.sitl().world().drones()[0].state.pos_world;
+    assert!((pos - Vec3::new(0.0, 0.0, 1.0)).norm() < 0.05, "it holds where it was: {pos:?}");
 }
 
 #[test]

@@ -116,6 +116,7 @@ struct DroneSlot {
     estimator: AlphaBeta,
     plan: Option<Arc<Plan>>,
     last_setpoint: Option<Setpoint>,
+    link_failed: bool,
 }
 
 /// A swarm ready to fly.
@@ -149,7 +150,16 @@ impl Swarm {
                 .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
             let (tx, rx) = spawn_controller(ctrl);
             let estimator = AlphaBeta::for_tracking(cfg.mocap.rate_hz, cfg.mocap.noise_m, 2.0, 0.3);
-            drones.push(DroneSlot { name: d.name.clone(), link, tx, rx, estimator, plan: None, last_setpoint: None });
+            drones.push(DroneSlot {
+                name: d.name.clone(),
+                link,
+                tx,
+                rx,
+                estimator,
+                plan: None,
+                last_setpoint: None,
+                link_failed: false,
+            });
         }
         let body_index = cfg.drones.iter().enumerate().map(|(i, d)| (d.rigid_body.clone(), i)).collect();
         let bus = Bus::new(cfg.drones.len(), cfg.bus, seed);
@@ -287,6 +297,11 @@ impl Swarm {
                     tracing::info!(drone = %d.name, "{mode}");
                     obs.on_event(t_ns, EventLevel::Info, &d.name, mode);
                 }
+            }
+            if let Some(why) = d.link.failure().filter(|_| !d.link_failed) {
+                d.link_failed = true;
+                tracing::error!(drone = %d.name, "link failed: {why}");
+                obs.on_event(t_ns, EventLevel::Error, &d.name, &format!("link failed: {why}"));
             }
         }
     }

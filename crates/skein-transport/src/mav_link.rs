@@ -111,6 +111,8 @@ impl Link for MavVehicleLink {
         self.housekeeping(t_ns)?;
         let time_ms = self.time_ms(t_ns);
         let msg = match cmd {
+            // ArduCopter must not see targets before its takeoff is done: hold them back.
+            Command::Setpoint(_) if !self.sequencer.wants_setpoints() => return Ok(()),
             Command::Setpoint(sp) => {
                 self.sequencer.on_setpoint_sent(t_ns);
                 mav::setpoint_local_ned(sp, self.target, time_ms)
@@ -160,7 +162,7 @@ impl Link for MavVehicleLink {
 
     fn failure(&self) -> Option<String> {
         match self.sequencer.state() {
-            OffboardState::Failed(why) => Some(format!("{why:?}")),
+            OffboardState::Failed(why) => Some(why.to_string()),
             _ => None,
         }
     }

@@ -168,3 +168,42 @@ fn bench_transitions_writes_its_json() {
     }
     assert!(four["qp"]["median_us"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn sitl_hosts_udp_crazyflies_and_refuses_what_it_cannot_host() {
+    let cfg = scratch("sitl-udp.toml");
+    let drones = "[workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
+                  [[drones]]\nname = \"cf1\"\nuri = \"udp://127.0.0.1:0\"\nstart = [0.0, 0.0, 1.0]\ngoal = [0.5, 0.0, 1.0]\n\
+                  [[drones]]\nname = \"cf2\"\nuri = \"udp://127.0.0.1:0\"\nstart = [1.0, 0.0, 1.0]\ngoal = [0.5, 0.5, 1.0]\n";
+    // Port 0 picks a free port; two drones cannot share one URI, so the second listens on IPv4's any-address.
+    let drones = drones.replacen("udp://127.0.0.1:0", "udp://0.0.0.0:0", 1);
+    std::fs::write(&cfg, &drones).unwrap();
+    let out = skein(&["sitl", cfg.to_str().unwrap(), "--duration", "0.3"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("cf1") && stderr.contains("cf2") && stderr.contains("on 127.0.0.1:"), "{stderr}");
+    // Nobody streamed setpoints: both still hover where they spawned.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    for (name, start) in [("cf1", [0.0, 0.0, 1.0]), ("cf2", [1.0, 0.0, 1.0])] {
+        let line = stdout.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("{stdout}"));
+        let pos: Vec<f64> = line.split_whitespace().skip(1).map(|v| v.parse().unwrap()).collect();
+        assert!(pos.iter().zip(start).all(|(p, s)| (p - s).abs() < 0.01), "{line}");
+    }
+
+    std::fs::write(&cfg, drones.replacen("udp://0.0.0.0:0", "sitl://x", 1)).unwrap();
+    let out = skein(&["sitl", cfg.to_str().unwrap(), "--duration", "0.1"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("cannot be hosted"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn sim_flies_the_default_scenario_through_udp_sockets() {
+    let out = skein(&["sim", "--no-log", "--transport", "udp"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("reached      10/10") && stdout.contains(" 0 colliding pairs"), "{stdout}");
+}

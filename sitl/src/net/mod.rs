@@ -105,6 +105,14 @@ impl NetSitl {
         }
     }
 
+    /// The MAVLink behaviour of drone `i` (mode, arming, failsafes), if it is a MAVLink vehicle.
+    pub fn mav_model(&self, i: usize) -> Option<&crate::px4::Px4Model> {
+        match self.ports.get(i)? {
+            Port::Mav(p) => Some(p.model()),
+            Port::Crtp(_) => None,
+        }
+    }
+
     /// Apply what has arrived, then integrate to `t_ns` slice by slice.
     pub fn advance_to(&mut self, t_ns: u64) {
         let mut world = self.sitl.world();
