@@ -7,6 +7,7 @@
 //! default), so a flight runs as fast as the computer allows and is deterministic for a seed.
 
 mod crazyflie;
+pub mod natnet_server;
 pub mod net;
 pub mod px4;
 mod seams;

@@ -4,6 +4,13 @@
 //! trait) timestamp frames on arrival with the station clock and convert them to the z-up
 //! world frame before handing them over.
 
+pub mod axes;
+pub mod natnet;
+pub mod qualisys;
+pub mod vrpn;
+
+pub use axes::UpAxis;
+
 use std::sync::Arc;
 
 use skein_types::{UnitQuaternion, Vec3};

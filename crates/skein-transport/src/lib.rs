@@ -12,6 +12,7 @@
 
 mod crtp_udp;
 mod mav_hub;
+pub mod mocap;
 mod mav_link;
 mod serial;
 

@@ -1,0 +1,1 @@
+//! NatNet (OptiTrack Motive) wire format: pure codec.

@@ -1,0 +1,1 @@
+//! Qualisys Track Manager real-time protocol (QTM RT): pure codec.

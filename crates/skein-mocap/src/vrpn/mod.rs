@@ -1,0 +1,1 @@
+//! VRPN tracker messages: pure codec.

@@ -1,0 +1,1 @@
+//! NatNet client (unicast and multicast) behind `MocapSource`.

@@ -1,0 +1,1 @@
+//! Qualisys RT client (TCP, 6D) behind `MocapSource`.

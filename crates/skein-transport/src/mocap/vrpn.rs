@@ -1,0 +1,1 @@
+//! VRPN tracker client behind `MocapSource`.

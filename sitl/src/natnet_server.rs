@@ -1,0 +1,1 @@
+//! NatNet server emulator: SITL poses served as OptiTrack Motive serves them.
