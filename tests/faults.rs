@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use skein_e2e::circle_config;
+use skein_estimate::TrackEvent;
 use skein_mocap::{MocapError, MocapFrame, MocapSource};
 use skein_station::SitlRig;
 use skein_types::Vec3;
@@ -55,4 +56,43 @@ fn corrupted_mocap_is_rejected_and_the_flight_goes_on() {
     assert_eq!(s.reached, 3, "{s:?}");
     assert_eq!(s.collisions, 0, "{s:?}");
     assert_eq!(out.report.non_finite_setpoints, 0);
+}
+
+/// The default flight with the SITL mocap system's own faults: a 1 s dropout of cf3, cf1 and cf2
+/// swapped for 0.5 s, a 20 cm jump of cf4 for 50 ms, 5 ms latency and 1 % random dropouts.
+#[test]
+fn mocap_dropout_swap_and_jump_are_flagged_and_flown_through() {
+    let text = std::fs::read_to_string(skein_e2e::root().join("configs/sim/poster-10.toml")).unwrap();
+    let text = text.replacen(
+        "[sitl]\n",
+        "[sitl]\nmocap_latency_s = 0.005\nmocap_dropout_prob = 0.01\n\
+         mocap_faults = [\n\
+           { kind = \"dropout\", body = \"cf3\", at_s = 1.0, duration_s = 1.0 },\n\
+           { kind = \"swap\", a = \"cf1\", b = \"cf2\", at_s = 2.0, duration_s = 0.5 },\n\
+           { kind = \"jump\", body = \"cf4\", offset_m = [0.2, 0.0, 0.0], at_s = 1.5, duration_s = 0.05 },\n\
+         ]\n",
+        1,
+    );
+    let cfg = skein_station::FlightConfig::parse(&text, "faulty.toml", "faulty").unwrap();
+    let out = skein_station::run_sim(&cfg, 1, Some(2)).unwrap();
+    let s = &out.summary;
+    assert_eq!((s.reached, s.collisions), (10, 0), "{s:?}");
+    let events: Vec<TrackEvent> = out.report.track_events.iter().map(|(_, e)| *e).collect();
+    let (cf1, cf2, cf3, cf4) = (0, 1, 2, 3);
+    // Dropout: held with growing uncertainty, flagged stale, fresh again when seen.
+    let stale = out.report.track_events.iter().find(|(_, e)| *e == TrackEvent::Stale { body: cf3 }).unwrap();
+    let fresh = out.report.track_events.iter().find(|(_, e)| *e == TrackEvent::Fresh { body: cf3 }).unwrap();
+    let gap_s = (fresh.0 - stale.0) as f64 * 1e-9;
+    assert!((0.85..1.05).contains(&gap_s), "stale for {gap_s} s");
+    // Swap: flagged on every frame of the 0.5 s, re-assigned.
+    let swaps = events.iter().filter(|e| **e == TrackEvent::Swapped { a: cf1, b: cf2 }).count();
+    assert!((45..=51).contains(&swaps), "{swaps} swaps flagged");
+    // Jump: every frame of the 50 ms rejected, no re-acquisition at the wrong place.
+    let jumps = events.iter().filter(|e| matches!(e, TrackEvent::Jump { body, .. } if *body == cf4)).count();
+    assert!(
+        (4..=6).contains(&jumps),
+        "{jumps} jumps of cf4 rejected: {:?}",
+        out.report.track_events.iter().filter(|(t, _)| (1_400_000_000..1_700_000_000).contains(t)).collect::<Vec<_>>()
+    );
+    assert!(!events.iter().any(|e| matches!(e, TrackEvent::Reacquired { .. })), "{events:?}");
 }

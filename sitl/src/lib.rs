@@ -7,6 +7,7 @@
 //! default), so a flight runs as fast as the computer allows and is deterministic for a seed.
 
 mod crazyflie;
+mod faults;
 pub mod natnet_server;
 pub mod net;
 pub mod px4;
@@ -14,6 +15,7 @@ mod seams;
 mod world;
 
 pub use crazyflie::{CrazyflieSim, OnboardGains};
+pub use faults::MocapFault;
 pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
 pub use world::{SitlWorld, TruthSample};
 
@@ -44,11 +46,26 @@ pub struct SitlConfig {
     pub gust_tau_s: f64,
     /// Largest tilt the onboard controller commands (degrees).
     pub tilt_max_deg: f64,
+    /// Mocap latency: a frame reaches the station this long after capture (s).
+    pub mocap_latency_s: f64,
+    /// Probability that a body is missing from a mocap frame.
+    pub mocap_dropout_prob: f64,
+    /// Scheduled mocap faults (dropouts, swaps, jumps), by rigid-body name.
+    pub mocap_faults: Vec<MocapFault>,
 }
 
 impl Default for SitlConfig {
     fn default() -> Self {
-        Self { physics_hz: 500.0, truth_hz: 100.0, gust_n: 0.002, gust_tau_s: 1.0, tilt_max_deg: 25.0 }
+        Self {
+            physics_hz: 500.0,
+            truth_hz: 100.0,
+            gust_n: 0.002,
+            gust_tau_s: 1.0,
+            tilt_max_deg: 25.0,
+            mocap_latency_s: 0.0,
+            mocap_dropout_prob: 0.0,
+            mocap_faults: Vec::new(),
+        }
     }
 }
 
@@ -62,6 +79,12 @@ impl SitlConfig {
         check("truth_hz", self.truth_hz >= 50.0 && divides, "must be >= 50 and divide physics_hz")?;
         check("gust_n", self.gust_n.is_finite() && self.gust_n >= 0.0, "must be >= 0")?;
         check("gust_tau_s", self.gust_tau_s.is_finite() && self.gust_tau_s > 0.0, "must be > 0")?;
-        check("tilt_max_deg", self.tilt_max_deg > 0.0 && self.tilt_max_deg < 60.0, "must be in (0, 60)")
+        check("tilt_max_deg", self.tilt_max_deg > 0.0 && self.tilt_max_deg < 60.0, "must be in (0, 60)")?;
+        check("mocap_latency_s", (0.0..=0.5).contains(&self.mocap_latency_s), "must be in [0, 0.5]")?;
+        check("mocap_dropout_prob", (0.0..=1.0).contains(&self.mocap_dropout_prob), "must be in [0, 1]")?;
+        for f in &self.mocap_faults {
+            f.validate().map_err(|why| ("mocap_faults", why))?;
+        }
+        Ok(())
     }
 }

@@ -2,14 +2,14 @@
 
 use std::{collections::VecDeque, sync::Arc};
 
-use rand::{SeedableRng, rngs::Xoshiro256PlusPlus};
+use rand::{RngExt as _, SeedableRng, rngs::Xoshiro256PlusPlus};
 use rand_distr::{Distribution, StandardNormal};
 use skein_link::Command;
 use skein_metrics::FlightMetrics;
 use skein_mocap::{BodyPose, MocapFrame};
 use skein_types::{NS_PER_S, NonFinite, UnitQuaternion, Vec3};
 
-use crate::{CrazyflieSim, MocapSim, SitlConfig};
+use crate::{CrazyflieSim, MocapFault, MocapSim, SitlConfig};
 
 /// All simulated drones on one clock.
 #[derive(Debug)]
@@ -125,9 +125,11 @@ impl SitlWorld {
         }
     }
 
-    /// Mocap frames produced so far and not yet taken.
+    /// Mocap frames that have reached the station by now (after the configured latency).
     pub fn drain_frames(&mut self, out: &mut Vec<MocapFrame>) {
-        out.extend(self.frames.drain(..));
+        while self.frames.front().is_some_and(|f| f.t_ns <= self.t_ns) {
+            out.extend(self.frames.pop_front());
+        }
     }
 
     /// Integrate physics up to `t_ns` (no-op if already there).
@@ -171,15 +173,47 @@ impl SitlWorld {
         for (cf, name) in self.drones.iter().zip(&self.names) {
             let n = gaussian3(&mut self.rng) * self.mocap.noise_m;
             let r = cf.state.rpy_rad;
+            let dropped = self.cfg.mocap_dropout_prob > 0.0 && self.rng.random::<f64>() < self.cfg.mocap_dropout_prob;
             bodies.push(BodyPose {
                 name: name.clone(),
                 pos_world: cf.state.pos_world + n,
                 quat_world_body: UnitQuaternion::from_euler_angles(r.x, r.y, r.z),
-                tracked: true,
+                tracked: !dropped,
             });
         }
-        self.frames.push_back(MocapFrame { t_ns: self.t_ns, frame_number: self.frame_number, bodies });
+        self.apply_faults(&mut bodies);
+        let arrival_ns = self.t_ns + (self.cfg.mocap_latency_s * NS_PER_S as f64).round() as u64;
+        self.frames.push_back(MocapFrame { t_ns: arrival_ns, frame_number: self.frame_number, bodies });
         self.frame_number += 1;
+    }
+
+    /// The scheduled faults active now, applied to a frame's bodies.
+    fn apply_faults(&self, bodies: &mut [BodyPose]) {
+        let t_s = self.t_ns as f64 / NS_PER_S as f64;
+        let index = |name: &str| self.names.iter().position(|n| n.as_ref() == name);
+        for f in self.cfg.mocap_faults.iter().filter(|f| f.active(t_s)) {
+            match f {
+                MocapFault::Dropout { body, .. } => {
+                    if let Some(i) = index(body) {
+                        bodies[i].tracked = false;
+                    }
+                }
+                MocapFault::Jump { body, offset_m, .. } => {
+                    if let Some(i) = index(body) {
+                        bodies[i].pos_world += Vec3::from(*offset_m);
+                    }
+                }
+                MocapFault::Swap { a, b, .. } => {
+                    if let (Some(i), Some(j)) = (index(a), index(b)) {
+                        let (pi, qi) = (bodies[i].pos_world, bodies[i].quat_world_body);
+                        bodies[i].pos_world = bodies[j].pos_world;
+                        bodies[i].quat_world_body = bodies[j].quat_world_body;
+                        bodies[j].pos_world = pi;
+                        bodies[j].quat_world_body = qi;
+                    }
+                }
+            }
+        }
     }
 }
 

@@ -4,6 +4,10 @@
 //! (alpha-beta) filter, the steady-state form of a constant-velocity Kalman filter. Gains
 //! are set from the ratio of process to measurement noise (the tracking index).
 
+mod tracker;
+
+pub use tracker::{BodyCounters, Estimate, Measurement, TrackEvent, Tracker, TrackerConfig};
+
 use skein_types::{State, Vec3, all_finite};
 
 /// Why a measurement was not used.

@@ -93,15 +93,27 @@ impl Default for MissionConfig {
     }
 }
 
-/// `[mocap]`: the motion-capture system.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// `[mocap]` (or `mocap = { ... }`): the motion-capture system.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MocapConfig {
-    /// Which system: `sitl` (the simulated one; NatNet, Qualisys and VRPN come later).
+    /// Which system: `sitl` (in-process), `natnet` (OptiTrack Motive), `qualisys` (QTM RT), `vrpn`.
     pub kind: MocapKind,
-    /// Frame rate (Hz): sets the SITL system, and the estimator's gains.
+    /// The mocap server: `IP` or `IP:PORT` (default ports: NatNet 1510, Qualisys 22223, VRPN
+    /// 3883). In `skein sim`, a `natnet` server on a loopback address is emulated by SITL.
+    pub server: Option<String>,
+    /// Local interface to receive on (NatNet), default `0.0.0.0`.
+    pub local: Option<String>,
+    /// NatNet: receive frames by multicast (Motive's default) instead of unicast.
+    pub multicast: bool,
+    /// Which axis of the mocap system points up (default: `y` for NatNet, Motive's default; `z`
+    /// otherwise).
+    pub up: Option<skein_mocap::UpAxis>,
+    /// VRPN tracker names to subscribe to (default: every drone's rigid body).
+    pub trackers: Option<Vec<String>>,
+    /// Frame rate (Hz): sets the SITL system, and the tracker's gains.
     pub rate_hz: f64,
-    /// Position noise, standard deviation (m): applied by SITL, assumed by the estimator.
+    /// Position noise, standard deviation (m): applied by SITL, assumed by the tracker.
     pub noise_m: f64,
 }
 
@@ -109,13 +121,59 @@ pub struct MocapConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MocapKind {
-    /// Poses from the SITL plant.
+    /// Poses from the in-process SITL plant.
     Sitl,
+    /// OptiTrack Motive's NatNet (UDP).
+    Natnet,
+    /// Qualisys Track Manager's real-time protocol (TCP).
+    Qualisys,
+    /// A VRPN server's trackers (TCP).
+    Vrpn,
 }
 
 impl Default for MocapConfig {
     fn default() -> Self {
-        Self { kind: MocapKind::Sitl, rate_hz: 100.0, noise_m: 0.0005 }
+        Self {
+            kind: MocapKind::Sitl,
+            server: None,
+            local: None,
+            multicast: false,
+            up: None,
+            trackers: None,
+            rate_hz: 100.0,
+            noise_m: 0.0005,
+        }
+    }
+}
+
+impl MocapConfig {
+    /// The up axis in effect.
+    pub fn up_axis(&self) -> skein_mocap::UpAxis {
+        self.up.unwrap_or(if self.kind == MocapKind::Natnet { skein_mocap::UpAxis::Y } else { skein_mocap::UpAxis::Z })
+    }
+
+    /// The server's address, with the system's default port when none is given.
+    pub fn server_addr(&self) -> Result<std::net::SocketAddr, String> {
+        let port = match self.kind {
+            MocapKind::Sitl => return Err("the sitl mocap has no server".into()),
+            MocapKind::Natnet => 1510,
+            MocapKind::Qualisys => 22223,
+            MocapKind::Vrpn => 3883,
+        };
+        let s = self.server.as_deref().ok_or("needs `server = \"IP\"` (or \"IP:PORT\")")?;
+        let s = s.strip_prefix("localhost").map_or(s.to_string(), |rest| format!("127.0.0.1{rest}"));
+        if let Ok(a) = s.parse::<std::net::SocketAddr>() {
+            return Ok(a);
+        }
+        s.parse::<std::net::IpAddr>()
+            .map(|ip| std::net::SocketAddr::new(ip, port))
+            .map_err(|_| format!("`{s}` is not IP or IP:PORT"))
+    }
+
+    /// The local interface to receive on.
+    pub fn local_ip(&self) -> Result<std::net::IpAddr, String> {
+        let s = self.local.as_deref().unwrap_or("0.0.0.0");
+        s.parse().map_err(|_| format!("`{s}` is not an IP address"))
     }
 }
 
@@ -241,7 +299,7 @@ impl FlightConfig {
             ("bus", toml::Table::try_from(self.bus).map_err(e)?),
             ("link", toml::Table::try_from(self.link).map_err(e)?),
             ("mission", toml::Table::try_from(self.mission).map_err(e)?),
-            ("mocap", toml::Table::try_from(self.mocap).map_err(e)?),
+            ("mocap", toml::Table::try_from(&self.mocap).map_err(e)?),
             ("sitl", toml::Table::try_from(&self.sitl).map_err(e)?),
         ];
         for (k, v) in sections {
@@ -326,8 +384,17 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<Fligh
     if !(mc.noise_m.is_finite() && mc.noise_m >= 0.0 && mc.noise_m < 0.1) {
         return Err(("mocap.noise_m".into(), "must be in [0, 0.1)".into()));
     }
+    if mc.kind != MocapKind::Sitl {
+        mc.server_addr().map_err(|why| ("mocap.server".to_string(), why))?;
+        mc.local_ip().map_err(|why| ("mocap.local".to_string(), why))?;
+    }
     raw.sitl.validate().map_err(|(f, why)| (format!("sitl.{f}"), why))?;
     let drones = validate_drones(&raw.drones, &mpc, template)?;
+    for (k, f) in raw.sitl.mocap_faults.iter().enumerate() {
+        if let Some(b) = f.bodies().into_iter().find(|b| !drones.iter().any(|d| d.rigid_body.as_ref() == *b)) {
+            return Err((format!("sitl.mocap_faults[{k}]"), format!("no drone has rigid body `{b}`")));
+        }
+    }
     let name = raw.name.unwrap_or_else(|| default_name.to_string());
     Ok(FlightConfig {
         name,
@@ -463,6 +530,20 @@ mod tests {
             (format!("[mpc]\nh_s = -1.0\n{OK}"), "mpc.h_s"),
             (format!("[bus]\ndrop_prob = 2.0\n{OK}"), "bus.drop_prob"),
             (format!("[sitl]\nphysics_hz = 100.0\n{OK}"), "sitl.physics_hz"),
+            (format!("[mocap]\nkind = \"natnet\"\n{OK}"), "mocap.server"),
+            (format!("[mocap]\nkind = \"vrpn\"\nserver = \"mocap.lab\"\n{OK}"), "mocap.server"),
+            (
+                format!(
+                    "[sitl]\nmocap_faults = [{{ kind = \"dropout\", body = \"cf9\", at_s = 1.0, duration_s = 1.0 }}]\n{OK}"
+                ),
+                "sitl.mocap_faults[0]",
+            ),
+            (
+                format!(
+                    "[sitl]\nmocap_faults = [{{ kind = \"jump\", body = \"cf1\", offset_m = [0.2, 0.0, 0.0], at_s = 1.0, duration_s = -1.0 }}]\n{OK}"
+                ),
+                "sitl.mocap_faults",
+            ),
         ];
         for (text, key) in cases {
             let e = parse(&text).unwrap_err();

@@ -8,7 +8,7 @@
 
 use std::{collections::HashMap, sync::Arc, time::Instant};
 
-use skein_estimate::AlphaBeta;
+use skein_estimate::{Measurement, TrackEvent, Tracker, TrackerConfig};
 use skein_link::{Command, Link, LinkStats};
 use skein_mocap::{MocapError, MocapFrame, MocapSource};
 use skein_mpc::{ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, Plan, StepError, StepInput};
@@ -90,6 +90,8 @@ pub struct FlightReport {
     pub poses_forwarded: u64,
     /// Telemetry messages received from the drones.
     pub telemetry: u64,
+    /// What the mocap tracker noticed (swaps, jumps, stale bodies), with the frame time (ns).
+    pub track_events: Vec<(u64, TrackEvent)>,
 }
 
 /// What the coordinator tells a drone task.
@@ -113,7 +115,6 @@ struct DroneSlot {
     link: Box<dyn Link>,
     tx: mpsc::Sender<TaskMsg>,
     rx: mpsc::Receiver<RoundOutput>,
-    estimator: AlphaBeta,
     plan: Option<Arc<Plan>>,
     last_setpoint: Option<Setpoint>,
     link_failed: bool,
@@ -127,6 +128,8 @@ pub struct Swarm {
     drones: Vec<DroneSlot>,
     bus: Bus,
     body_index: HashMap<Arc<str>, usize>,
+    tracker: Tracker,
+    events: Vec<(u64, TrackEvent)>,
 }
 
 /// How long to wait for the first mocap frame of every body (s).
@@ -149,13 +152,11 @@ impl Swarm {
             let ctrl = DmpcController::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world)
                 .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
             let (tx, rx) = spawn_controller(ctrl);
-            let estimator = AlphaBeta::for_tracking(cfg.mocap.rate_hz, cfg.mocap.noise_m, 2.0, 0.3);
             drones.push(DroneSlot {
                 name: d.name.clone(),
                 link,
                 tx,
                 rx,
-                estimator,
                 plan: None,
                 last_setpoint: None,
                 link_failed: false,
@@ -163,7 +164,8 @@ impl Swarm {
         }
         let body_index = cfg.drones.iter().enumerate().map(|(i, d)| (d.rigid_body.clone(), i)).collect();
         let bus = Bus::new(cfg.drones.len(), cfg.bus, seed);
-        Ok(Self { cfg, clock, mocap, drones, bus, body_index })
+        let tracker = Tracker::new(TrackerConfig::for_rate(cfg.mocap.rate_hz, cfg.mocap.noise_m), cfg.drones.len());
+        Ok(Self { cfg, clock, mocap, drones, bus, body_index, tracker, events: Vec::new() })
     }
 
     /// Fly until every drone has arrived and settled, or `mission.max_time_s` passes.
@@ -230,9 +232,9 @@ impl Swarm {
                 .cfg
                 .drones
                 .iter()
-                .zip(&self.drones)
-                .filter(|(_, d)| d.estimator.last_t_ns().is_none())
-                .map(|(c, _)| c.rigid_body.to_string())
+                .enumerate()
+                .filter(|(i, _)| self.tracker.estimate(*i, now).is_none())
+                .map(|(_, c)| c.rigid_body.to_string())
                 .collect();
             if missing.is_empty() {
                 return Ok(now);
@@ -271,7 +273,7 @@ impl Swarm {
             }
             self.ingest_mocap(&mut scratch)?;
             for (i, d) in self.drones.iter_mut().enumerate() {
-                let pos = d.estimator.predict(t).map_or(self.cfg.drones[i].start_world, |s| s.pos_world);
+                let pos = self.tracker.estimate(i, t).map_or(self.cfg.drones[i].start_world, |e| e.state.pos_world);
                 if let Ok(sp) = Setpoint::hover(pos)
                     && let Err(e) = d.link.send(t, &Command::Setpoint(sp))
                 {
@@ -285,6 +287,13 @@ impl Swarm {
 
     /// Read every link; report mode changes as events.
     fn poll_links(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        for (t, e) in std::mem::take(&mut self.events) {
+            let (body, what) = describe(&e);
+            let name = self.drones.get(body).map_or("mocap", |d| d.name.as_str());
+            tracing::warn!(drone = %name, "mocap: {what}");
+            obs.on_event(t, EventLevel::Warning, name, &format!("mocap: {what}"));
+            report.track_events.push((t, e));
+        }
         let mut telemetry = Vec::new();
         for d in &mut self.drones {
             telemetry.clear();
@@ -313,7 +322,7 @@ impl Swarm {
         let t_hold = t0.saturating_sub(s_to_ns(self.cfg.mpc.h_s));
         let mut holds = Vec::with_capacity(self.drones.len());
         for (i, d) in self.drones.iter().enumerate() {
-            let pos = d.estimator.predict(t0).map_or(self.cfg.drones[i].start_world, |s| s.pos_world);
+            let pos = self.tracker.estimate(i, t0).map_or(self.cfg.drones[i].start_world, |e| e.state.pos_world);
             let hold = Arc::new(Plan::brake(t_hold, pos, skein_types::Vec3::zeros(), self.cfg.mpc.acc_max_mps2));
             d.tx.send(TaskMsg::Seed(hold.clone())).await.map_err(|_| FlightError::TaskStopped(d.name.clone()))?;
             self.bus.seed(i, hold.clone());
@@ -328,15 +337,30 @@ impl Swarm {
         self.mocap.poll(&mut frames)?;
         report.mocap_frames += frames.len() as u64;
         let now = self.clock.now_ns();
+        let n = self.drones.len();
+        if frames.is_empty() {
+            let events = self.tracker.tick(now);
+            self.events.extend(events.into_iter().map(|e| (now, e)));
+        }
         for frame in &frames {
+            let mut measured: Vec<Measurement> = vec![None; n];
             for body in frame.bodies.iter().filter(|b| b.tracked) {
-                let Some(&i) = self.body_index.get(&body.name) else { continue };
-                let d = &mut self.drones[i];
-                if d.estimator.update(frame.t_ns, body.pos_world).is_err() {
-                    report.rejected_measurements += 1;
-                    continue;
+                if let Some(&i) = self.body_index.get(&body.name) {
+                    measured[i] = Some((body.pos_world, body.quat_world_body));
                 }
-                let pose = Command::ExternalPose { pos_world: body.pos_world, quat_world_body: body.quat_world_body };
+            }
+            let before: Vec<u64> = (0..n).map(|i| self.tracker.counters(i).map_or(0, |c| c.accepted)).collect();
+            let rejected_before: u64 = (0..n).filter_map(|i| self.tracker.counters(i)).map(|c| c.rejected).sum();
+            let events = self.tracker.update(frame.t_ns, &measured);
+            self.events.extend(events.into_iter().map(|e| (frame.t_ns, e)));
+            let rejected_after: u64 = (0..n).filter_map(|i| self.tracker.counters(i)).map(|c| c.rejected).sum();
+            report.rejected_measurements += rejected_after - rejected_before;
+            // Forward what the tracker accepted, as measured: the drone's own filter fuses it.
+            for (i, m) in measured.iter().enumerate() {
+                let accepted = self.tracker.counters(i).is_some_and(|c| c.accepted > before[i]);
+                let (Some((pos_world, quat_world_body)), true) = (m, accepted) else { continue };
+                let pose = Command::ExternalPose { pos_world: *pos_world, quat_world_body: *quat_world_body };
+                let d = &mut self.drones[i];
                 match d.link.send(now, &pose) {
                     Ok(()) => report.poses_forwarded += 1,
                     Err(e) => tracing::warn!(drone = %d.name, error = %e, "pose not forwarded"),
@@ -357,7 +381,8 @@ impl Swarm {
         self.bus.advance(round);
         let mut inputs = Vec::with_capacity(self.drones.len());
         for (i, d) in self.drones.iter().enumerate() {
-            let measured = d.estimator.predict(t_ns).unwrap_or(State::at_rest(self.cfg.drones[i].start_world));
+            let measured =
+                self.tracker.estimate(i, t_ns).map_or(State::at_rest(self.cfg.drones[i].start_world), |e| e.state);
             let inbox = self.bus.inbox(i);
             let input = TaskMsg::Round { t_ns, measured, inbox: inbox.clone() };
             d.tx.send(input).await.map_err(|_| FlightError::TaskStopped(d.name.clone()))?;
@@ -423,7 +448,8 @@ impl Swarm {
                 *last = Some(sp);
             }
         }
-        let estimates: Vec<Option<State>> = self.drones.iter().map(|d| d.estimator.predict(t_ns)).collect();
+        let estimates: Vec<Option<State>> =
+            (0..self.drones.len()).map(|i| self.tracker.estimate(i, t_ns).map(|e| e.state)).collect();
         obs.on_tick(t_ns, &sent, &estimates);
     }
 
@@ -432,11 +458,27 @@ impl Swarm {
     /// estimate over the threshold would otherwise keep resetting the settle timer).
     fn all_arrived(&self, t_ns: u64) -> bool {
         let m = &self.cfg.mission;
-        self.drones.iter().zip(&self.cfg.drones).all(|(d, c)| {
-            let near = d.estimator.predict(t_ns).is_some_and(|s| (s.pos_world - c.goal_world).norm() < m.goal_tol_m);
+        self.drones.iter().zip(&self.cfg.drones).enumerate().all(|(i, (d, c))| {
+            let near = self
+                .tracker
+                .estimate(i, t_ns)
+                .is_some_and(|e| (e.state.pos_world - c.goal_world).norm() < m.goal_tol_m);
             let resting = d.plan.as_ref().is_some_and(|p| p.sample(t_ns).vel_world.norm() < m.goal_vel_tol_mps);
             near && resting
         })
+    }
+}
+
+/// The body a tracker event is about, and what happened, for people.
+fn describe(e: &TrackEvent) -> (usize, String) {
+    match *e {
+        TrackEvent::Jump { body, dist_m } => (body, format!("jump of {dist_m:.3} m rejected")),
+        TrackEvent::AttitudeJump { body, angle_rad } => (body, format!("attitude jump of {angle_rad:.2} rad rejected")),
+        TrackEvent::Swapped { a, b } => (a, format!("identities of bodies {a} and {b} swapped; re-assigned")),
+        TrackEvent::Merged { body, onto } => (body, format!("measured on top of body {onto}; rejected")),
+        TrackEvent::Reacquired { body, frames } => (body, format!("re-acquired after {frames} rejected frames")),
+        TrackEvent::Stale { body } => (body, "no fresh pose: holding the estimate".into()),
+        TrackEvent::Fresh { body } => (body, "tracked again".into()),
     }
 }
 

@@ -1,0 +1,79 @@
+//! Mocap faults injected by the SITL mocap system, to test the station's tracker.
+
+use serde::{Deserialize, Serialize};
+
+/// One fault of the simulated mocap system over a time window (`[sitl.mocap_faults]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, tag = "kind", rename_all = "lowercase")]
+pub enum MocapFault {
+    /// `body` is not tracked from `at_s` for `duration_s`.
+    Dropout {
+        /// Rigid-body name.
+        body: String,
+        /// Start (s of simulated time).
+        at_s: f64,
+        /// Length (s).
+        duration_s: f64,
+    },
+    /// Bodies `a` and `b` come in with each other's pose.
+    Swap {
+        /// One rigid body.
+        a: String,
+        /// The other.
+        b: String,
+        /// Start (s).
+        at_s: f64,
+        /// Length (s).
+        duration_s: f64,
+    },
+    /// `body`'s position is off by `offset_m`.
+    Jump {
+        /// Rigid-body name.
+        body: String,
+        /// Offset added to the position (m).
+        offset_m: [f64; 3],
+        /// Start (s).
+        at_s: f64,
+        /// Length (s).
+        duration_s: f64,
+    },
+}
+
+impl MocapFault {
+    /// Whether the fault is on at `t_s`.
+    pub fn active(&self, t_s: f64) -> bool {
+        let (Self::Dropout { at_s, duration_s, .. }
+        | Self::Swap { at_s, duration_s, .. }
+        | Self::Jump { at_s, duration_s, .. }) = self;
+        t_s >= *at_s && t_s < at_s + duration_s
+    }
+
+    /// The rigid bodies it names.
+    pub fn bodies(&self) -> Vec<&str> {
+        match self {
+            Self::Dropout { body, .. } | Self::Jump { body, .. } => vec![body.as_str()],
+            Self::Swap { a, b, .. } => vec![a.as_str(), b.as_str()],
+        }
+    }
+
+    /// Check times and offsets; the error says what is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        let (Self::Dropout { at_s, duration_s, .. }
+        | Self::Swap { at_s, duration_s, .. }
+        | Self::Jump { at_s, duration_s, .. }) = self;
+        if !(at_s.is_finite() && *at_s >= 0.0 && duration_s.is_finite() && *duration_s > 0.0) {
+            return Err(format!("at_s must be >= 0 and duration_s > 0, got {at_s} and {duration_s}"));
+        }
+        if let Self::Jump { offset_m, .. } = self
+            && !offset_m.iter().all(|v| v.is_finite())
+        {
+            return Err("offset_m must be finite".into());
+        }
+        if let Self::Swap { a, b, .. } = self
+            && a == b
+        {
+            return Err(format!("a swap needs two bodies, got `{a}` twice"));
+        }
+        Ok(())
+    }
+}
