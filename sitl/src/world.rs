@@ -182,8 +182,14 @@ impl SitlWorld {
             });
         }
         self.apply_faults(&mut bodies);
-        let arrival_ns = self.t_ns + (self.cfg.mocap_latency_s * NS_PER_S as f64).round() as u64;
-        self.frames.push_back(MocapFrame { t_ns: arrival_ns, frame_number: self.frame_number, bodies });
+        let latency_ns = (self.cfg.mocap_latency_s * NS_PER_S as f64).round() as u64;
+        let frame = MocapFrame {
+            t_ns: self.t_ns + latency_ns,
+            frame_number: self.frame_number,
+            latency_ns: Some(latency_ns),
+            bodies,
+        };
+        self.frames.push_back(frame);
         self.frame_number += 1;
     }
 

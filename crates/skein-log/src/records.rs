@@ -151,14 +151,36 @@ pub struct LinkStatsRecord {
 }
 
 /// `skein.MocapStats` on `/mocap_stats`, once per round.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MocapStatsRecord {
     /// Foxglove timestamp.
     pub timestamp: Time,
     /// Frames received so far.
     pub frames: u64,
-    /// Body measurements the estimators rejected so far.
+    /// Body measurements the tracker rejected so far.
     pub rejected: u64,
+    /// Per rigid body (in config order).
+    #[serde(default)]
+    pub bodies: Vec<BodyMocapEntry>,
+}
+
+/// One rigid body's mocap statistics in a [`MocapStatsRecord`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BodyMocapEntry {
+    /// The drone whose rigid body this is.
+    pub drone: String,
+    /// Measurements accepted so far.
+    pub accepted: u64,
+    /// Measurements rejected so far (jumps, merges, attitude, non-finite, out of order).
+    pub rejected: u64,
+    /// Frames without this body so far.
+    pub dropouts: u64,
+    /// Identity swaps so far.
+    pub swaps: u64,
+    /// Accepted measurements per second over the last round (Hz).
+    pub rate_hz: f64,
+    /// Last reported capture-to-arrival latency (ms).
+    pub latency_ms: Option<f64>,
 }
 
 /// `skein.RawPacket` on `/links/<drone>/raw`: bytes that crossed a link.

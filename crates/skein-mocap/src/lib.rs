@@ -35,6 +35,9 @@ pub struct MocapFrame {
     pub t_ns: u64,
     /// The system's frame counter.
     pub frame_number: u64,
+    /// Capture-to-arrival latency as the system reports it (ns), when it does (NatNet's and the
+    /// SITL's timestamps do).
+    pub latency_ns: Option<u64>,
     /// Bodies in the frame.
     pub bodies: Vec<BodyPose>,
 }

@@ -134,7 +134,7 @@ impl<O: FlightObserver> FlightObserver for Timed<O> {
         t_ns: u64,
         drones: &[DroneRoundView<'_>],
         links: &[LinkStats],
-        mocap: MocapCounters,
+        mocap: &MocapCounters,
     ) {
         self.time(|o| o.on_round(round, t_ns, drones, links, mocap));
     }

@@ -10,8 +10,8 @@ use skein_log::{
         SpherePrimitive, Time, Vector3,
     },
     records::{
-        ConstraintRecord, DroneRound, EndRecord, LinkStatsEntry, LinkStatsRecord, MocapStatsRecord, PlanRef,
-        RoundRecord, SetpointEntry, SetpointsRecord, StartRecord, StateRecord, TruthRecord,
+        BodyMocapEntry, ConstraintRecord, DroneRound, EndRecord, LinkStatsEntry, LinkStatsRecord, MocapStatsRecord,
+        PlanRef, RoundRecord, SetpointEntry, SetpointsRecord, StartRecord, StateRecord, TruthRecord,
     },
     topics,
 };
@@ -230,7 +230,7 @@ impl FlightObserver for FlightLog {
         t_ns: u64,
         drones: &[DroneRoundView<'_>],
         links: &[LinkStats],
-        mocap: MocapCounters,
+        mocap: &MocapCounters,
     ) {
         let ts = Time::from_ns(t_ns);
         let rec = RoundRecord {
@@ -280,7 +280,21 @@ impl FlightObserver for FlightLog {
                 .collect(),
         };
         self.emit(topics::LINK_STATS, SchemaId::LinkStats, t_ns, &links);
-        let m = MocapStatsRecord { timestamp: ts, frames: mocap.frames, rejected: mocap.rejected };
+        let bodies = mocap
+            .bodies
+            .iter()
+            .zip(&self.names)
+            .map(|(b, name)| BodyMocapEntry {
+                drone: name.clone(),
+                accepted: b.counters.accepted,
+                rejected: b.counters.rejected,
+                dropouts: b.counters.dropouts,
+                swaps: b.counters.swaps,
+                rate_hz: b.rate_hz,
+                latency_ms: b.latency_ms,
+            })
+            .collect();
+        let m = MocapStatsRecord { timestamp: ts, frames: mocap.frames, rejected: mocap.rejected, bodies };
         self.emit(topics::MOCAP_STATS, SchemaId::MocapStats, t_ns, &m);
         self.check();
     }

@@ -26,12 +26,25 @@ pub struct DroneRoundView<'a> {
 }
 
 /// Mocap counters of a flight so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct MocapCounters {
     /// Frames received.
     pub frames: u64,
-    /// Body measurements the estimators rejected.
+    /// Body measurements the tracker rejected.
     pub rejected: u64,
+    /// Per drone's rigid body, in config order.
+    pub bodies: Vec<BodyMocapStats>,
+}
+
+/// One rigid body's mocap statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BodyMocapStats {
+    /// The tracker's counters so far (accepted, rejected, dropouts, swaps).
+    pub counters: skein_estimate::BodyCounters,
+    /// Accepted measurements per second over the last round (Hz).
+    pub rate_hz: f64,
+    /// Last capture-to-arrival latency the system reported (ms).
+    pub latency_ms: Option<f64>,
 }
 
 /// Severity of a flight event.
@@ -57,7 +70,7 @@ pub trait FlightObserver: Send {
         _t_ns: u64,
         _drones: &[DroneRoundView<'_>],
         _links: &[LinkStats],
-        _mocap: MocapCounters,
+        _mocap: &MocapCounters,
     ) {
     }
     /// Setpoints were streamed at `t_ns`; `estimates` are the station's state estimates.

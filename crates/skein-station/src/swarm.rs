@@ -18,7 +18,7 @@ use tokio::sync::mpsc;
 use crate::{
     bus::{Bus, BusStats},
     config::FlightConfig,
-    observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters, NoObserver},
+    observer::{BodyMocapStats, DroneRoundView, EventLevel, FlightObserver, MocapCounters, NoObserver},
 };
 
 /// Errors that end a flight.
@@ -130,6 +130,8 @@ pub struct Swarm {
     body_index: HashMap<Arc<str>, usize>,
     tracker: Tracker,
     events: Vec<(u64, TrackEvent)>,
+    accepted_at_round: Vec<u64>,
+    latency_ms: Vec<Option<f64>>,
 }
 
 /// How long to wait for the first mocap frame of every body (s).
@@ -165,7 +167,19 @@ impl Swarm {
         let body_index = cfg.drones.iter().enumerate().map(|(i, d)| (d.rigid_body.clone(), i)).collect();
         let bus = Bus::new(cfg.drones.len(), cfg.bus, seed);
         let tracker = Tracker::new(TrackerConfig::for_rate(cfg.mocap.rate_hz, cfg.mocap.noise_m), cfg.drones.len());
-        Ok(Self { cfg, clock, mocap, drones, bus, body_index, tracker, events: Vec::new() })
+        let n = cfg.drones.len();
+        Ok(Self {
+            cfg,
+            clock,
+            mocap,
+            drones,
+            bus,
+            body_index,
+            tracker,
+            events: Vec::new(),
+            accepted_at_round: vec![0; n],
+            latency_ms: vec![None; n],
+        })
     }
 
     /// Fly until every drone has arrived and settled, or `mission.max_time_s` passes.
@@ -179,6 +193,7 @@ impl Swarm {
         let t0 = self.wait_for_links(obs).await?;
         let h_ns = s_to_ns(self.cfg.mpc.h_s);
         let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
+        let poll_ns = tick_ns.min(s_to_ns(1.0 / self.cfg.mocap.rate_hz)).max(1);
         let end_ns = t0 + s_to_ns(self.cfg.mission.max_time_s);
         let settle_ns = s_to_ns(self.cfg.mission.settle_s);
         let mut report = FlightReport { t0_ns: t0, ..FlightReport::default() };
@@ -192,13 +207,17 @@ impl Swarm {
             self.run_round(round, t_round, &mut report, obs).await?;
             report.rounds += 1;
             let next_round = t_round + h_ns;
-            let mut t = t_round;
+            // Mocap is read (and forwarded) at the mocap rate, setpoints go out at the link rate.
+            let (mut t, mut next_tick) = (t_round, t_round);
             while t < next_round {
                 self.clock.sleep_until(t).await;
                 self.ingest_mocap(&mut report)?;
-                self.poll_links(t, &mut report, obs);
-                self.stream(t, &mut report, obs);
-                t += tick_ns;
+                if t >= next_tick {
+                    self.poll_links(t, &mut report, obs);
+                    self.stream(t, &mut report, obs);
+                    next_tick += tick_ns;
+                }
+                t = (t + poll_ns).min(next_tick);
             }
             round += 1;
             if self.all_arrived(next_round) {
@@ -347,6 +366,9 @@ impl Swarm {
             for body in frame.bodies.iter().filter(|b| b.tracked) {
                 if let Some(&i) = self.body_index.get(&body.name) {
                     measured[i] = Some((body.pos_world, body.quat_world_body));
+                    if let Some(l) = frame.latency_ns {
+                        self.latency_ms[i] = Some(l as f64 * 1e-6);
+                    }
                 }
             }
             let before: Vec<u64> = (0..n).map(|i| self.tracker.counters(i).map_or(0, |c| c.accepted)).collect();
@@ -419,9 +441,23 @@ impl Swarm {
             })
             .collect();
         let links: Vec<LinkStats> = self.drones.iter().map(|d| d.link.stats()).collect();
-        let mocap = MocapCounters { frames: report.mocap_frames, rejected: report.rejected_measurements };
-        obs.on_round(round, t_ns, &views, &links, mocap);
+        let mocap = self.mocap_stats(report);
+        obs.on_round(round, t_ns, &views, &links, &mocap);
         Ok(())
+    }
+
+    /// Mocap statistics for the observer; per-body rates over the round since the last call.
+    fn mocap_stats(&mut self, report: &FlightReport) -> MocapCounters {
+        let h_s = self.cfg.mpc.h_s;
+        let bodies = (0..self.drones.len())
+            .map(|i| {
+                let counters = self.tracker.counters(i).unwrap_or_default();
+                let before = std::mem::replace(&mut self.accepted_at_round[i], counters.accepted);
+                let rate_hz = (counters.accepted - before) as f64 / h_s;
+                BodyMocapStats { counters, rate_hz, latency_ms: self.latency_ms[i] }
+            })
+            .collect();
+        MocapCounters { frames: report.mocap_frames, rejected: report.rejected_measurements, bodies }
     }
 
     /// Send every drone the setpoint of its plan at `t_ns`; never a non-finite one.
