@@ -5,6 +5,8 @@
 //! - `mavlink+udp://` and `mavlink+serial://`: a [`MavHub`] per socket or port, shared by every
 //!   vehicle configured on it and told apart by system id; each vehicle gets a [`MavVehicleLink`]
 //!   that streams setpoints, forwards mocap as ODOMETRY and runs the offboard/GUIDED sequence.
+//! - `radio://DEVICE/CHANNEL/2M/ADDRESS` (cargo feature `radio`): `RadioLink`, a Crazyflie over a
+//!   Crazyradio through crazyflie-link, mocap as packed broadcasts when drones share a channel.
 //!
 //! Every link is non-blocking (sockets and ports are polled, never waited on), so the station's
 //! loop is the only scheduler. The codecs are the pure ones of [`skein_link::crtp`] and
@@ -14,11 +16,15 @@ mod crtp_udp;
 mod mav_hub;
 pub mod mocap;
 mod mav_link;
+mod radio;
 mod serial;
 
 pub use crtp_udp::CrtpUdpLink;
 pub use mav_hub::{HubStats, MavHub};
 pub use mav_link::MavVehicleLink;
+pub use radio::RadioError;
+#[cfg(feature = "radio")]
+pub use radio::RadioLink;
 
 use std::{collections::HashMap, net::SocketAddr};
 
@@ -46,6 +52,14 @@ pub enum TransportError {
     /// Two drones claim the same vehicle (same socket or port and system id).
     #[error("{0}: system id already used by another drone on this socket or port")]
     DuplicateSysid(String),
+    /// A Crazyradio link could not be opened (no dongle, no USB permission, a config conflict).
+    #[error("{uri}: {source}")]
+    Radio {
+        /// The URI being opened.
+        uri: String,
+        /// Why.
+        source: RadioError,
+    },
     /// The URI names a transport this build cannot open.
     #[error("{uri}: {reason}")]
     Unsupported {
@@ -69,6 +83,8 @@ pub struct Transports {
     options: TransportOptions,
     udp_hubs: HashMap<(SocketAddr, bool), MavHub>,
     serial_hubs: HashMap<String, MavHub>,
+    #[cfg(feature = "radio")]
+    radios: radio::RadioHubs,
 }
 
 impl Transports {
@@ -111,15 +127,30 @@ impl Transports {
                 let link = hub.vehicle(*sysid, *compid).ok_or(TransportError::DuplicateSysid(name))?;
                 Ok(Box::new(link))
             }
-            LinkUri::Radio { .. } => Err(TransportError::Unsupported {
-                uri: name,
-                reason: "this build has no Crazyradio support (see docs/links.md)".into(),
-            }),
+            LinkUri::Radio { .. } => self.open_radio(uri, name),
             LinkUri::Sitl { .. } => Err(TransportError::Unsupported {
                 uri: name,
                 reason: "sitl:// drones are flown by `skein sim`, not through a transport".into(),
             }),
         }
+    }
+
+    /// Open a Crazyflie over a Crazyradio, sharing the dongle with the drones already on it.
+    #[cfg(feature = "radio")]
+    fn open_radio(&mut self, uri: &LinkUri, name: String) -> Result<Box<dyn Link>, TransportError> {
+        let link = self.radios.open(uri).map_err(|source| TransportError::Radio { uri: name, source })?;
+        Ok(Box::new(link))
+    }
+
+    /// This build cannot open a Crazyradio: say how to get one that can.
+    #[cfg(not(feature = "radio"))]
+    fn open_radio(&mut self, _uri: &LinkUri, name: String) -> Result<Box<dyn Link>, TransportError> {
+        Err(TransportError::Unsupported {
+            uri: name,
+            reason: "this build has no Crazyradio support: rebuild with `--features radio` \
+                     (e.g. `cargo run --release -p skein --features radio -- ...`, see docs/links.md)"
+                .into(),
+        })
     }
 
     /// The local address of the MAVLink UDP socket opened for `uri` (useful with port 0).

@@ -1,0 +1,363 @@
+//! One Crazyflie over a Crazyradio: the station's [`RadioLink`] and the two tasks that pump its
+//! packets to and from crazyflie-link's connection on the radio thread.
+
+use std::{
+    sync::{
+        Arc, OnceLock,
+        atomic::{AtomicU32, AtomicU64, AtomicUsize, Ordering::Relaxed},
+    },
+    time::{Duration, Instant},
+};
+
+use crazyflie_link::{Connection, ConnectionStatus, Packet, SharedCrazyradio};
+use skein_link::{Command, Link, LinkError, LinkStats, Telemetry, crtp};
+use tokio::sync::mpsc::{self, error::TrySendError};
+
+use super::{
+    MIN_BROADCAST_DRONES, echo_request, echo_rtt_us, hub::KeepAlive, is_rejected, packed_pose, unicast_packets,
+};
+
+/// Packets queued from the station to one connection (a few ticks' worth).
+pub(crate) const UPLINK_QUEUE: usize = 32;
+/// Packets queued from one connection to the station between two polls.
+pub(crate) const DOWNLINK_QUEUE: usize = 256;
+/// How often a link-echo probe measures the round trip.
+const ECHO_PERIOD: Duration = Duration::from_secs(1);
+/// `rtt_us` before the first echo reply.
+const NO_RTT: u32 = u32::MAX;
+
+/// What reaches a channel's broadcaster.
+pub(crate) enum Broadcast {
+    /// The dongle to send on (lent by each connection opened on the channel; the first is kept).
+    Radio(SharedCrazyradio),
+    /// One drone's pose of the mocap frame at `t_ns`.
+    Pose {
+        /// The frame (station time, the same for every drone of a frame).
+        t_ns: u64,
+        /// The packed body, already checked to encode.
+        pose: crtp::PackedPose,
+        /// The drone's counters.
+        shared: Arc<Shared>,
+    },
+}
+
+/// Counters and state the radio thread updates and the station reads, without locks.
+#[derive(Debug)]
+pub(crate) struct Shared {
+    acked: AtomicU64,
+    lost: AtomicU64,
+    received: AtomicU64,
+    rtt_us: AtomicU32,
+    failure: OnceLock<String>,
+}
+
+impl Default for Shared {
+    fn default() -> Self {
+        Self {
+            acked: AtomicU64::new(0),
+            lost: AtomicU64::new(0),
+            received: AtomicU64::new(0),
+            rtt_us: AtomicU32::new(NO_RTT),
+            failure: OnceLock::new(),
+        }
+    }
+}
+
+impl Shared {
+    /// Count `n` packets lost.
+    pub(crate) fn lose(&self, n: u64) {
+        self.lost.fetch_add(n, Relaxed);
+    }
+
+    fn fail(&self, why: String) {
+        let _ = self.failure.set(why);
+    }
+}
+
+/// The radio-thread ends of one link's channels.
+pub(crate) struct Pumps {
+    /// Packets from the station.
+    pub uplink: mpsc::Receiver<Vec<u8>>,
+    /// Packets to the station.
+    pub downlink: mpsc::Sender<Vec<u8>>,
+    /// The link's counters.
+    pub shared: Arc<Shared>,
+    /// Zero of the echo probes' µs clock.
+    pub epoch: Instant,
+}
+
+/// The station ends of one link's outgoing channels.
+pub(crate) struct Uplinks {
+    /// To the drone's own connection.
+    pub own: mpsc::Sender<Vec<u8>>,
+    /// To the channel's mocap broadcaster.
+    pub poses: mpsc::Sender<Broadcast>,
+    /// Drones open on the link's dongle and channel.
+    pub drones: Arc<AtomicUsize>,
+}
+
+/// A Crazyflie reached through a Crazyradio with crazyflie-link. Never blocks: commands are
+/// queued to the radio thread (a full queue counts the packet lost), received packets drained.
+///
+/// Counters: `sent`, packets queued to the radio thread; `acked`, packets crazyflie-link took
+/// on a live connection (it retransmits each until the Crazyflie acks it, and closes the
+/// connection after 1 s without acks: it does not report per-packet acks); `lost`, queue full,
+/// connection closed, or a broadcast that could not be sent; `received`, packets from the
+/// drone; `rtt_us`, the last link-echo round trip (port 15, once a second).
+pub struct RadioLink {
+    uplinks: Uplinks,
+    downlink: mpsc::Receiver<Vec<u8>>,
+    shared: Arc<Shared>,
+    id: u8,
+    sent: u64,
+    lost: u64,
+    rejected: u64,
+    _keep: Arc<KeepAlive>,
+}
+
+impl std::fmt::Debug for RadioLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RadioLink").field("id", &self.id).field("stats", &self.stats()).finish_non_exhaustive()
+    }
+}
+
+impl RadioLink {
+    pub(crate) fn new(
+        uplinks: Uplinks,
+        downlink: mpsc::Receiver<Vec<u8>>,
+        shared: Arc<Shared>,
+        id: u8,
+        keep: Arc<KeepAlive>,
+    ) -> Self {
+        Self { uplinks, downlink, shared, id, sent: 0, lost: 0, rejected: 0, _keep: keep }
+    }
+
+    /// The drone's id in packed mocap broadcasts: the last byte of its radio address.
+    pub fn id(&self) -> u8 {
+        self.id
+    }
+
+    fn count<T>(&mut self, queued: Result<(), TrySendError<T>>) {
+        match queued {
+            Ok(()) => self.sent += 1,
+            Err(TrySendError::Full(_)) => self.lost += 1,
+            Err(TrySendError::Closed(_)) => {
+                self.lost += 1;
+                self.shared.fail("the radio thread's task for this link stopped".into());
+            }
+        }
+    }
+}
+
+impl Link for RadioLink {
+    fn send(&mut self, t_ns: u64, cmd: &Command) -> Result<(), LinkError> {
+        let encode = |e: crtp::CrtpError| LinkError::Transport(format!("CRTP encode: {e}"));
+        if let Command::ExternalPose { pos_world, quat_world_body } = cmd
+            && self.uplinks.drones.load(Relaxed) >= MIN_BROADCAST_DRONES
+        {
+            let pose = packed_pose(self.id, pos_world, quat_world_body).map_err(encode)?;
+            let shared = self.shared.clone();
+            let queued = self.uplinks.poses.try_send(Broadcast::Pose { t_ns, pose, shared });
+            self.count(queued);
+            return Ok(());
+        }
+        for packet in unicast_packets(cmd).map_err(encode)? {
+            let queued = self.uplinks.own.try_send(packet);
+            self.count(queued);
+        }
+        Ok(())
+    }
+
+    /// Drain what the drone sent. As over UDP, the downlink (console, log blocks) is counted,
+    /// not decoded; packets on ports we speak that fail to decode count as rejected.
+    fn poll(&mut self, _t_ns: u64, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+        while let Ok(packet) = self.downlink.try_recv() {
+            if is_rejected(&packet) {
+                self.rejected += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn stats(&self) -> LinkStats {
+        let rtt = self.shared.rtt_us.load(Relaxed);
+        LinkStats {
+            sent: self.sent,
+            acked: self.shared.acked.load(Relaxed),
+            lost: self.lost + self.shared.lost.load(Relaxed),
+            received: self.shared.received.load(Relaxed),
+            rejected: self.rejected,
+            rtt_us: (rtt != NO_RTT).then_some(rtt),
+        }
+    }
+
+    /// Ready once connected (opening waits for that), until crazyflie-link drops the connection.
+    fn ready(&self) -> bool {
+        self.shared.failure.get().is_none()
+    }
+
+    /// crazyflie-link's reason for closing the connection (e.g. `Connection timeout`: no ack
+    /// for 1 s). The link does not reconnect.
+    fn failure(&self) -> Option<String> {
+        self.shared.failure.get().cloned()
+    }
+}
+
+/// On the radio thread: start the uplink and downlink pumps of a fresh connection.
+pub(crate) fn start(connection: Connection, pumps: Pumps) {
+    let connection = Arc::new(connection);
+    let Pumps { uplink, downlink, shared, epoch } = pumps;
+    tokio::spawn(pump_up(connection.clone(), uplink, shared.clone(), epoch));
+    tokio::spawn(pump_down(connection, downlink, shared, epoch));
+}
+
+fn micros_since(epoch: Instant) -> u64 {
+    u64::try_from(epoch.elapsed().as_micros()).unwrap_or(u64::MAX)
+}
+
+/// Station packets and echo probes into the connection, until the station drops the link;
+/// then close the connection (which also ends [`pump_down`]).
+async fn pump_up(
+    connection: Arc<Connection>,
+    mut uplink: mpsc::Receiver<Vec<u8>>,
+    shared: Arc<Shared>,
+    epoch: Instant,
+) {
+    let mut echo = tokio::time::interval(ECHO_PERIOD);
+    echo.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            packet = uplink.recv() => match packet {
+                Some(packet) => {
+                    let delivered = hand_over(&connection, &packet).await;
+                    let counter = if delivered { &shared.acked } else { &shared.lost };
+                    counter.fetch_add(1, Relaxed);
+                }
+                None => break,
+            },
+            _ = echo.tick() => {
+                if shared.failure.get().is_none() {
+                    hand_over(&connection, &echo_request(micros_since(epoch))).await;
+                }
+            }
+        }
+    }
+    connection.close().await;
+}
+
+/// Give one packet to crazyflie-link; false if it is empty or the connection is closed.
+async fn hand_over(connection: &Connection, packet: &[u8]) -> bool {
+    let Some((&hdr, payload)) = packet.split_first() else { return false };
+    // `Packet::new`, not `From<Vec<u8>>` (which indexes the first byte); safelink rewrites the
+    // link bits anyway.
+    let packet = Packet::new(crtp::port_of(hdr), crtp::channel_of(hdr), payload.to_vec());
+    connection.send_packet(packet).await.is_ok()
+}
+
+/// The drone's packets to the station (echo replies become `rtt_us`), until the connection
+/// closes; then record why.
+async fn pump_down(connection: Arc<Connection>, downlink: mpsc::Sender<Vec<u8>>, shared: Arc<Shared>, epoch: Instant) {
+    while let Ok(packet) = connection.recv_packet().await {
+        shared.received.fetch_add(1, Relaxed);
+        let bytes: Vec<u8> = packet.into();
+        if let Some(rtt) = echo_rtt_us(&bytes, micros_since(epoch)) {
+            shared.rtt_us.store(rtt.min(NO_RTT - 1), Relaxed);
+            continue;
+        }
+        if downlink.try_send(bytes).is_err() {
+            shared.lose(1);
+        }
+    }
+    let why = match connection.status().await {
+        ConnectionStatus::Disconnected(why) => why,
+        other => format!("crazyflie-link stopped delivering packets ({other:?})"),
+    };
+    shared.fail(why);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use skein_types::{Setpoint, UnitQuaternion, Vec3};
+    use tokio::sync::oneshot;
+
+    struct Rig {
+        link: RadioLink,
+        own: mpsc::Receiver<Vec<u8>>,
+        poses: mpsc::Receiver<Broadcast>,
+        down: mpsc::Sender<Vec<u8>>,
+        drones: Arc<AtomicUsize>,
+    }
+
+    /// A link wired to plain channels instead of the radio thread.
+    fn rig(drones: usize) -> Rig {
+        let (own_tx, own) = mpsc::channel(2);
+        let (poses_tx, poses) = mpsc::channel(8);
+        let (down, down_rx) = mpsc::channel(8);
+        let drones = Arc::new(AtomicUsize::new(drones));
+        let (stop, _) = oneshot::channel();
+        let uplinks = Uplinks { own: own_tx, poses: poses_tx, drones: drones.clone() };
+        let link = RadioLink::new(uplinks, down_rx, Arc::new(Shared::default()), 0x07, Arc::new(KeepAlive::new(stop)));
+        Rig { link, own, poses, down, drones }
+    }
+
+    fn pose() -> Command {
+        Command::ExternalPose { pos_world: Vec3::new(1.0, -2.0, 0.5), quat_world_body: UnitQuaternion::identity() }
+    }
+
+    #[test]
+    fn a_lone_drone_gets_its_pose_unicast() {
+        let mut r = rig(1);
+        r.link.send(5, &pose()).unwrap();
+        let packet = r.own.try_recv().unwrap();
+        assert!(matches!(crtp::decode(&packet), Ok(crtp::CrtpMessage::ExtPose { .. })));
+        assert!(r.poses.try_recv().is_err());
+        assert_eq!(r.link.stats().sent, 1);
+    }
+
+    #[test]
+    fn shared_channels_get_poses_broadcast_with_the_address_byte() {
+        let mut r = rig(1);
+        r.drones.store(3, Relaxed);
+        r.link.send(42, &pose()).unwrap();
+        assert!(r.own.try_recv().is_err());
+        match r.poses.try_recv() {
+            Ok(Broadcast::Pose { t_ns, pose, .. }) => assert_eq!((t_ns, pose.id), (42, 0x07)),
+            _ => panic!("no pose for the broadcaster"),
+        }
+        let far = Command::ExternalPose { pos_world: Vec3::new(99.0, 0.0, 0.0), quat_world_body: Default::default() };
+        assert!(r.link.send(43, &far).is_err(), "out of the packed range: an error, not a spoiled packet");
+    }
+
+    #[test]
+    fn a_full_queue_counts_lost_and_never_blocks() {
+        let mut r = rig(1);
+        let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.0, 0.0, 1.0)).unwrap());
+        for t in 0..5 {
+            r.link.send(t, &sp).unwrap();
+        }
+        assert_eq!((r.link.stats().sent, r.link.stats().lost), (2, 3));
+        assert!(r.link.ready());
+    }
+
+    #[test]
+    fn a_stopped_radio_task_fails_the_link() {
+        let mut r = rig(1);
+        drop(r.own);
+        r.link.send(0, &Command::NotifyStop).unwrap();
+        assert_eq!(r.link.stats().lost, 1);
+        assert!(!r.link.ready());
+        assert!(r.link.failure().is_some_and(|why| why.contains("stopped")));
+    }
+
+    #[test]
+    fn poll_drains_and_rejects_bad_packets_on_our_ports() {
+        let mut r = rig(1);
+        r.down.try_send(crtp::NULL_PACKET.to_vec()).unwrap();
+        r.down.try_send(vec![crtp::header(crtp::PORT_COMMANDER_GENERIC, 0), 0xEE]).unwrap();
+        r.down.try_send(vec![0x00, b'o', b'k']).unwrap();
+        r.link.poll(0, &mut Vec::new()).unwrap();
+        assert_eq!(r.link.stats().rejected, 1);
+        assert_eq!(r.link.stats().rtt_us, None);
+    }
+}
