@@ -34,3 +34,38 @@ impl Clock for PacedClock {
         })
     }
 }
+
+/// The wall clock: nanoseconds since the clock was made (monotonic), for flights on real time.
+#[derive(Debug, Clone, Copy)]
+pub struct WallClock {
+    start: std::time::Instant,
+}
+
+impl WallClock {
+    /// A clock reading 0 now.
+    pub fn new() -> Self {
+        Self { start: std::time::Instant::now() }
+    }
+
+    /// The instant a clock time stands for.
+    pub fn instant(&self, t_ns: u64) -> std::time::Instant {
+        self.start + std::time::Duration::from_nanos(t_ns)
+    }
+}
+
+impl Default for WallClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Clock for WallClock {
+    fn now_ns(&self) -> u64 {
+        u64::try_from(self.start.elapsed().as_nanos()).unwrap_or(u64::MAX)
+    }
+
+    fn sleep_until(&self, t_ns: u64) -> BoxFuture<'_, ()> {
+        let wall = self.instant(t_ns);
+        Box::pin(async move { tokio::time::sleep_until(wall.into()).await })
+    }
+}

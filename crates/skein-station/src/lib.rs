@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod bench_links;
 pub mod bench_logging;
+pub mod bench_mocap;
 pub mod bus;
 pub mod clock;
 pub mod config;

@@ -9,7 +9,14 @@ use skein_sitl::{
     MocapSim, Sitl, SitlWorld,
     net::{NetSitl, Vehicle},
 };
-use skein_transport::{TransportOptions, Transports};
+use skein_sitl::{
+    natnet_server::{DataTarget, NatNetServer},
+    net::NetClock,
+};
+use skein_transport::{
+    TransportOptions, Transports,
+    mocap::natnet::{NatNetConfig, NatNetSource},
+};
 use skein_types::Clock;
 use std::net::SocketAddr;
 
@@ -17,7 +24,7 @@ use skein_log::LogError;
 
 use crate::{
     clock::PacedClock,
-    config::FlightConfig,
+    config::{FlightConfig, MocapKind},
     flightlog::FlightLog,
     live::LiveServer,
     observer::{FlightObserver, NoObserver},
@@ -171,49 +178,30 @@ impl SitlRig {
             SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
         world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
         let sitl = Sitl::new(world);
-        let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
         let n = cfg.drones.len();
-        let (links, clock): (Vec<Box<dyn Link>>, Arc<dyn Clock>) = match transport {
-            SimTransport::InProcess => {
-                let links = (0..n).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect();
-                (links, Arc::new(sitl.clock()))
-            }
-            SimTransport::Udp => {
-                let any: SocketAddr = ([127, 0, 0, 1], 0).into();
-                let host = NetSitl::bind(sitl.clone(), &vec![Vehicle::Crazyflie { bind: any }; n], None)
-                    .map_err(|e| SimError::Setup(format!("SITL sockets: {e}")))?;
-                let mut transports = Transports::new(TransportOptions::default());
-                let mut links = Vec::with_capacity(n);
-                for i in 0..n {
-                    let addr =
-                        host.local_addr(i).ok_or_else(|| SimError::Setup("SITL socket has no address".into()))?;
-                    links.push(transports.open(&LinkUri::CrtpUdp { addr })?);
-                }
-                (links, Arc::new(host.into_clock()))
-            }
-            SimTransport::Mavlink => {
-                // One station socket on a free loopback port, shared by every vehicle.
-                let uri =
-                    |sysid| LinkUri::MavlinkUdp { addr: ([127, 0, 0, 1], 0).into(), sysid, compid: 1, connect: false };
-                let mut transports = Transports::new(TransportOptions::default());
-                let mut links = Vec::with_capacity(n);
-                let mut vehicles = Vec::with_capacity(n);
-                for i in 0..n {
-                    let sysid = u8::try_from(i + 1)
-                        .ok()
-                        .filter(|s| *s < 255)
-                        .ok_or_else(|| SimError::Setup("MAVLink SITL flies at most 254 drones".into()))?;
-                    links.push(transports.open(&uri(sysid))?);
-                    let station = transports
-                        .mavlink_local_addr(&uri(sysid))
-                        .ok_or_else(|| SimError::Setup("the MAVLink socket has no address".into()))?;
-                    vehicles.push(Vehicle::Mavlink { station, sysid, autopilot: skein_link::mav::Autopilot::Px4 });
-                }
-                let host = NetSitl::bind(sitl.clone(), &vehicles, None)
-                    .map_err(|e| SimError::Setup(format!("SITL sockets: {e}")))?;
-                (links, Arc::new(host.into_clock()))
-            }
+        let (links, host) = open_links(&sitl, n, transport)?;
+        let natnet = match cfg.mocap.kind {
+            MocapKind::Sitl => None,
+            MocapKind::Natnet => Some(natnet_server(cfg)?),
+            other => return Err(SimError::Setup(format!("skein sim emulates natnet mocap only, not {other:?}"))),
         };
+        let host = match (host, natnet.is_some()) {
+            (None, true) => Some(NetSitl::bind(sitl.clone(), &[], None).map_err(|e| SimError::Setup(e.to_string()))?),
+            (host, _) => host,
+        };
+        let Some(mut host) = host else {
+            let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
+            return Ok(Self { links, clock: Arc::new(sitl.clock()), mocap, sitl });
+        };
+        if let Some(server) = natnet {
+            host = host.with_natnet(server, cfg.mocap.up_axis());
+        }
+        let clock = host.into_clock();
+        let mocap: Box<dyn MocapSource> = match cfg.mocap.kind {
+            MocapKind::Natnet => Box::new(connect_natnet(&clock, cfg)?),
+            _ => Box::new(sitl.mocap()),
+        };
+        let clock: Arc<dyn Clock> = Arc::new(clock);
         Ok(Self { sitl, links, clock, mocap })
     }
 
@@ -242,6 +230,91 @@ impl SitlRig {
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
         Ok(SimOutcome { summary, report, metrics, final_pos_world, log: None })
     }
+}
+
+/// The station's links to the simulated drones, and the socket host when they are networked.
+type SimLinks = (Vec<Box<dyn Link>>, Option<NetSitl>);
+
+/// Open the links of `transport` to the `n` drones of `sitl`.
+fn open_links(sitl: &Sitl, n: usize, transport: SimTransport) -> Result<SimLinks, SimError> {
+    let setup = |e: std::io::Error| SimError::Setup(format!("SITL sockets: {e}"));
+    let mut transports = Transports::new(TransportOptions::default());
+    match transport {
+        SimTransport::InProcess => Ok(((0..n).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect(), None)),
+        SimTransport::Udp => {
+            let any: SocketAddr = ([127, 0, 0, 1], 0).into();
+            let host = NetSitl::bind(sitl.clone(), &vec![Vehicle::Crazyflie { bind: any }; n], None).map_err(setup)?;
+            let mut links = Vec::with_capacity(n);
+            for i in 0..n {
+                let addr = host.local_addr(i).ok_or_else(|| SimError::Setup("SITL socket has no address".into()))?;
+                links.push(transports.open(&LinkUri::CrtpUdp { addr })?);
+            }
+            Ok((links, Some(host)))
+        }
+        SimTransport::Mavlink => {
+            // One station socket on a free loopback port, shared by every vehicle.
+            let uri =
+                |sysid| LinkUri::MavlinkUdp { addr: ([127, 0, 0, 1], 0).into(), sysid, compid: 1, connect: false };
+            let mut links = Vec::with_capacity(n);
+            let mut vehicles = Vec::with_capacity(n);
+            for i in 0..n {
+                let sysid = u8::try_from(i + 1)
+                    .ok()
+                    .filter(|s| *s < 255)
+                    .ok_or_else(|| SimError::Setup("MAVLink SITL flies at most 254 drones".into()))?;
+                links.push(transports.open(&uri(sysid))?);
+                let station = transports
+                    .mavlink_local_addr(&uri(sysid))
+                    .ok_or_else(|| SimError::Setup("the MAVLink socket has no address".into()))?;
+                vehicles.push(Vehicle::Mavlink { station, sysid, autopilot: skein_link::mav::Autopilot::Px4 });
+            }
+            Ok((links, Some(NetSitl::bind(sitl.clone(), &vehicles, None).map_err(setup)?)))
+        }
+    }
+}
+
+/// The NatNet emulator `skein sim` serves the SITL mocap from, at `mocap.server` (loopback).
+fn natnet_server(cfg: &FlightConfig) -> Result<NatNetServer, SimError> {
+    let addr = cfg.mocap.server_addr().map_err(SimError::Setup)?;
+    if !addr.ip().is_loopback() {
+        return Err(SimError::Setup(format!(
+            "skein sim emulates the NatNet server on loopback; mocap.server is {addr}"
+        )));
+    }
+    let data = if cfg.mocap.multicast {
+        let group = skein_mocap::natnet::DEFAULT_MULTICAST_GROUP;
+        DataTarget::Multicast {
+            group,
+            port: skein_mocap::natnet::DEFAULT_DATA_PORT,
+            iface: std::net::Ipv4Addr::LOCALHOST,
+        }
+    } else {
+        DataTarget::Unicast
+    };
+    let bodies = cfg.drones.iter().enumerate().map(|(i, d)| (d.rigid_body.to_string(), i as i32 + 1)).collect();
+    NatNetServer::bind(addr, data, skein_mocap::natnet::Version::V4_1, bodies)
+        .map_err(|e| SimError::Setup(format!("NatNet emulator on {addr}: {e}")))
+}
+
+/// Connect the station's NatNet client to the emulator; the emulator answers meanwhile.
+fn connect_natnet(clock: &NetClock, cfg: &FlightConfig) -> Result<NatNetSource, SimError> {
+    let server = clock.host().natnet_addr().ok_or_else(|| SimError::Setup("no NatNet emulator".into()))?;
+    let ncfg = NatNetConfig {
+        server: server.ip(),
+        local: cfg.mocap.local_ip().map_err(SimError::Setup)?,
+        multicast: cfg.mocap.multicast,
+        command_port: server.port(),
+        up: cfg.mocap.up_axis(),
+        ..NatNetConfig::default()
+    };
+    let station_clock: Arc<dyn Clock> = Arc::new(clock.clone());
+    let connecting = std::thread::spawn(move || NatNetSource::connect(ncfg, station_clock));
+    while !connecting.is_finished() {
+        clock.host().pump_natnet();
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let joined = connecting.join().map_err(|_| SimError::Setup("NatNet connect panicked".into()))?;
+    joined.map_err(|e| SimError::Setup(format!("NatNet client: {e}")))
 }
 
 /// Fly `cfg` in SITL on the current runtime.

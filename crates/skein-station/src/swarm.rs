@@ -92,6 +92,8 @@ pub struct FlightReport {
     pub telemetry: u64,
     /// What the mocap tracker noticed (swaps, jumps, stale bodies), with the frame time (ns).
     pub track_events: Vec<(u64, TrackEvent)>,
+    /// Each drone's rigid body at the end: tracker counters, last rate, reported latency.
+    pub mocap_bodies: Vec<BodyMocapStats>,
 }
 
 /// What the coordinator tells a drone task.
@@ -133,6 +135,10 @@ pub struct Swarm {
     accepted_at_round: Vec<u64>,
     latency_ms: Vec<Option<f64>>,
 }
+
+/// How often the loop reads mocap (ns): a frame waits at most 1 ms before it is tracked and
+/// forwarded (`skein bench mocap`).
+pub const MOCAP_POLL_NS: u64 = 1_000_000;
 
 /// How long to wait for the first mocap frame of every body (s).
 const MOCAP_WAIT_S: f64 = 2.0;
@@ -193,7 +199,7 @@ impl Swarm {
         let t0 = self.wait_for_links(obs).await?;
         let h_ns = s_to_ns(self.cfg.mpc.h_s);
         let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
-        let poll_ns = tick_ns.min(s_to_ns(1.0 / self.cfg.mocap.rate_hz)).max(1);
+        let poll_ns = tick_ns.min(MOCAP_POLL_NS);
         let end_ns = t0 + s_to_ns(self.cfg.mission.max_time_s);
         let settle_ns = s_to_ns(self.cfg.mission.settle_s);
         let mut report = FlightReport { t0_ns: t0, ..FlightReport::default() };
@@ -236,6 +242,7 @@ impl Swarm {
         }
         report.bus = self.bus.stats();
         report.links = self.drones.iter().map(|d| d.link.stats()).collect();
+        report.mocap_bodies = self.mocap_stats(&report).bodies;
         obs.on_end(&report);
         Ok(report)
     }

@@ -14,8 +14,8 @@
 
 mod crtp_udp;
 mod mav_hub;
-pub mod mocap;
 mod mav_link;
+pub mod mocap;
 mod radio;
 mod serial;
 

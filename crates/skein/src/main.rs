@@ -1,19 +1,11 @@
 //! `skein`: the ground station's command line.
 
-use std::{
-    collections::BTreeMap,
-    path::{Path, PathBuf},
-};
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use skein_metrics::Summary;
-use skein_station::{
-    FlightConfig, SimOptions, SimTransport,
-    bench::{SizeResult, TransitionSpec, run_transitions},
-    report::LoggedFlight,
-    run_sim_with,
-};
+use skein_station::{FlightConfig, SimOptions, SimTransport, report::LoggedFlight, run_sim_with};
 
 /// `println!` that returns the write error instead of panicking (a closed pipe is not a bug).
 macro_rules! say {
@@ -23,10 +15,12 @@ macro_rules! say {
     }};
 }
 
+mod bench;
+
 /// The default flight: the poster's 10-drone transition.
-const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";
+pub(crate) const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";
 /// Template of the transitions benchmark.
-const BENCH_CONFIG: &str = "configs/bench/transitions.toml";
+pub(crate) const BENCH_CONFIG: &str = "configs/bench/transitions.toml";
 
 #[derive(Parser)]
 #[command(name = "skein", version, about = "Fly a drone swarm with distributed MPC")]
@@ -70,6 +64,10 @@ enum Cmd {
         /// (Crazyflies, one socket each) or MAVLink over UDP (PX4 vehicles on one socket).
         #[arg(long, value_enum, default_value_t = Transport::InProcess)]
         transport: Transport,
+        /// Ingest the SITL mocap through a NatNet emulator on loopback and the station's NatNet
+        /// client (as `[mocap] kind = "natnet"`, `server = "127.0.0.1:0"` would).
+        #[arg(long)]
+        natnet: bool,
     },
     /// Host the config's drones, simulated, behind real sockets on wall time (udp:// drones as
     /// CRTP Crazyflies, mavlink+udp:// drones as PX4 vehicles), for cflib, a GCS or a station.
@@ -114,53 +112,7 @@ enum Cmd {
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
-        bench: BenchCmd,
-    },
-}
-
-#[derive(Subcommand)]
-enum BenchCmd {
-    /// Setpoint streaming over real loopback sockets: throughput and plan-to-wire latency.
-    Links {
-        /// Drones streamed to.
-        #[arg(long, default_value_t = 100)]
-        drones: usize,
-        /// Wall time per wire format (s).
-        #[arg(long, default_value_t = 2.0)]
-        seconds: f64,
-        /// Write results as JSON here.
-        #[arg(long)]
-        json: Option<PathBuf>,
-    },
-    /// What a flight log costs: MB per drone-minute, recorder time per round.
-    Logging {
-        /// Swarm sizes.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![10, 100])]
-        agents: Vec<usize>,
-        /// Where the logs go (kept for inspection).
-        #[arg(long, default_value = "runs/bench-logging")]
-        dir: PathBuf,
-        /// Write results as JSON here.
-        #[arg(long)]
-        json: Option<PathBuf>,
-    },
-    /// Random point-to-point transitions (Luis & Schoellig, RA-L 2019).
-    Transitions {
-        /// Swarm sizes.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![4, 8, 12, 16, 20, 30])]
-        agents: Vec<usize>,
-        /// Trials per size.
-        #[arg(long, default_value_t = 20)]
-        trials: usize,
-        /// Seed of the random scenarios (and of each flight's noise).
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Write results as JSON here.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// Controller template.
-        #[arg(long, default_value = BENCH_CONFIG)]
-        config: PathBuf,
+        bench: bench::BenchCmd,
     },
 }
 
@@ -188,24 +140,20 @@ fn run(cli: Cli) -> Result<()> {
     };
     tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).init();
     match cli.command {
-        Cmd::Sim { config, seed, summary_json, threads, log, no_log, realtime, live, transport } => {
+        Cmd::Sim { config, seed, summary_json, threads, log, no_log, realtime, live, transport, natnet } => {
             let log = if no_log { None } else { Some(log) };
             let transport = match transport {
                 Transport::InProcess => SimTransport::InProcess,
                 Transport::Udp => SimTransport::Udp,
                 Transport::Mavlink => SimTransport::Mavlink,
             };
-            sim(&config, seed, summary_json.as_deref(), SimFlags { threads, log, realtime, live, transport })
+            sim(&config, seed, summary_json.as_deref(), SimFlags { threads, log, realtime, live, transport, natnet })
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
         Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
         Cmd::Validate { configs } => validate(&configs),
-        Cmd::Bench { bench: BenchCmd::Transitions { agents, trials, seed, json, config } } => {
-            transitions(&config, &agents, trials, seed, json.as_deref())
-        }
-        Cmd::Bench { bench: BenchCmd::Logging { agents, dir, json } } => logging(&agents, &dir, json.as_deref()),
-        Cmd::Bench { bench: BenchCmd::Links { drones, seconds, json } } => links(drones, seconds, json.as_deref()),
+        Cmd::Bench { bench } => bench::run(bench),
     }
 }
 
@@ -216,6 +164,7 @@ struct SimFlags {
     realtime: bool,
     live: Option<std::net::SocketAddr>,
     transport: SimTransport,
+    natnet: bool,
 }
 
 /// `skein sim --transport`.
@@ -230,7 +179,12 @@ enum Transport {
 }
 
 fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -> Result<()> {
-    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let mut cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    if flags.natnet {
+        cfg.mocap.kind = skein_station::config::MocapKind::Natnet;
+        cfg.mocap.server = Some("127.0.0.1:0".into());
+        cfg.mocap.multicast = false;
+    }
     say!("skein sim: {} ({} drones, seed {seed})", cfg.name, cfg.drones.len());
     let log = flags.log.map(|l| l.unwrap_or_else(|| default_log_path(&cfg.name)));
     if let Some(addr) = flags.live {
@@ -356,25 +310,6 @@ fn validate(configs: &[PathBuf]) -> Result<()> {
     Ok(())
 }
 
-fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: Option<&Path>) -> Result<()> {
-    let template = FlightConfig::load_template(config).map_err(anyhow::Error::msg)?;
-    let spec = TransitionSpec::default();
-    let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {elapsed} elapsed, eta {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let results = run_transitions(&template, &spec, agents, trials, seed, |done, _| bar.set_position(done as u64))?;
-    bar.finish_and_clear();
-    print_transitions(&results)?;
-    if let Some(path) = json {
-        let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
-        write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
-        say!("results written to {}", path.display());
-    }
-    Ok(())
-}
-
 fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
     let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
     let duration = match duration {
@@ -406,105 +341,7 @@ fn say_err(line: &str) {
     eprintln!("{line}");
 }
 
-fn links(drones: usize, seconds: f64, json: Option<&Path>) -> Result<()> {
-    use skein_station::bench_links::{Wire, run_links};
-    if !(drones > 0 && seconds > 0.0 && seconds.is_finite()) {
-        bail!("--drones and --seconds must be positive");
-    }
-    say!("streaming full-state setpoints to {drones} drones over loopback UDP for {seconds} s per wire");
-    say!(
-        "{:>8} {:>12} {:>12} {:>10} {:>12} {:>14} {:>12}",
-        "wire",
-        "sent/s",
-        "received/s",
-        "delivered",
-        "per drone Hz",
-        "latency med us",
-        "p99 us"
-    );
-    let mut results = Vec::new();
-    for wire in [Wire::Crtp, Wire::Mavlink] {
-        let r = run_links(wire, drones, seconds).with_context(|| format!("{wire:?} stream"))?;
-        say!(
-            "{:>8} {:>12.0} {:>12.0} {:>9.1}% {:>12.0} {:>14.1} {:>12.1}",
-            format!("{wire:?}").to_lowercase(),
-            r.sent_per_s,
-            r.received_per_s,
-            r.delivered * 100.0,
-            r.per_drone_hz,
-            r.latency_median_us,
-            r.latency_p99_us
-        );
-        results.push(r);
-    }
-    if let Some(path) = json {
-        write_json(path, &results)?;
-        say!("results written to {}", path.display());
-    }
-    Ok(())
-}
-
-fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
-    let template = FlightConfig::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
-    let results = skein_station::bench_logging::run_logging(&template, agents, dir)?;
-    say!(
-        "{:>6} {:>9} {:>10} {:>10} {:>14} {:>16} {:>14}",
-        "N",
-        "flight s",
-        "log MB",
-        "messages",
-        "MB/drone-min",
-        "log us/round",
-        "step us mean"
-    );
-    for r in &results {
-        say!(
-            "{:>6} {:>9.2} {:>10.2} {:>10} {:>14.3} {:>16.0} {:>14.0}",
-            r.agents,
-            r.flight_s,
-            r.bytes as f64 / 1e6,
-            r.messages,
-            r.mb_per_drone_minute,
-            r.log_us_per_round,
-            r.step_us_mean
-        );
-    }
-    if let Some(path) = json {
-        write_json(path, &results)?;
-        say!("results written to {}", path.display());
-    }
-    Ok(())
-}
-
-fn print_transitions(results: &BTreeMap<usize, SizeResult>) -> Result<()> {
-    say!(
-        "{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}",
-        "N",
-        "trials",
-        "success",
-        "transition s",
-        "compute s",
-        "med us",
-        "p99 us"
-    );
-    for (n, r) in results {
-        let tt = match (r.transition_time_mean_s, r.transition_time_std_s) {
-            (Some(m), Some(s)) => format!("{m:.2} +- {s:.2}"),
-            _ => "-".into(),
-        };
-        say!(
-            "{n:>4} {:>7} {:>8.0}% {tt:>14} {:>10.2} {:>9.0} {:>9.0}",
-            r.trials,
-            100.0 * r.success_rate,
-            r.compute_time_total_s,
-            r.qp.median_us,
-            r.qp.p99_us
-        );
-    }
-    Ok(())
-}
-
-fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

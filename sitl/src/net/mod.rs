@@ -47,6 +47,15 @@ pub enum Vehicle {
     },
 }
 
+/// The SITL mocap system served over NatNet: world frames are published as they are captured.
+#[derive(Debug)]
+struct NatNetOut {
+    server: crate::natnet_server::NatNetServer,
+    up: skein_mocap::UpAxis,
+    /// Frames taken from the world, to publish (rigid body `i` streams as id `i + 1`).
+    frames: Vec<skein_mocap::MocapFrame>,
+}
+
 #[derive(Debug)]
 enum Port {
     Crtp(CrtpPort),
@@ -58,6 +67,7 @@ enum Port {
 pub struct NetSitl {
     sitl: Sitl,
     ports: Vec<Port>,
+    natnet: Option<NatNetOut>,
 }
 
 impl NetSitl {
@@ -73,7 +83,29 @@ impl NetSitl {
                 }
             });
         }
-        Ok(Self { sitl, ports })
+        Ok(Self { sitl, ports, natnet: None })
+    }
+
+    /// Serve the world's mocap frames from `server` (a NatNet emulator whose bodies are the
+    /// world's rigid bodies with streaming ids 1, 2, ...), in the axes `up` (as Motive would
+    /// stream them). The in-process mocap source then sees no frames: they go over the wire.
+    pub fn with_natnet(mut self, server: crate::natnet_server::NatNetServer, up: skein_mocap::UpAxis) -> Self {
+        self.natnet = Some(NatNetOut { server, up, frames: Vec::new() });
+        self
+    }
+
+    /// Answer NatNet clients without advancing time (while a client connects).
+    pub fn pump_natnet(&mut self) {
+        if let Some(n) = self.natnet.as_mut()
+            && let Err(e) = n.server.pump()
+        {
+            tracing::warn!(error = %e, "SITL NatNet server");
+        }
+    }
+
+    /// The NatNet emulator's command address, if one is attached.
+    pub fn natnet_addr(&self) -> Option<SocketAddr> {
+        self.natnet.as_ref().and_then(|n| n.server.local_addr().ok())
     }
 
     /// The address drone `i` listens on (its local socket address).
@@ -123,6 +155,9 @@ impl NetSitl {
                     Port::Mav(p) => p.pump(&mut world),
                 }
             }
+            if let Some(n) = self.natnet.as_mut() {
+                n.serve(&mut world);
+            }
             let now = world.t_ns();
             if now >= t_ns {
                 return;
@@ -142,6 +177,33 @@ impl NetSitl {
     /// A clock on simulated time that pumps the sockets while it advances.
     pub fn into_clock(self) -> NetClock {
         NetClock(Arc::new(Mutex::new(self)))
+    }
+}
+
+impl NatNetOut {
+    /// Answer clients, then publish every frame that has reached the wire by now.
+    fn serve(&mut self, world: &mut crate::SitlWorld) {
+        if let Err(e) = self.server.pump() {
+            tracing::warn!(error = %e, "SITL NatNet server");
+        }
+        world.drain_frames(&mut self.frames);
+        let back = self.up.rotation().inverse();
+        for f in self.frames.drain(..) {
+            let bodies: Vec<_> = f
+                .bodies
+                .iter()
+                .enumerate()
+                .map(|(i, b)| {
+                    let id = i32::try_from(i + 1).unwrap_or(i32::MAX);
+                    (id, back * b.pos_world, back * b.quat_world_body, b.tracked)
+                })
+                .collect();
+            let transmit_s = f.t_ns as f64 * 1e-9;
+            let exposure_s = transmit_s - f.latency_ns.unwrap_or(0) as f64 * 1e-9;
+            if let Err(e) = self.server.publish_stamped(f.frame_number, exposure_s, transmit_s, &bodies) {
+                tracing::warn!(error = %e, "SITL NatNet publish");
+            }
+        }
     }
 }
 

@@ -1,0 +1,250 @@
+//! `skein bench ...`: the benchmarks, each printing its figures (and JSON with `--json`).
+
+use std::{
+    collections::BTreeMap,
+    path::{Path, PathBuf},
+};
+
+use anyhow::{Context, Result, bail};
+use clap::Subcommand;
+use skein_station::{
+    FlightConfig,
+    bench::{SizeResult, TransitionSpec, run_transitions},
+};
+
+use crate::{BENCH_CONFIG, DEFAULT_CONFIG, write_json};
+
+#[derive(Subcommand)]
+pub(crate) enum BenchCmd {
+    /// Mocap ingest-to-forward latency: NatNet in, tracker, external pose out.
+    Mocap {
+        /// Frame rates (Hz).
+        #[arg(long, value_delimiter = ',', default_values_t = vec![100.0, 360.0])]
+        rates: Vec<f64>,
+        /// Bodies per frame.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![10, 50])]
+        bodies: Vec<usize>,
+        /// Wall time per case (s).
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Setpoint streaming over real loopback sockets: throughput and plan-to-wire latency.
+    Links {
+        /// Drones streamed to.
+        #[arg(long, default_value_t = 100)]
+        drones: usize,
+        /// Wall time per wire format (s).
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// What a flight log costs: MB per drone-minute, recorder time per round.
+    Logging {
+        /// Swarm sizes.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![10, 100])]
+        agents: Vec<usize>,
+        /// Where the logs go (kept for inspection).
+        #[arg(long, default_value = "runs/bench-logging")]
+        dir: PathBuf,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Random point-to-point transitions (Luis & Schoellig, RA-L 2019).
+    Transitions {
+        /// Swarm sizes.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![4, 8, 12, 16, 20, 30])]
+        agents: Vec<usize>,
+        /// Trials per size.
+        #[arg(long, default_value_t = 20)]
+        trials: usize,
+        /// Seed of the random scenarios (and of each flight's noise).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Controller template.
+        #[arg(long, default_value = BENCH_CONFIG)]
+        config: PathBuf,
+    },
+}
+
+/// Run one benchmark.
+pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
+    match cmd {
+        BenchCmd::Transitions { agents, trials, seed, json, config } => {
+            transitions(&config, &agents, trials, seed, json.as_deref())
+        }
+        BenchCmd::Logging { agents, dir, json } => logging(&agents, &dir, json.as_deref()),
+        BenchCmd::Links { drones, seconds, json } => links(drones, seconds, json.as_deref()),
+        BenchCmd::Mocap { rates, bodies, seconds, json } => mocap(&rates, &bodies, seconds, json.as_deref()),
+    }
+}
+
+fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: Option<&Path>) -> Result<()> {
+    let template = FlightConfig::load_template(config).map_err(anyhow::Error::msg)?;
+    let spec = TransitionSpec::default();
+    let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {elapsed} elapsed, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let results = run_transitions(&template, &spec, agents, trials, seed, |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    print_transitions(&results)?;
+    if let Some(path) = json {
+        let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
+        write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn links(drones: usize, seconds: f64, json: Option<&Path>) -> Result<()> {
+    use skein_station::bench_links::{Wire, run_links};
+    if !(drones > 0 && seconds > 0.0 && seconds.is_finite()) {
+        bail!("--drones and --seconds must be positive");
+    }
+    say!("streaming full-state setpoints to {drones} drones over loopback UDP for {seconds} s per wire");
+    say!(
+        "{:>8} {:>12} {:>12} {:>10} {:>12} {:>14} {:>12}",
+        "wire",
+        "sent/s",
+        "received/s",
+        "delivered",
+        "per drone Hz",
+        "latency med us",
+        "p99 us"
+    );
+    let mut results = Vec::new();
+    for wire in [Wire::Crtp, Wire::Mavlink] {
+        let r = run_links(wire, drones, seconds).with_context(|| format!("{wire:?} stream"))?;
+        say!(
+            "{:>8} {:>12.0} {:>12.0} {:>9.1}% {:>12.0} {:>14.1} {:>12.1}",
+            format!("{wire:?}").to_lowercase(),
+            r.sent_per_s,
+            r.received_per_s,
+            r.delivered * 100.0,
+            r.per_drone_hz,
+            r.latency_median_us,
+            r.latency_p99_us
+        );
+        results.push(r);
+    }
+    if let Some(path) = json {
+        write_json(path, &results)?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
+    let template = FlightConfig::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
+    let results = skein_station::bench_logging::run_logging(&template, agents, dir)?;
+    say!(
+        "{:>6} {:>9} {:>10} {:>10} {:>14} {:>16} {:>14}",
+        "N",
+        "flight s",
+        "log MB",
+        "messages",
+        "MB/drone-min",
+        "log us/round",
+        "step us mean"
+    );
+    for r in &results {
+        say!(
+            "{:>6} {:>9.2} {:>10.2} {:>10} {:>14.3} {:>16.0} {:>14.0}",
+            r.agents,
+            r.flight_s,
+            r.bytes as f64 / 1e6,
+            r.messages,
+            r.mb_per_drone_minute,
+            r.log_us_per_round,
+            r.step_us_mean
+        );
+    }
+    if let Some(path) = json {
+        write_json(path, &results)?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn mocap(rates: &[f64], bodies: &[usize], seconds: f64, json: Option<&Path>) -> Result<()> {
+    use skein_station::bench_mocap::run_mocap;
+    if !(seconds > 0.0 && seconds.is_finite())
+        || rates.iter().any(|r| !(*r > 0.0 && *r <= 1000.0))
+        || bodies.contains(&0)
+    {
+        bail!("--seconds, --rates (at most 1000 Hz) and --bodies must be positive");
+    }
+    say!("NatNet over loopback -> NatNet client -> tracker -> CRTP external pose over UDP, {seconds} s per case");
+    say!(
+        "{:>8} {:>7} {:>8} {:>10} {:>16} {:>12} {:>16} {:>12}",
+        "rate Hz",
+        "bodies",
+        "frames",
+        "forwarded",
+        "read->sent med us",
+        "p99 us",
+        "wire->sent med us",
+        "p99 us"
+    );
+    let mut results = Vec::new();
+    for &rate in rates {
+        for &n in bodies {
+            let r = run_mocap(rate, n, seconds).with_context(|| format!("{rate} Hz, {n} bodies"))?;
+            say!(
+                "{:>8.0} {:>7} {:>8} {:>10} {:>16.1} {:>12.1} {:>16.1} {:>12.1}",
+                r.rate_hz,
+                r.bodies,
+                r.frames,
+                r.forwarded,
+                r.read_median_us,
+                r.read_p99_us,
+                r.wire_median_us,
+                r.wire_p99_us
+            );
+            results.push(r);
+        }
+    }
+    if let Some(path) = json {
+        write_json(path, &results)?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_transitions(results: &BTreeMap<usize, SizeResult>) -> Result<()> {
+    say!(
+        "{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}",
+        "N",
+        "trials",
+        "success",
+        "transition s",
+        "compute s",
+        "med us",
+        "p99 us"
+    );
+    for (n, r) in results {
+        let tt = match (r.transition_time_mean_s, r.transition_time_std_s) {
+            (Some(m), Some(s)) => format!("{m:.2} +- {s:.2}"),
+            _ => "-".into(),
+        };
+        say!(
+            "{n:>4} {:>7} {:>8.0}% {tt:>14} {:>10.2} {:>9.0} {:>9.0}",
+            r.trials,
+            100.0 * r.success_rate,
+            r.compute_time_total_s,
+            r.qp.median_us,
+            r.qp.p99_us
+        );
+    }
+    Ok(())
+}
