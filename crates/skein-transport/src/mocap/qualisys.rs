@@ -9,9 +9,10 @@
 //! by the configured [`UpAxis`]. Packets that do not decode are counted and dropped; when the
 //! body count stops matching the names (bodies added in QTM) the names are asked for again.
 
+use super::resolve;
 use std::{
     io::{ErrorKind, Read, Write},
-    net::{SocketAddr, TcpStream, ToSocketAddrs},
+    net::TcpStream,
     sync::Arc,
     time::{Duration, Instant},
 };
@@ -120,12 +121,6 @@ impl std::fmt::Debug for QualisysSource {
             .field("stats", &self.stats)
             .finish_non_exhaustive()
     }
-}
-
-/// `host`, `host:port` or `ip:port`; `default_port` when none is given.
-fn resolve(addr: &str, default_port: u16) -> std::io::Result<SocketAddr> {
-    let found = addr.to_socket_addrs().or_else(|_| (addr, default_port).to_socket_addrs())?.next();
-    found.ok_or_else(|| std::io::Error::new(ErrorKind::NotFound, "address resolves to nothing"))
 }
 
 impl QualisysSource {

@@ -14,10 +14,11 @@
 //! stamped with the station clock on arrival; positions are taken as metres. Messages that do
 //! not decode are counted and dropped.
 
+use super::resolve;
 use std::{
     collections::HashMap,
     io::{ErrorKind, Read, Write},
-    net::{SocketAddr, TcpStream, ToSocketAddrs},
+    net::TcpStream,
     sync::Arc,
     time::{Duration, Instant},
 };
@@ -97,12 +98,6 @@ impl std::fmt::Debug for VrpnSource {
             .field("stats", &self.stats)
             .finish_non_exhaustive()
     }
-}
-
-/// `host`, `host:port` or `ip:port`; `default_port` when none is given.
-fn resolve(addr: &str, default_port: u16) -> std::io::Result<SocketAddr> {
-    let found = addr.to_socket_addrs().or_else(|_| (addr, default_port).to_socket_addrs())?.next();
-    found.ok_or_else(|| std::io::Error::new(ErrorKind::NotFound, "address resolves to nothing"))
 }
 
 impl VrpnSource {
