@@ -577,7 +577,12 @@ mod tests {
     fn shipped_configs_are_valid() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let mut n = 0;
-        for (sub, load) in [("sim", FlightConfig::load as fn(&Path) -> _), ("bench", FlightConfig::load_template)] {
+        let subs = [
+            ("sim", FlightConfig::load as fn(&Path) -> _),
+            ("sitl", FlightConfig::load),
+            ("bench", FlightConfig::load_template),
+        ];
+        for (sub, load) in subs {
             for e in std::fs::read_dir(dir.join(sub)).unwrap().flatten() {
                 if e.path().extension().is_some_and(|x| x == "toml") {
                     load(&e.path()).unwrap_or_else(|err| panic!("{err}"));
@@ -585,6 +590,6 @@ mod tests {
                 }
             }
         }
-        assert!(n >= 2);
+        assert!(n >= 4);
     }
 }
