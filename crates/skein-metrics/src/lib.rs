@@ -196,7 +196,7 @@ impl FlightMetrics {
 
     /// Time covered by the samples (s).
     pub fn duration_s(&self) -> f64 {
-        self.t0_ns.map_or(0.0, |t0| ns_to_s(self.last_ns - t0))
+        self.t0_ns.map_or(0.0, |t0| ns_to_s(self.last_ns.saturating_sub(t0)))
     }
 
     /// The summary, with controller step times `step_us` and the run's wall time.

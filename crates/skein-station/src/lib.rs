@@ -10,6 +10,7 @@ pub mod bus;
 pub mod clock;
 pub mod config;
 pub mod flightlog;
+pub mod fly;
 pub mod live;
 pub mod observer;
 pub mod replay;

@@ -182,7 +182,7 @@ impl SitlRig {
         let (links, host) = open_links(&sitl, n, transport)?;
         let natnet = match cfg.mocap.kind {
             MocapKind::Sitl => None,
-            MocapKind::Natnet => Some(natnet_server(cfg)?),
+            MocapKind::Natnet => Some(natnet_server(cfg, true)?),
             other => return Err(SimError::Setup(format!("skein sim emulates natnet mocap only, not {other:?}"))),
         };
         let host = match (host, natnet.is_some()) {
@@ -273,10 +273,11 @@ fn open_links(sitl: &Sitl, n: usize, transport: SimTransport) -> Result<SimLinks
     }
 }
 
-/// The NatNet emulator `skein sim` serves the SITL mocap from, at `mocap.server` (loopback).
-fn natnet_server(cfg: &FlightConfig) -> Result<NatNetServer, SimError> {
+/// The NatNet emulator the SITL mocap is served from, at `mocap.server` (on loopback for
+/// `skein sim`; any local address for `skein sitl`).
+pub(crate) fn natnet_server(cfg: &FlightConfig, loopback_only: bool) -> Result<NatNetServer, SimError> {
     let addr = cfg.mocap.server_addr().map_err(SimError::Setup)?;
-    if !addr.ip().is_loopback() {
+    if loopback_only && !addr.ip().is_loopback() {
         return Err(SimError::Setup(format!(
             "skein sim emulates the NatNet server on loopback; mocap.server is {addr}"
         )));

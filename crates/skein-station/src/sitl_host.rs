@@ -3,7 +3,9 @@
 //! Each `udp://IP:PORT` drone is a Crazyflie listening there for CRTP datagrams (cflib's
 //! `udp://` driver can fly it); each `mavlink+udp://IP:PORT?sysid=N` drone is a PX4 vehicle
 //! that sends MAVLink to IP:PORT from its own port, as PX4 SITL does, with PX4's offboard
-//! rules and failsafes. The drones spawn hovering at their `start`.
+//! rules and failsafes. The drones spawn hovering at their `start`. With `[mocap] kind =
+//! "natnet"` the SITL mocap is served by a NatNet emulator at `mocap.server`, so that
+//! `skein fly` on the same config flies them from another process.
 
 use std::time::{Duration, Instant};
 
@@ -15,7 +17,10 @@ use skein_sitl::{
 };
 use skein_types::Vec3;
 
-use crate::{config::FlightConfig, sim::metrics_config};
+use crate::{
+    config::{FlightConfig, MocapKind},
+    sim::{metrics_config, natnet_server},
+};
 
 /// Errors of `skein sitl`.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +40,8 @@ pub struct HostStatus {
     pub t_s: f64,
     /// Each drone: name, address, position (m).
     pub drones: Vec<(String, String, Vec3)>,
+    /// The NatNet emulator's command address, when mocap is served.
+    pub natnet: Option<String>,
 }
 
 /// The vehicle that hosts a drone URI.
@@ -64,6 +71,10 @@ pub fn serve(
     let sitl = Sitl::new(world);
     let mut host =
         NetSitl::bind(sitl.clone(), &vehicles, None).map_err(|e| SitlHostError::Setup(format!("sockets: {e}")))?;
+    if cfg.mocap.kind == MocapKind::Natnet {
+        let server = natnet_server(cfg, false).map_err(|e| SitlHostError::Setup(e.to_string()))?;
+        host = host.with_natnet(server, cfg.mocap.up_axis());
+    }
     let started = Instant::now();
     let mut next_status = Duration::ZERO;
     loop {
@@ -93,5 +104,5 @@ fn snapshot(host: &NetSitl, cfg: &FlightConfig, now: Duration) -> HostStatus {
             (d.name.clone(), addr, cf.state.pos_world)
         })
         .collect();
-    HostStatus { t_s: now.as_secs_f64(), drones }
+    HostStatus { t_s: now.as_secs_f64(), drones, natnet: host.natnet_addr().map(|a| a.to_string()) }
 }

@@ -81,6 +81,19 @@ enum Cmd {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// Fly the config's drones for real: their URIs' links (radio, udp, mavlink) and the
+    /// configured mocap system (natnet, qualisys, vrpn), on wall time. `skein sitl` on the same
+    /// config provides simulated drones and a NatNet mocap to fly against.
+    Fly {
+        /// Flight config.
+        config: PathBuf,
+        /// Write the flight log here (default: runs/<config>-<UTC time>.mcap).
+        #[arg(long, conflicts_with = "no_log")]
+        log: Option<PathBuf>,
+        /// Do not write a flight log.
+        #[arg(long)]
+        no_log: bool,
+    },
     /// Recompute a flight's summary from its log, and draw its plots.
     Report {
         /// The flight log (.mcap).
@@ -150,6 +163,7 @@ fn run(cli: Cli) -> Result<()> {
             sim(&config, seed, summary_json.as_deref(), SimFlags { threads, log, realtime, live, transport, natnet })
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
+        Cmd::Fly { config, log, no_log } => fly(&config, if no_log { None } else { Some(log) }),
         Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
         Cmd::Validate { configs } => validate(&configs),
@@ -324,6 +338,9 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
             for (name, addr, _) in &st.drones {
                 say_err(&format!("  {name:<8} on {addr}"));
             }
+            if let Some(addr) = &st.natnet {
+                say_err(&format!("  mocap    NatNet server on {addr}"));
+            }
         }
         let line: Vec<String> =
             st.drones.iter().map(|(n, _, p)| format!("{n} ({:.2}, {:.2}, {:.2})", p.x, p.y, p.z)).collect();
@@ -332,6 +349,44 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
     .with_context(|| format!("hosting {}", config.display()))?;
     for (name, _, p) in &last.drones {
         say!("{name} {:.4} {:.4} {:.4}", p.x, p.y, p.z);
+    }
+    Ok(())
+}
+
+fn fly(config: &Path, log: Option<Option<PathBuf>>) -> Result<()> {
+    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    say!("skein fly: {} ({} drones, mocap {:?})", cfg.name, cfg.drones.len(), cfg.mocap.kind);
+    let log = log.map(|l| l.unwrap_or_else(|| default_log_path(&cfg.name)));
+    let out = skein_station::fly::fly(&cfg, log).with_context(|| format!("flying {}", config.display()))?;
+    say!("  (from the station's mocap estimates, not ground truth)");
+    print_summary(&out.summary, cfg.mpc.r_min_m)?;
+    let r = &out.report;
+    say!(
+        "  rounds {}, completed {}, mocap frames {}, tracker events {}",
+        r.rounds,
+        r.completed,
+        r.mocap_frames,
+        r.track_events.len()
+    );
+    for (d, l) in cfg.drones.iter().zip(&r.links) {
+        say!(
+            "  link {:<8} sent {} acked {} lost {} received {} rejected {}",
+            d.name,
+            l.sent,
+            l.acked,
+            l.lost,
+            l.received,
+            l.rejected
+        );
+    }
+    if let Some((path, written)) = &out.log {
+        match written {
+            Ok(n) => say!("  log          {} ({n} messages)", path.display()),
+            Err(e) => say!("  log          {} FAILED: {e}", path.display()),
+        }
+    }
+    if !r.completed {
+        bail!("the flight did not complete within mission.max_time_s");
     }
     Ok(())
 }

@@ -207,3 +207,43 @@ fn sim_flies_the_default_scenario_through_udp_sockets() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("reached      10/10") && stdout.contains(" 0 colliding pairs"), "{stdout}");
 }
+
+/// A free loopback UDP port (bound, read, released).
+fn free_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+#[test]
+fn fly_flies_drones_hosted_by_sitl_in_another_process() {
+    // Two Crazyflies on CRTP/UDP and a NatNet mocap, all on loopback ports picked now.
+    let (a, b, natnet) = (free_port(), free_port(), free_port());
+    let cfg = scratch("fly.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n\
+             [workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
+             [[drones]]\nname = \"cf1\"\nuri = \"udp://127.0.0.1:{a}\"\nstart = [0.6, 0.0, 1.0]\ngoal = [-0.6, 0.0, 1.0]\n\
+             [[drones]]\nname = \"cf2\"\nuri = \"udp://127.0.0.1:{b}\"\nstart = [-0.6, 0.0, 1.0]\ngoal = [0.6, 0.0, 1.0]\n"
+        ),
+    )
+    .unwrap();
+    let mut sitl = Command::new(env!("CARGO_BIN_EXE_skein"))
+        .args(["sitl", cfg.to_str().unwrap(), "--duration", "20"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let log = scratch("fly.mcap");
+    let out = skein(&["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]);
+    sitl.kill().unwrap();
+    sitl.wait().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("reached      2/2") && stdout.contains(" 0 colliding pairs"), "{stdout}");
+    assert!(stdout.contains("completed true"), "{stdout}");
+    // The log of a real flight is readable and reports the same summary.
+    let report = skein(&["report", log.to_str().unwrap(), "--json", scratch("fly.json").to_str().unwrap()]);
+    assert!(report.status.success(), "{}", String::from_utf8_lossy(&report.stderr));
+}

@@ -1,0 +1,167 @@
+//! `skein fly CONFIG`: a flight on wall time through the drones' real links and a real mocap
+//! system — Crazyflies over `radio://` or `udp://`, PX4/ArduPilot over MAVLink, mocap over
+//! NatNet, Qualisys or VRPN. Against `skein sitl` it flies simulated drones across processes.
+//!
+//! There is no ground truth: the summary is computed from the station's own mocap estimates.
+
+use std::{path::PathBuf, sync::Arc, time::Instant};
+
+use skein_link::{Link, LinkStats, LinkUri};
+use skein_metrics::{FlightMetrics, Summary};
+use skein_mocap::MocapSource;
+use skein_mpc::Plan;
+use skein_transport::{
+    TransportOptions, Transports,
+    mocap::{
+        natnet::{NatNetConfig, NatNetSource},
+        qualisys::QualisysSource,
+        vrpn::VrpnSource,
+    },
+};
+use skein_types::{Clock, Setpoint, State};
+
+use crate::{
+    clock::WallClock,
+    config::{FlightConfig, MocapKind},
+    flightlog::FlightLog,
+    observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters},
+    sim::metrics_config,
+    swarm::{FlightError, FlightReport, Swarm},
+};
+
+/// Errors of a real flight.
+#[derive(Debug, thiserror::Error)]
+pub enum FlyError {
+    /// A drone's link could not be opened.
+    #[error("link of {0}")]
+    Link(String, #[source] skein_transport::TransportError),
+    /// The mocap system could not be reached.
+    #[error("mocap: {0}")]
+    Mocap(String),
+    /// The flight failed.
+    #[error(transparent)]
+    Flight(#[from] FlightError),
+    /// The flight log could not be created.
+    #[error("flight log")]
+    Log(#[from] skein_log::LogError),
+    /// The async runtime could not start.
+    #[error("async runtime")]
+    Runtime(#[from] std::io::Error),
+}
+
+/// What a real flight did.
+#[derive(Debug, Clone)]
+pub struct FlyOutcome {
+    /// Summary from the station's mocap estimates (not ground truth).
+    pub summary: Summary,
+    /// The station's side of the flight.
+    pub report: FlightReport,
+    /// The flight log, if one was written: its path and message count, or why it failed.
+    pub log: Option<(PathBuf, Result<u64, skein_log::LogError>)>,
+}
+
+/// Open every drone's link; `sitl://` drones cannot fly for real.
+fn open_links(cfg: &FlightConfig) -> Result<Vec<Box<dyn Link>>, FlyError> {
+    let mut transports = Transports::new(TransportOptions::default());
+    cfg.drones.iter().map(|d| transports.open(&d.uri).map_err(|e| FlyError::Link(d.name.clone(), e))).collect()
+}
+
+/// Connect to the configured mocap system.
+fn open_mocap(cfg: &FlightConfig, clock: Arc<dyn Clock>) -> Result<Box<dyn MocapSource>, FlyError> {
+    let m = &cfg.mocap;
+    let server = || m.server_addr().map_err(FlyError::Mocap);
+    let up = m.up_axis();
+    Ok(match m.kind {
+        MocapKind::Sitl => return Err(FlyError::Mocap("kind = \"sitl\" is in-process only: use `skein sim`".into())),
+        MocapKind::Natnet => {
+            let addr = server()?;
+            let local = m.local_ip().map_err(FlyError::Mocap)?;
+            let ncfg = NatNetConfig {
+                server: addr.ip(),
+                local,
+                multicast: m.multicast,
+                command_port: addr.port(),
+                up,
+                ..NatNetConfig::default()
+            };
+            Box::new(NatNetSource::connect(ncfg, clock).map_err(|e| FlyError::Mocap(e.to_string()))?)
+        }
+        MocapKind::Qualisys => Box::new(
+            QualisysSource::connect(&server()?.to_string(), up, clock).map_err(|e| FlyError::Mocap(e.to_string()))?,
+        ),
+        MocapKind::Vrpn => {
+            let trackers =
+                m.trackers.clone().unwrap_or_else(|| cfg.drones.iter().map(|d| d.rigid_body.to_string()).collect());
+            Box::new(
+                VrpnSource::connect(&server()?.to_string(), trackers, up, clock)
+                    .map_err(|e| FlyError::Mocap(e.to_string()))?,
+            )
+        }
+    })
+}
+
+/// Fly `cfg` for real, logging to `log` if given.
+pub fn fly(cfg: &FlightConfig, log: Option<PathBuf>) -> Result<FlyOutcome, FlyError> {
+    if let Some(d) = cfg.drones.iter().find(|d| matches!(d.uri, LinkUri::Sitl { .. })) {
+        return Err(FlyError::Link(
+            d.name.clone(),
+            skein_transport::TransportError::Unsupported {
+                uri: d.uri.to_string(),
+                reason: "use `skein sim` for sitl:// drones".into(),
+            },
+        ));
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async {
+        let clock = WallClock::new();
+        let links = open_links(cfg)?;
+        let mocap = open_mocap(cfg, Arc::new(clock))?;
+        let mut rec = FlightLog::new(cfg, 0);
+        if let Some(path) = &log {
+            rec = rec.with_file(path)?;
+        }
+        let mut obs = EstimateMetrics { inner: rec, metrics: FlightMetrics::new(metrics_config(cfg)) };
+        let started = Instant::now();
+        let swarm = Swarm::new(cfg.clone(), Arc::new(clock), mocap, links, 0)?;
+        let report = swarm.run_observed(&mut obs).await?;
+        let mut metrics = obs.metrics;
+        metrics.set_start_ns(report.t0_ns);
+        let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
+        let written = obs.inner.finish(&summary, &report);
+        Ok(FlyOutcome { summary, report, log: log.map(|p| (p, written)) })
+    })
+}
+
+/// The flight log, plus flight metrics computed from the station's estimates at each tick.
+struct EstimateMetrics {
+    inner: FlightLog,
+    metrics: FlightMetrics,
+}
+
+impl FlightObserver for EstimateMetrics {
+    fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<Plan>]) {
+        self.inner.on_start(t0_ns, hold_plans);
+    }
+
+    fn on_round(&mut self, round: u64, t_ns: u64, d: &[DroneRoundView<'_>], l: &[LinkStats], m: &MocapCounters) {
+        self.inner.on_round(round, t_ns, d, l, m);
+    }
+
+    fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
+        self.inner.on_tick(t_ns, setpoints, estimates);
+        let states: Option<Vec<State>> = estimates.iter().copied().collect();
+        if let Some(s) = states {
+            let pos: Vec<_> = s.iter().map(|x| x.pos_world).collect();
+            let vel: Vec<_> = s.iter().map(|x| x.vel_world).collect();
+            self.metrics.observe(t_ns, &pos, &vel);
+        }
+    }
+
+    fn on_event(&mut self, t_ns: u64, level: EventLevel, source: &str, message: &str) {
+        self.inner.on_event(t_ns, level, source, message);
+    }
+
+    fn on_end(&mut self, report: &FlightReport) {
+        self.inner.on_end(report);
+    }
+}
