@@ -46,6 +46,8 @@
 //!   clamped at 0; messages may overtake each other ([`channel::LatestValue`] keeps the freshest).
 
 pub mod channel;
+pub mod closed_loop;
+pub mod controller;
 pub mod ekf;
 pub mod euler;
 pub mod metrics;
@@ -53,6 +55,9 @@ pub mod model;
 pub mod scenario;
 
 pub use channel::{Channel, ChannelError, ChannelParams, DelayModel, Delivered, LatestValue, SendOutcome, link_seed};
+pub use controller::{
+    ControlError, ControlInput, ControlOutput, DmpcParams, FollowerMpc, FormationController, LeaderMpc,
+};
 pub use ekf::{
     Ekf, EkfError, EkfLayout, EkfParams, Innovation, ProcessInput, RelativeMeasurement, SensorNoise, SensorSim,
 };
