@@ -20,6 +20,11 @@ impl Time {
     pub fn from_ns(t_ns: u64) -> Self {
         Self { sec: (t_ns / 1_000_000_000) as u32, nsec: (t_ns % 1_000_000_000) as u32 }
     }
+
+    /// To nanoseconds.
+    pub fn to_ns(self) -> u64 {
+        u64::from(self.sec) * 1_000_000_000 + u64::from(self.nsec)
+    }
 }
 
 /// A 3-vector or point.

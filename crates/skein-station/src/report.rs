@@ -52,12 +52,53 @@ impl LoggedFlight {
         self.log.decode_all(topics::ROUNDS)
     }
 
+    /// True if the log holds SITL ground truth (a simulated flight); a real flight's log
+    /// holds the station's estimates only.
+    pub fn has_truth(&self) -> bool {
+        self.log.topic(topics::TRUTH).next().is_some()
+    }
+
+    /// The trajectory samples the metrics and plots use: SITL ground truth if the log has it,
+    /// else the station's estimates from `/tf` (every drone at one link tick), with velocities
+    /// by finite differences between ticks.
+    pub fn trajectory(&self) -> Result<Vec<TruthRecord>, LogError> {
+        if self.has_truth() {
+            return self.log.decode_all(topics::TRUTH);
+        }
+        let n = self.cfg.drones.len();
+        let index: std::collections::HashMap<&str, usize> =
+            self.cfg.drones.iter().enumerate().map(|(i, d)| (d.name.as_str(), i)).collect();
+        let mut ticks: std::collections::BTreeMap<u64, Vec<Option<[f64; 3]>>> = std::collections::BTreeMap::new();
+        for m in self.log.topic(topics::TF) {
+            let tf: skein_log::foxglove::FrameTransform = m.decode()?;
+            if let Some(&i) = index.get(tf.child_frame_id.as_str()) {
+                let t_ns = tf.timestamp.to_ns();
+                ticks.entry(t_ns).or_insert_with(|| vec![None; n])[i] =
+                    Some([tf.translation.x, tf.translation.y, tf.translation.z]);
+            }
+        }
+        let mut out: Vec<TruthRecord> = Vec::with_capacity(ticks.len());
+        for (t_ns, pos) in ticks {
+            let Some(pos) = pos.into_iter().collect::<Option<Vec<[f64; 3]>>>() else { continue };
+            let vel = match out.last() {
+                Some(prev) if t_ns > prev.t_ns => {
+                    let dt = ns_to_s(t_ns - prev.t_ns);
+                    pos.iter().zip(&prev.pos).map(|(p, q)| ((Vec3::from(*p) - Vec3::from(*q)) / dt).into()).collect()
+                }
+                _ => vec![[0.0; 3]; n],
+            };
+            out.push(TruthRecord { timestamp: skein_log::foxglove::Time::from_ns(t_ns), t_ns, pos, vel });
+        }
+        Ok(out)
+    }
+
     /// The flight's summary, computed from the log with the code `skein sim` uses: ground
-    /// truth from `/sitl/truth`, step times from `/rounds`, wall time from `/end` (0 if the
-    /// log was cut short before it).
+    /// truth from `/sitl/truth` (or, for a real flight, the station's estimates: see
+    /// [`Self::trajectory`]), step times from `/rounds`, wall time from `/end` (0 if the log was
+    /// cut short before it).
     pub fn summary(&self) -> Result<Summary, LogError> {
         let mut metrics = FlightMetrics::new(metrics_config(&self.cfg));
-        for t in self.log.decode_all::<TruthRecord>(topics::TRUTH)? {
+        for t in self.trajectory()? {
             let pos: Vec<Vec3> = t.pos.iter().map(|p| Vec3::from(*p)).collect();
             let vel: Vec<Vec3> = t.vel.iter().map(|v| Vec3::from(*v)).collect();
             if pos.len() == self.cfg.drones.len() && vel.len() == pos.len() {
@@ -75,7 +116,7 @@ impl LoggedFlight {
 
     /// Data for the plots.
     pub fn plot_data(&self) -> Result<PlotData, LogError> {
-        let truth: Vec<TruthRecord> = self.log.decode_all(topics::TRUTH)?;
+        let truth: Vec<TruthRecord> = self.trajectory()?;
         let n = self.cfg.drones.len();
         let z = self.cfg.mpc.z_scale;
         let t0 = truth.first().map_or(0, |t| t.t_ns);

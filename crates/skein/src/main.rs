@@ -260,6 +260,9 @@ fn report(log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
     }
     let summary = flight.summary().with_context(|| format!("summarising {}", log.display()))?;
     say!("skein report: {} ({} drones)", flight.cfg.name, flight.cfg.drones.len());
+    if !flight.has_truth() {
+        say!("  (a real flight: from the station's mocap estimates, not ground truth)");
+    }
     print_summary(&summary, flight.cfg.mpc.r_min_m)?;
     if let Some(path) = json {
         write_json(path, &summary)?;

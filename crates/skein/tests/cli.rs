@@ -243,7 +243,13 @@ fn fly_flies_drones_hosted_by_sitl_in_another_process() {
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("reached      2/2") && stdout.contains(" 0 colliding pairs"), "{stdout}");
     assert!(stdout.contains("completed true"), "{stdout}");
-    // The log of a real flight is readable and reports the same summary.
-    let report = skein(&["report", log.to_str().unwrap(), "--json", scratch("fly.json").to_str().unwrap()]);
+    // The log of a real flight is readable, and its report (from the logged estimates) agrees.
+    let json = scratch("fly.json");
+    let report = skein(&["report", log.to_str().unwrap(), "--json", json.to_str().unwrap()]);
     assert!(report.status.success(), "{}", String::from_utf8_lossy(&report.stderr));
+    let text = String::from_utf8_lossy(&report.stdout);
+    assert!(text.contains("from the station's mocap estimates") && text.contains("reached      2/2"), "{text}");
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    assert_eq!(v["collisions"], 0);
+    assert!(v["min_distance_m"].as_f64().unwrap() > 0.2, "{v}");
 }
