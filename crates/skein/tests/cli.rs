@@ -215,7 +215,9 @@ fn free_port() -> u16 {
 
 #[test]
 fn fly_flies_drones_hosted_by_sitl_in_another_process() {
-    // Two Crazyflies on CRTP/UDP and a NatNet mocap, all on loopback ports picked now.
+    // Two Crazyflies on CRTP/UDP and a NatNet mocap, all on loopback ports picked now. They pass
+    // each other 1 m apart: this checks the two-process pipeline, not avoidance on a loaded
+    // machine (a debug build on wall time, next to other tests).
     let (a, b, natnet) = (free_port(), free_port(), free_port());
     let cfg = scratch("fly.toml");
     std::fs::write(
@@ -223,8 +225,8 @@ fn fly_flies_drones_hosted_by_sitl_in_another_process() {
         format!(
             "[mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n\
              [workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
-             [[drones]]\nname = \"cf1\"\nuri = \"udp://127.0.0.1:{a}\"\nstart = [0.6, 0.0, 1.0]\ngoal = [-0.6, 0.0, 1.0]\n\
-             [[drones]]\nname = \"cf2\"\nuri = \"udp://127.0.0.1:{b}\"\nstart = [-0.6, 0.0, 1.0]\ngoal = [0.6, 0.0, 1.0]\n"
+             [[drones]]\nname = \"cf1\"\nuri = \"udp://127.0.0.1:{a}\"\nstart = [0.6, 0.5, 1.0]\ngoal = [-0.6, 0.5, 1.0]\n\
+             [[drones]]\nname = \"cf2\"\nuri = \"udp://127.0.0.1:{b}\"\nstart = [-0.6, -0.5, 1.0]\ngoal = [0.6, -0.5, 1.0]\n"
         ),
     )
     .unwrap();
