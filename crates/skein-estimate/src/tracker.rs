@@ -54,7 +54,7 @@ impl TrackerConfig {
             max_speed_mps: 5.0,
             max_turn_rad: 0.5,
             max_rate_rps: 20.0,
-            stale_s: 0.05,
+            stale_s: (5.0 / rate_hz).max(0.1),
             reacquire_frames: 10,
         }
     }
