@@ -13,13 +13,18 @@
 //!   solving at step `k` uses what arrived by step `k - 1`, so with `tau = 0` it uses the
 //!   predictions of step `k - 1` exactly as eq. 3.8; a delay `tau` makes them `tau` steps older
 //!   (eq. 4.6), [`hold_shared_velocity`] indexes them by age.
+//! - **Architecture** ([`Architecture`]): velocity sharing (default, Algorithm 1), the
+//!   decentralized MPC of section 3.4 (no messages: each follower holds its own estimate of the
+//!   neighbours' current velocities, from its EKF or, with perfect state, the true ones), or the
+//!   PSO-based DMPC of Algorithm 3 (messages as in Algorithm 1, one seeded swarm per agent).
 //! - **Metrics.** Eq. 4.1-4.5 recorded after every plant step, positions at `t = (k + 1) dt`.
 
 use skein_types::Vec3;
 
 use crate::channel::{Channel, ChannelError, ChannelParams, LatestValue, link_seed};
 use crate::controller::{
-    ControlError, ControlInput, DmpcParams, FollowerMpc, FormationController, LeaderMpc, hold_shared_velocity,
+    ControlError, ControlInput, DecentralizedFollowerMpc, DmpcParams, FollowerMpc, FormationController, LeaderMpc,
+    PsoMpc, PsoParams, hold_shared_velocity,
 };
 use crate::ekf::{Ekf, EkfError, EkfLayout, EkfParams, InitialUncertainty, ProcessInput, SensorSim};
 use crate::metrics::{FormationMetrics, MetricsError};
@@ -61,6 +66,19 @@ pub enum Feedback {
     Ekf(EkfParams),
 }
 
+/// Which controller every agent runs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Architecture {
+    /// Velocity-sharing DMPC, RTI-SQP (Algorithm 1).
+    #[default]
+    VelocitySharing,
+    /// Decentralized MPC (section 3.4): no communication, neighbour velocities estimated and
+    /// held constant; the leader is the same [`LeaderMpc`].
+    Decentralized,
+    /// PSO-based DMPC (Algorithm 3) with these swarm settings.
+    Pso(PsoParams),
+}
+
 /// A closed-loop experiment.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClosedLoopConfig {
@@ -76,6 +94,8 @@ pub struct ClosedLoopConfig {
     pub duration_s: Option<f64>,
     /// State feedback.
     pub feedback: Feedback,
+    /// Controller architecture.
+    pub architecture: Architecture,
 }
 
 impl ClosedLoopConfig {
@@ -88,6 +108,7 @@ impl ClosedLoopConfig {
             seed: 0,
             duration_s: None,
             feedback: Feedback::PerfectState,
+            architecture: Architecture::VelocitySharing,
         }
     }
 }
@@ -111,9 +132,18 @@ pub struct ClosedLoopResult {
 type Link = (Channel<Vec<Vec3>>, LatestValue<Vec<Vec3>>);
 
 enum Agent {
-    Leader(LeaderMpc),
-    Follower(FollowerMpc),
+    Leader(Box<dyn FormationController>),
+    Follower(Box<dyn FormationController>),
 }
+
+fn boxed<C: FormationController + 'static>(
+    c: Result<C, ControlError>,
+) -> Result<Box<dyn FormationController>, ControlError> {
+    c.map(|c| Box::new(c) as Box<dyn FormationController>)
+}
+
+/// Salt separating the PSO seeds from the channel and sensor seeds.
+const PSO_SEED_SALT: u64 = 0x9505_5eed_9505_5eed;
 
 /// Run the experiment.
 pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> {
@@ -136,11 +166,21 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
     };
     let mut ctrls = Vec::with_capacity(agents);
     for i in 0..agents {
+        let (p, seed) = (params.clone(), link_seed(cfg.seed ^ PSO_SEED_SALT, i, i));
         let c = if i == 0 {
-            LeaderMpc::new(params.clone(), model).map(Agent::Leader)
+            match cfg.architecture {
+                Architecture::Pso(pso) => boxed(PsoMpc::leader(p, pso, model, seed)),
+                _ => boxed(LeaderMpc::new(p, model)),
+            }
+            .map(Agent::Leader)
         } else {
-            let rel = f.neighbours(i).iter().map(|&j| f.desired_rel_world(i, j, r0.heading_rad)).collect();
-            FollowerMpc::new(params.clone(), model, rel).map(Agent::Follower)
+            let rel: Vec<Vec3> = f.neighbours(i).iter().map(|&j| f.desired_rel_world(i, j, r0.heading_rad)).collect();
+            match cfg.architecture {
+                Architecture::VelocitySharing => boxed(FollowerMpc::new(p, model, rel)),
+                Architecture::Decentralized => boxed(DecentralizedFollowerMpc::new(p, model, rel)),
+                Architecture::Pso(pso) => boxed(PsoMpc::follower(p, pso, model, rel, seed)),
+            }
+            .map(Agent::Follower)
         };
         ctrls.push(c.map_err(|e| ClosedLoopError::Control(i, e))?);
     }
@@ -178,13 +218,25 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
                 Agent::Follower(c) => {
                     let nbs = f.neighbours(i);
                     let rel_pos_world = nbs.iter().map(|&j| states[j].pos_world - s.pos_world).collect();
-                    let neighbour_vel_world = links[i]
-                        .iter()
-                        .map(|(_, latest)| match latest.get() {
-                            Some(d) => hold_shared_velocity(&d.msg, d.sent_step, k64, n),
-                            None => hold_shared_velocity(&[], 0, k64, n),
-                        })
-                        .collect();
+                    let neighbour_vel_world = if cfg.architecture == Architecture::Decentralized {
+                        // Own estimate of each neighbour's current velocity, nothing received.
+                        nbs.iter()
+                            .enumerate()
+                            .map(|(slot, &j)| match &estimators {
+                                None => Some(vec![states[j].vel_world]),
+                                Some(es) => es[i].ekf.neighbour_vel_world(slot).map(|v| vec![v]),
+                            })
+                            .collect::<Option<Vec<_>>>()
+                            .ok_or(ClosedLoopError::Control(i, ControlError::Dimension("EKF neighbours")))?
+                    } else {
+                        links[i]
+                            .iter()
+                            .map(|(_, latest)| match latest.get() {
+                                Some(d) => hold_shared_velocity(&d.msg, d.sent_step, k64, n),
+                                None => hold_shared_velocity(&[], 0, k64, n),
+                            })
+                            .collect()
+                    };
                     let state = match &estimators {
                         None => FollowerState { vel_world: s.vel_world, att_rad: s.att_rad, rel_pos_world },
                         Some(es) => es[i].ekf.follower_mpc_state(),
@@ -196,7 +248,8 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
             solve_us.push(out.solve_us);
             outputs.push(out);
         }
-        for (i, row) in links.iter_mut().enumerate() {
+        let sends = cfg.architecture != Architecture::Decentralized;
+        for (i, row) in links.iter_mut().enumerate().filter(|_| sends) {
             for (m, (ch, latest)) in row.iter_mut().enumerate() {
                 let j = f.neighbours(i)[m];
                 ch.send(k64, outputs[j].predicted_vel_world.clone());

@@ -56,7 +56,8 @@ pub mod scenario;
 
 pub use channel::{Channel, ChannelError, ChannelParams, DelayModel, Delivered, LatestValue, SendOutcome, link_seed};
 pub use controller::{
-    ControlError, ControlInput, ControlOutput, DmpcParams, FollowerMpc, FormationController, LeaderMpc,
+    ControlError, ControlInput, ControlOutput, DecentralizedFollowerMpc, DmpcParams, FollowerMpc, FormationController,
+    LeaderMpc, PsoMpc, PsoParams,
 };
 pub use ekf::{
     Ekf, EkfError, EkfLayout, EkfParams, Innovation, ProcessInput, RelativeMeasurement, SensorNoise, SensorSim,

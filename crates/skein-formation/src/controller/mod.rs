@@ -1,9 +1,13 @@
 //! Formation controllers (chapter 3). So far: the velocity-sharing DMPC of Algorithm 1
-//! (eq. 3.8-3.10), solved by real-time-iteration SQP ([`sqp`]) like the report's ACADO runs.
+//! (eq. 3.8-3.10), solved by real-time-iteration SQP ([`sqp`]) like the report's ACADO runs;
+//! the decentralized MPC of section 3.4 ([`decentralized`]: EKF neighbour velocities held
+//! constant, no communication); the PSO-based DMPC of Algorithm 3 ([`pso`]).
 //!
 //! Every architecture implements [`FormationController`]: one call per agent and control step,
 //! given the agent's own state estimate and what it has received from its neighbours.
 
+pub mod decentralized;
+pub mod pso;
 pub mod sqp;
 pub mod velocity_sharing;
 
@@ -12,6 +16,8 @@ use skein_types::Vec3;
 use crate::model::{FollowerState, LeaderState, ModelError, MpcInput};
 use crate::scenario::ReferenceSample;
 
+pub use decentralized::{DecentralizedFollowerMpc, hold_constant_velocity};
+pub use pso::{PsoMpc, PsoParams, PsoStats};
 pub use sqp::{QpSettings, QpStep, TrackingQp};
 pub use velocity_sharing::{FollowerMpc, LeaderMpc, hold_shared_velocity};
 
