@@ -56,6 +56,8 @@ pub enum SchemaId {
     Truth,
     /// `skein.Setpoints`.
     Setpoints,
+    /// `skein.Estimates`.
+    Estimates,
     /// `skein.LinkStats`.
     LinkStats,
     /// `skein.MocapStats`.
@@ -78,6 +80,7 @@ impl SchemaId {
             Self::Start => "skein.Start",
             Self::Truth => "skein.Truth",
             Self::Setpoints => "skein.Setpoints",
+            Self::Estimates => "skein.Estimates",
             Self::LinkStats => "skein.LinkStats",
             Self::MocapStats => "skein.MocapStats",
             Self::RawPacket => "skein.RawPacket",
@@ -105,6 +108,11 @@ impl SchemaId {
             Self::Setpoints => {
                 s("skein.Setpoints", "Setpoints streamed at one link tick", &["timestamp", "t_ns", "drones"])
             }
+            Self::Estimates => s(
+                "skein.Estimates",
+                "The station's state estimate of every drone at one link tick",
+                &["timestamp", "t_ns", "pos", "vel"],
+            ),
             Self::LinkStats => s("skein.LinkStats", "Link counters per drone", &["timestamp", "links"]),
             Self::MocapStats => s("skein.MocapStats", "Mocap counters", &["timestamp", "frames", "rejected"]),
             Self::RawPacket => {

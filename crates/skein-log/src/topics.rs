@@ -8,6 +8,8 @@ pub const START: &str = "/start";
 pub const TRUTH: &str = "/sitl/truth";
 /// `skein.Setpoints`: streamed setpoints.
 pub const SETPOINTS: &str = "/setpoints";
+/// `skein.Estimates` (same fields as `skein.Truth`): the station's estimates at every link tick.
+pub const ESTIMATES: &str = "/estimates";
 /// `foxglove.FrameTransform`: world -> each drone (estimate).
 pub const TF: &str = "/tf";
 /// `foxglove.SceneUpdate`: plans, goals, safety spheres, active constraints.

@@ -315,6 +315,12 @@ impl FlightObserver for FlightLog {
             })
             .collect();
         self.emit(topics::SETPOINTS, SchemaId::Setpoints, t_ns, &SetpointsRecord { timestamp: ts, t_ns, drones });
+        let all: Option<Vec<State>> = estimates.iter().copied().collect();
+        if let Some(all) = all {
+            let pos = all.iter().map(|s| s.pos_world.into()).collect();
+            let vel = all.iter().map(|s| s.vel_world.into()).collect();
+            self.emit(topics::ESTIMATES, SchemaId::Estimates, t_ns, &TruthRecord { timestamp: ts, t_ns, pos, vel });
+        }
         for (i, est) in estimates.iter().enumerate() {
             let Some(est) = est else { continue };
             let name = self.names[i].clone();

@@ -59,11 +59,14 @@ impl LoggedFlight {
     }
 
     /// The trajectory samples the metrics and plots use: SITL ground truth if the log has it,
-    /// else the station's estimates from `/tf` (every drone at one link tick), with velocities
-    /// by finite differences between ticks.
+    /// else the station's estimates (`/estimates`; in logs older than it, `/tf` with velocities
+    /// by finite differences between ticks).
     pub fn trajectory(&self) -> Result<Vec<TruthRecord>, LogError> {
         if self.has_truth() {
             return self.log.decode_all(topics::TRUTH);
+        }
+        if self.log.topic(topics::ESTIMATES).next().is_some() {
+            return self.log.decode_all(topics::ESTIMATES);
         }
         let n = self.cfg.drones.len();
         let index: std::collections::HashMap<&str, usize> =
