@@ -17,7 +17,7 @@
 use super::resolve;
 use std::{
     collections::HashMap,
-    io::{ErrorKind, Read, Write},
+    io::{ErrorKind, Write},
     net::TcpStream,
     sync::Arc,
     time::{Duration, Instant},
@@ -199,28 +199,12 @@ impl VrpnSource {
     }
 
     fn read_some(&mut self) -> std::io::Result<usize> {
-        let mut chunk = [0; 8192];
-        let n = self.stream.read(&mut chunk)?;
-        self.buf.extend_from_slice(&chunk[..n]);
-        Ok(n)
+        super::read_some(&mut self.stream, &mut self.buf)
     }
 
     /// Read what the socket has; true when the peer closed the connection.
     fn fill(&mut self) -> bool {
-        let mut total = 0;
-        while total < MAX_READ_PER_POLL {
-            match self.read_some() {
-                Ok(0) => return true,
-                Ok(n) => total += n,
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) if e.kind() == ErrorKind::WouldBlock => return false,
-                Err(e) => {
-                    tracing::warn!(addr = %self.addr, error = %e, "VRPN connection failed");
-                    return true;
-                }
-            }
-        }
-        false
+        super::fill(&mut self.stream, &mut self.buf, MAX_READ_PER_POLL, &self.addr, "VRPN")
     }
 
     /// Handle the complete messages in the buffer, adding poses to `out`.
