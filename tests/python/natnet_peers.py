@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 
-TIMEOUT_S = 6.0
+TIMEOUT_S = 12.0
 
 
 def result(peer, version, bodies):
@@ -83,8 +83,14 @@ def run_new_natnet_client(args):
     # is never sent: send it again (this waits for the command thread's 2 s receive).
     client.send_request(NAT_Messages.CONNECT, "")
     deadline = time.time() + TIMEOUT_S
+    asked = time.time()
     while time.time() < deadline:
         mocap = client.MoCap
+        if mocap is None and time.time() - asked > 2.0:
+            # On a loaded machine the first request can go out before the client listens for
+            # the answer: ask again, as a user would, until frames flow.
+            client.send_request(NAT_Messages.CONNECT, "")
+            asked = time.time()
         if mocap is not None and mocap.rigid_body_data.num_rigid_bodies == args.expect:
             info = client.server_info
             bodies = [

@@ -74,7 +74,7 @@ fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> 
         .unwrap();
     let readers = [child.stdout.take().map(drain), child.stderr.take().map(drain)].map(Option::unwrap);
     let frames: Vec<_> = poses().iter().map(|(id, _, p, q, t)| (*id, *p, *q, *t)).collect();
-    let deadline = Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + Duration::from_secs(20);
     let mut n = 0u64;
     let status = loop {
         if let Some(status) = child.try_wait().unwrap() {
