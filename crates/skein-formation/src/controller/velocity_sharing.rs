@@ -204,23 +204,30 @@ fn output(plan: &Plan, yaw: f64, states: &[DVector<f64>], vel_offset: usize, it:
     }
 }
 
-fn finish(mut out: ControlOutput, qp_iterations: u32, t0: Instant) -> ControlOutput {
-    out.qp_iterations = qp_iterations;
+/// `iterations` SQP iterations (at least one) of a step begun at `t0`: the last output, with the
+/// QP iterations of all of them and the step's wall time.
+fn sqp_step(
+    t0: Instant,
+    iterations: u32,
+    mut iterate: impl FnMut() -> Result<ControlOutput, ControlError>,
+) -> Result<ControlOutput, ControlError> {
+    let mut out = iterate()?;
+    let mut total = out.qp_iterations;
+    for _ in 1..iterations {
+        out = iterate()?;
+        total += out.qp_iterations;
+    }
+    out.qp_iterations = total;
     out.solve_us = u64::try_from(t0.elapsed().as_micros()).unwrap_or(u64::MAX);
-    out
+    Ok(out)
 }
 
 impl FormationController for LeaderMpc {
     fn step(&mut self, k: u64, input: &ControlInput) -> Result<ControlOutput, ControlError> {
         let t0 = Instant::now();
         self.plan.shift_to(k);
-        let mut out = self.iterate(input)?;
-        let mut total = out.qp_iterations;
-        for _ in 1..self.params.sqp_iterations {
-            out = self.iterate(input)?;
-            total += out.qp_iterations;
-        }
-        Ok(finish(out, total, t0))
+        let iterations = self.params.sqp_iterations;
+        sqp_step(t0, iterations, || self.iterate(input))
     }
 }
 
@@ -292,12 +299,7 @@ impl FormationController for FollowerMpc {
     fn step(&mut self, k: u64, input: &ControlInput) -> Result<ControlOutput, ControlError> {
         let t0 = Instant::now();
         self.plan.shift_to(k);
-        let mut out = self.iterate(input)?;
-        let mut total = out.qp_iterations;
-        for _ in 1..self.params.sqp_iterations {
-            out = self.iterate(input)?;
-            total += out.qp_iterations;
-        }
-        Ok(finish(out, total, t0))
+        let iterations = self.params.sqp_iterations;
+        sqp_step(t0, iterations, || self.iterate(input))
     }
 }

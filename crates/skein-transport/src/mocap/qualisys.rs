@@ -11,7 +11,7 @@
 
 use super::resolve;
 use std::{
-    io::{ErrorKind, Write},
+    io::Write,
     net::TcpStream,
     sync::Arc,
     time::{Duration, Instant},
@@ -236,24 +236,13 @@ impl QualisysSource {
                     Err(_) => self.stats.bad_packets += 1,
                 }
             }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(QualisysError::Timeout(timeout));
-            }
             let io = |source| QualisysError::Io { addr: self.addr.clone(), source };
-            self.stream.set_read_timeout(Some(left)).map_err(io)?;
-            match self.read_some() {
-                Ok(0) => return Err(QualisysError::Protocol("connection closed".into())),
-                Ok(_) => {}
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {}
-                Err(source) => return Err(QualisysError::Io { addr: self.addr.clone(), source }),
+            match super::read_before(&mut self.stream, &mut self.buf, deadline).map_err(io)? {
+                super::Handshake::More => {}
+                super::Handshake::Closed => return Err(QualisysError::Protocol("connection closed".into())),
+                super::Handshake::TimedOut => return Err(QualisysError::Timeout(timeout)),
             }
         }
-    }
-
-    /// One read into the buffer.
-    fn read_some(&mut self) -> std::io::Result<usize> {
-        super::read_some(&mut self.stream, &mut self.buf)
     }
 
     /// The next complete packet in the buffer (`None`: more bytes needed). Lost framing is

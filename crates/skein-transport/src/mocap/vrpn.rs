@@ -17,7 +17,7 @@
 use super::resolve;
 use std::{
     collections::HashMap,
-    io::{ErrorKind, Write},
+    io::Write,
     net::TcpStream,
     sync::Arc,
     time::{Duration, Instant},
@@ -154,17 +154,13 @@ impl VrpnSource {
     fn read_cookie(&mut self, timeout: Duration) -> Result<(), VrpnError> {
         let deadline = Instant::now() + timeout;
         while self.buf.len() < COOKIE_LEN {
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(VrpnError::Timeout(timeout));
-            }
             let io = |source| VrpnError::Io { addr: self.addr.clone(), source };
-            self.stream.set_read_timeout(Some(left)).map_err(io)?;
-            match self.read_some() {
-                Ok(0) => return Err(VrpnError::Protocol("connection closed before the cookie".into())),
-                Ok(_) => {}
-                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {}
-                Err(source) => return Err(VrpnError::Io { addr: self.addr.clone(), source }),
+            match super::read_before(&mut self.stream, &mut self.buf, deadline).map_err(io)? {
+                super::Handshake::More => {}
+                super::Handshake::Closed => {
+                    return Err(VrpnError::Protocol("connection closed before the cookie".into()));
+                }
+                super::Handshake::TimedOut => return Err(VrpnError::Timeout(timeout)),
             }
         }
         let text = String::from_utf8_lossy(&self.buf[..19]).into_owned();
@@ -196,10 +192,6 @@ impl VrpnSource {
             }
         }
         self.stream.write_all(&out)
-    }
-
-    fn read_some(&mut self) -> std::io::Result<usize> {
-        super::read_some(&mut self.stream, &mut self.buf)
     }
 
     /// Read what the socket has; true when the peer closed the connection.
