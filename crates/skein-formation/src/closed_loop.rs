@@ -21,7 +21,7 @@
 
 use skein_types::Vec3;
 
-use crate::channel::{Channel, ChannelError, ChannelParams, LatestValue, link_seed};
+use crate::channel::{Channel, ChannelError, ChannelParams, ChannelStats, LatestValue, link_seed};
 use crate::controller::{
     ControlError, ControlInput, DecentralizedFollowerMpc, DmpcParams, FollowerMpc, FormationController, LeaderMpc,
     PsoMpc, PsoParams, hold_shared_velocity,
@@ -32,7 +32,7 @@ use crate::model::{
     AttitudeCommand, FollowerState, LeaderState, ModelError, PredictionModel, PredictionParams, RigidBody,
     RigidBodyState,
 };
-use crate::scenario::{Scenario, ScenarioError, ScenarioSpec};
+use crate::scenario::{ReferenceSample, Scenario, ScenarioError, ScenarioSpec};
 
 /// Errors of a closed-loop run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -86,6 +86,8 @@ pub struct ClosedLoopConfig {
     pub scenario: ScenarioSpec,
     /// Controller parameters (shared by all agents).
     pub params: DmpcParams,
+    /// Eq. 2.3 prediction model of every MPC (the plant is [`RigidBody::report`]).
+    pub model: PredictionParams,
     /// Every inter-agent link (eq. 4.6).
     pub channel: ChannelParams,
     /// Run seed (per-link seeds by [`link_seed`]).
@@ -96,6 +98,8 @@ pub struct ClosedLoopConfig {
     pub feedback: Feedback,
     /// Controller architecture.
     pub architecture: Architecture,
+    /// Keep a [`TraceStep`] of every step in [`ClosedLoopResult::trace`] (for logs and plots).
+    pub record: bool,
 }
 
 impl ClosedLoopConfig {
@@ -104,13 +108,30 @@ impl ClosedLoopConfig {
         Self {
             scenario: ScenarioSpec::scenario_1(),
             params: DmpcParams::default(),
+            model: PredictionParams::default(),
             channel: ChannelParams::default(),
             seed: 0,
             duration_s: None,
             feedback: Feedback::PerfectState,
             architecture: Architecture::VelocitySharing,
+            record: false,
         }
     }
+}
+
+/// One simulated step: the commands applied at step `k` and the truth at `t = (k + 1) dt`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraceStep {
+    /// Step index `k`.
+    pub k: usize,
+    /// Leader reference at `t = (k + 1) dt`.
+    pub reference: ReferenceSample,
+    /// True state of every agent after the step (agent 0 = leader).
+    pub states: Vec<RigidBodyState>,
+    /// Attitude command every agent applied during the step.
+    pub commands: Vec<AttitudeCommand>,
+    /// Eq. 4.2's `e(k)` after the step.
+    pub error: f64,
 }
 
 /// What a run produced.
@@ -126,6 +147,10 @@ pub struct ClosedLoopResult {
     pub leader_tracking_error_m: Vec<f64>,
     /// Steps simulated.
     pub steps: usize,
+    /// Every step, when [`ClosedLoopConfig::record`] is set (else empty).
+    pub trace: Vec<TraceStep>,
+    /// Messages over all links, summed.
+    pub messages: ChannelStats,
 }
 
 /// A follower's incoming link from one neighbour: the channel and the freshest prediction.
@@ -153,8 +178,7 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
     let mut params = cfg.params.clone();
     params.dt_s = scenario.dt_s;
     let plant = RigidBody::report();
-    let model =
-        PredictionModel::new(PredictionParams { mass_kg: plant.params.mass_kg, ..PredictionParams::default() })?;
+    let model = PredictionModel::new(cfg.model)?;
     let r0 = scenario.reference_at_step(0);
     let mut states: Vec<RigidBodyState> =
         scenario.desired_positions_world(&r0).into_iter().map(RigidBodyState::at_rest).collect();
@@ -201,6 +225,7 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
     };
     let mut metrics = FormationMetrics::new(f.clone());
     let (mut solve_us, mut leader_err) = (Vec::with_capacity(steps * agents), Vec::with_capacity(steps));
+    let mut trace = Vec::with_capacity(if cfg.record { steps } else { 0 });
     for k in 0..steps {
         let k64 = k as u64;
         let mut outputs = Vec::with_capacity(agents);
@@ -257,14 +282,17 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
             }
         }
         let before = states.clone();
-        for (s, out) in states.iter_mut().zip(&outputs) {
-            let cmd = AttitudeCommand {
+        let commands: Vec<AttitudeCommand> = outputs
+            .iter()
+            .map(|out| AttitudeCommand {
                 roll_ref_rad: out.input.roll_ref_rad,
                 pitch_ref_rad: out.input.pitch_ref_rad,
                 yaw_ref_rad: out.yaw_ref_rad,
                 thrust_n: out.input.thrust_n,
-            };
-            *s = plant.step(s, &cmd, scenario.dt_s)?.0;
+            })
+            .collect();
+        for (s, cmd) in states.iter_mut().zip(&commands) {
+            *s = plant.step(s, cmd, scenario.dt_s)?.0;
         }
         if let Some(es) = estimators.as_mut() {
             for (i, e) in es.iter_mut().enumerate() {
@@ -273,8 +301,17 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
         }
         let r = scenario.reference_at_step(k + 1);
         let pos: Vec<Vec3> = states.iter().map(|s| s.pos_world).collect();
-        metrics.record(&pos, r.heading_rad)?;
+        let error = metrics.record(&pos, r.heading_rad)?;
         leader_err.push((pos[0] - r.pos_world).norm());
+        if cfg.record {
+            trace.push(TraceStep { k, reference: r, states: states.clone(), commands, error });
+        }
+    }
+    let mut messages = ChannelStats::default();
+    for s in links.iter().flatten().map(|(ch, _)| ch.stats()) {
+        messages.sent += s.sent;
+        messages.dropped += s.dropped;
+        messages.delivered += s.delivered;
     }
     Ok(ClosedLoopResult {
         overall_error: metrics.overall(),
@@ -282,6 +319,8 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
         solve_us,
         leader_tracking_error_m: leader_err,
         steps,
+        trace,
+        messages,
     })
 }
 

@@ -50,6 +50,7 @@ pub mod closed_loop;
 pub mod controller;
 pub mod ekf;
 pub mod euler;
+pub mod flight;
 pub mod metrics;
 pub mod model;
 pub mod scenario;
@@ -62,6 +63,7 @@ pub use controller::{
 pub use ekf::{
     Ekf, EkfError, EkfLayout, EkfParams, Innovation, ProcessInput, RelativeMeasurement, SensorNoise, SensorSim,
 };
+pub use flight::{ControllerKind, FeedbackKind, FlightSpecError, FormationFlightSpec};
 pub use metrics::{FormationMetrics, MetricsError};
 pub use model::{
     AttitudeCommand, FollowerState, LeaderState, ModelError, MpcInput, PredictionModel, PredictionParams, RigidBody,

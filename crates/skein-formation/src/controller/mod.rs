@@ -94,7 +94,8 @@ pub trait FormationController {
 
 /// Weights and bounds of eq. 3.6/3.7 (all diagonal, per axis). The report states none; ours are
 /// documented in [`DmpcParams::default`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct DmpcParams {
     /// Horizon `N` (Table 4.1: 15).
     pub horizon: usize,

@@ -32,7 +32,8 @@ use crate::scenario::ReferenceSample;
 
 /// Swarm settings. The report gives only the function tolerance (Table 4.1: `10^-2`); the rest
 /// are ours, see [`PsoParams::default`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PsoParams {
     /// Particles per swarm.
     pub swarm_size: usize,

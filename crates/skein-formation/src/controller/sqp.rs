@@ -69,7 +69,8 @@ pub struct QpStep {
 }
 
 /// Solver settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct QpSettings {
     /// Interior-point iteration limit.
     pub max_iter: u32,

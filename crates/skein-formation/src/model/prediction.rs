@@ -26,7 +26,7 @@ type LInMat = SMatrix<f64, LEADER_DIM, 3>;
 
 /// Parameters of eq. 2.3.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct PredictionParams {
     /// Mass `m` (kg).
     pub mass_kg: f64,
