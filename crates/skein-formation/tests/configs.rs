@@ -1,6 +1,8 @@
 //! The formation configs shipped in `configs/formation/` parse, validate and describe what
 //! their comments say.
 
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
 use std::path::{Path, PathBuf};
 
 use skein_formation::{ControllerKind, FormationFlightSpec, Scenario, ScenarioSpec};
