@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::channel::ChannelParams;
 use crate::closed_loop::{Architecture, ClosedLoopConfig, Feedback};
-use crate::controller::{DmpcParams, PsoParams};
+use crate::controller::{AdmmParams, DmpcParams, PsoParams};
 use crate::ekf::EkfParams;
 use crate::model::PredictionParams;
 use crate::scenario::{FormationSpec, ScenarioSpec};
@@ -42,11 +42,13 @@ pub enum ControllerKind {
     Pso,
     /// Decentralized MPC (section 3.4).
     Decentralized,
+    /// ADMM-based DMPC (Algorithm 2).
+    Admm,
 }
 
 impl ControllerKind {
     /// Every controller, in the column order of Table 4.2.
-    pub const ALL: [ControllerKind; 3] = [Self::VelocitySharing, Self::Pso, Self::Decentralized];
+    pub const ALL: [ControllerKind; 4] = [Self::VelocitySharing, Self::Admm, Self::Pso, Self::Decentralized];
 
     /// The config / JSON name (`velocity_sharing`, ...).
     pub fn name(self) -> &'static str {
@@ -54,6 +56,7 @@ impl ControllerKind {
             Self::VelocitySharing => "velocity_sharing",
             Self::Pso => "pso",
             Self::Decentralized => "decentralized",
+            Self::Admm => "admm",
         }
     }
 
@@ -112,6 +115,9 @@ pub struct FormationFlightSpec {
     /// PSO swarm settings (`controller = "pso"`).
     #[serde(default)]
     pub pso: PsoParams,
+    /// ADMM settings (`controller = "admm"`).
+    #[serde(default)]
+    pub admm: AdmmParams,
 }
 
 /// Errors of a formation flight config.
@@ -154,6 +160,7 @@ impl FormationFlightSpec {
             ControllerKind::VelocitySharing => Architecture::VelocitySharing,
             ControllerKind::Pso => Architecture::Pso(self.pso),
             ControllerKind::Decentralized => Architecture::Decentralized,
+            ControllerKind::Admm => Architecture::Admm(self.admm),
         };
         let feedback = match self.feedback {
             FeedbackKind::Ekf => Feedback::Ekf(EkfParams::default()),

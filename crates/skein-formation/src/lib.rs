@@ -57,8 +57,8 @@ pub mod scenario;
 
 pub use channel::{Channel, ChannelError, ChannelParams, DelayModel, Delivered, LatestValue, SendOutcome, link_seed};
 pub use controller::{
-    ControlError, ControlInput, ControlOutput, DecentralizedFollowerMpc, DmpcParams, FollowerMpc, FormationController,
-    LeaderMpc, PsoMpc, PsoParams,
+    AdmmFollower, AdmmParams, Consensus, ControlError, ControlInput, ControlOutput, DecentralizedFollowerMpc,
+    DmpcParams, FollowerMpc, FormationController, LeaderMpc, PsoMpc, PsoParams,
 };
 pub use ekf::{
     Ekf, EkfError, EkfLayout, EkfParams, Innovation, ProcessInput, RelativeMeasurement, SensorNoise, SensorSim,

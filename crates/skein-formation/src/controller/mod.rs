@@ -1,11 +1,13 @@
-//! Formation controllers (chapter 3). So far: the velocity-sharing DMPC of Algorithm 1
+//! Formation controllers (chapter 3): the velocity-sharing DMPC of Algorithm 1
 //! (eq. 3.8-3.10), solved by real-time-iteration SQP ([`sqp`]) like the report's ACADO runs;
 //! the decentralized MPC of section 3.4 ([`decentralized`]: EKF neighbour velocities held
-//! constant, no communication); the PSO-based DMPC of Algorithm 3 ([`pso`]).
+//! constant, no communication); the PSO-based DMPC of Algorithm 3 ([`pso`]); the ADMM-based
+//! DMPC of Algorithm 2 ([`admm`]: primal, slack and dual updates, two exchanges per step).
 //!
 //! Every architecture implements [`FormationController`]: one call per agent and control step,
 //! given the agent's own state estimate and what it has received from its neighbours.
 
+pub mod admm;
 pub mod decentralized;
 pub mod pso;
 pub mod sqp;
@@ -16,10 +18,11 @@ use skein_types::Vec3;
 use crate::model::{FollowerState, LeaderState, ModelError, MpcInput};
 use crate::scenario::ReferenceSample;
 
+pub use admm::{AdmmFollower, AdmmParams, Consensus, hold_shifted};
 pub use decentralized::{DecentralizedFollowerMpc, hold_constant_velocity};
 pub use pso::{PsoMpc, PsoParams, PsoStats};
 pub use sqp::{QpSettings, QpStep, TrackingQp};
-pub use velocity_sharing::{FollowerMpc, LeaderMpc, hold_shared_velocity};
+pub use velocity_sharing::{FollowerMpc, LeaderMpc, compensate_stale_velocity, hold_shared_velocity};
 
 /// Errors of a controller step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -123,6 +126,9 @@ pub struct DmpcParams {
     pub yaw_ref_rad: f64,
     /// SQP iterations per control step (1 = real-time iteration).
     pub sqp_iterations: u32,
+    /// Correct stale shared velocities with the follower's own estimate of the neighbour
+    /// ([`compensate_stale_velocity`]; our extension of eq. 3.8, velocity sharing and PSO).
+    pub delay_compensation: bool,
     /// QP solver settings.
     pub qp: QpSettings,
 }
@@ -132,7 +138,11 @@ impl Default for DmpcParams {
     ///
     /// - leader `Q_x = 20`, `Q_v = 2` on `v - v_ref` (the report's `||v||` would pull the
     ///   leader to rest on a moving reference; the reference velocity is known), followers
-    ///   `Q_dx = 20`, `Q_v = 2` per neighbour; terminal weights 5x the stage weights;
+    ///   `Q_dx = 20`, `Q_v = 0.2` per neighbour (tuned on scenario 1 with EKF feedback: the
+    ///   velocity term matches the neighbours' *shared* velocities, stale under delay, and the
+    ///   own optic-flow velocity is noisy; `Q_v = 2` gave e = 0.052 at zero delay, 0.52 at 15
+    ///   steps, `0.2` with [`DmpcParams::delay_compensation`] 0.043 / 0.19); terminal weights 5x
+    ///   the stage weights;
     /// - `Q_u = (1, 1, 0.01)` on roll/pitch refs and thrust minus hover, `Q_Delta_u = (2, 2, 0.02)`;
     /// - `|roll|, |pitch| <= 0.5` rad, `0.3 m g <= F <= 1.7 m g` (thrust-to-weight 2 of
     ///   [`crate::RigidBodyParams::report`], keeping 15 % of `m g` for the attitude loop).
@@ -143,7 +153,7 @@ impl Default for DmpcParams {
             q_pos_leader: 20.0,
             q_vel_leader: 2.0,
             q_rel_pos: 20.0,
-            q_rel_vel: 2.0,
+            q_rel_vel: 0.2,
             terminal_factor: 5.0,
             r_input: [1.0, 1.0, 0.01],
             r_rate: [2.0, 2.0, 0.02],
@@ -151,6 +161,7 @@ impl Default for DmpcParams {
             thrust_range_hover: [0.3, 1.7],
             yaw_ref_rad: 0.0,
             sqp_iterations: 1,
+            delay_compensation: true,
             qp: QpSettings::default(),
         }
     }

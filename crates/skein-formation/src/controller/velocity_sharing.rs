@@ -36,8 +36,23 @@ pub fn hold_shared_velocity(msg: &[Vec3], sent_step: u64, k: u64, horizon: usize
         .collect()
 }
 
+/// Delay compensation of a shared prediction (our extension of eq. 3.8): a message `age`
+/// steps old predicted `v[0]` for now, while the follower's own estimate of that neighbour's
+/// current velocity (its EKF, section 3.4) says `own_estimate`. The whole prediction is moved
+/// by `alpha (own_estimate - v[0])` with `alpha = ((age - 1) / N)^2` clamped to `[0, 1]`
+/// (`N = v.len() - 1`): nothing for the fresh messages of eq. 3.8 (age 1), where the prediction
+/// beats a noisy estimate, the estimate entirely once the message is a horizon old.
+pub fn compensate_stale_velocity(v: &mut [Vec3], own_estimate: Vec3, age: u64) {
+    let (Some(&first), Some(horizon)) = (v.first(), v.len().checked_sub(1).filter(|&n| n > 0)) else { return };
+    let alpha = ((age.saturating_sub(1)) as f64 / horizon as f64).clamp(0.0, 1.0).powi(2);
+    let offset = (own_estimate - first) * alpha;
+    for x in v.iter_mut() {
+        *x += offset;
+    }
+}
+
 /// The input bounds `(u_min, u_max)` of [`DmpcParams`] for a model.
-fn bounds(p: &DmpcParams, model: &PredictionModel) -> (DVector<f64>, DVector<f64>) {
+pub(crate) fn bounds(p: &DmpcParams, model: &PredictionModel) -> (DVector<f64>, DVector<f64>) {
     let mg = model.hover_input().thrust_n;
     let t = p.tilt_max_rad;
     (
@@ -49,20 +64,20 @@ fn bounds(p: &DmpcParams, model: &PredictionModel) -> (DVector<f64>, DVector<f64
 /// The per-agent state of the RTI: the input plan `u[k+n|k]`, `n = 0..N-1`, and its rate
 /// reference.
 #[derive(Debug, Clone, PartialEq)]
-struct Plan {
-    u: Vec<Vector3<f64>>,
+pub(crate) struct Plan {
+    pub(crate) u: Vec<Vector3<f64>>,
     u_prev: Vec<Vector3<f64>>,
     last_k: Option<u64>,
 }
 
 impl Plan {
-    fn hover(model: &PredictionModel, n: usize) -> Self {
+    pub(crate) fn hover(model: &PredictionModel, n: usize) -> Self {
         let u = vec![model.hover_input().to_vector(); n];
         Self { u_prev: u.clone(), u, last_k: None }
     }
 
     /// Shift by the steps elapsed since the last solve (last input repeated).
-    fn shift_to(&mut self, k: u64) {
+    pub(crate) fn shift_to(&mut self, k: u64) {
         let by = self.last_k.map_or(0, |l| k.saturating_sub(l));
         let n = self.u.len();
         let by = usize::try_from(by).unwrap_or(n).min(n);
@@ -77,20 +92,23 @@ impl Plan {
 }
 
 /// `(x_next, A, B)` of one prediction step.
-type StepLinearisation = (DVector<f64>, DMatrix<f64>, DMatrix<f64>);
+pub(crate) type StepLinearisation = (DVector<f64>, DMatrix<f64>, DMatrix<f64>);
 /// `lin(n, x, u)`: the prediction step `n` linearised at `(x, u)`.
-type Lineariser<'a> = dyn Fn(usize, &DVector<f64>, &Vector3<f64>) -> Result<StepLinearisation, ControlError> + 'a;
+pub(crate) type Lineariser<'a> =
+    dyn Fn(usize, &DVector<f64>, &Vector3<f64>) -> Result<StepLinearisation, ControlError> + 'a;
 
 /// Cost data of one agent's QP: `C`, targets `r_1..r_N`, stage weights.
-struct Tracking {
-    c: DMatrix<f64>,
-    targets: Vec<DVector<f64>>,
-    w_stage: DVector<f64>,
+pub(crate) struct Tracking {
+    pub(crate) c: DMatrix<f64>,
+    pub(crate) targets: Vec<DVector<f64>>,
+    pub(crate) w_stage: DVector<f64>,
+    /// Terminal weights; `None` = `terminal_factor` times the stage weights.
+    pub(crate) w_terminal: Option<DVector<f64>>,
 }
 
 /// One SQP iteration around `plan.u` from `x0`; `lin(n, x, u)` returns `(x_next, A, B)`.
 /// Updates `plan.u` and returns the predicted states `x_0..x_N` and QP statistics.
-fn sqp_iteration(
+pub(crate) fn sqp_iteration(
     p: &DmpcParams,
     model: &PredictionModel,
     plan: &mut Plan,
@@ -116,7 +134,7 @@ fn sqp_iteration(
         u_bar: plan.u.iter().map(dv).collect(),
         c: tracking.c.clone(),
         targets: tracking.targets.clone(),
-        w_terminal: &tracking.w_stage * p.terminal_factor,
+        w_terminal: tracking.w_terminal.clone().unwrap_or_else(|| &tracking.w_stage * p.terminal_factor),
         w_stage: tracking.w_stage.clone(),
         u_ref: dv(&hover),
         r_input: DVector::from_column_slice(&p.r_input),
@@ -177,23 +195,38 @@ impl LeaderMpc {
             .map(|r| DVector::from_iterator(6, r.pos_world.iter().chain(r.vel_world.iter()).copied()))
             .collect();
         let w = [p.q_pos_leader; 3].into_iter().chain([p.q_vel_leader; 3]);
-        let tracking = Tracking { c, targets, w_stage: DVector::from_iterator(6, w) };
-        let (model, yaw, dt) = (self.model, p.yaw_ref_rad, p.dt_s);
-        let lin = move |_: usize, x: &DVector<f64>, u: &Vector3<f64>| {
-            let xs = LeaderState::from_vector(&nalgebra::SVector::<f64, 9>::from_column_slice(x.as_slice()));
-            let l = model.linearise(&xs, &MpcInput::from_vector(u), yaw, dt);
-            let next = DVector::from_column_slice(l.next.to_vector().as_slice());
-            let a = DMatrix::from_column_slice(9, 9, l.a.as_slice());
-            let b = DMatrix::from_column_slice(9, 3, l.b.as_slice());
-            Ok((next, a, b))
-        };
+        let tracking = Tracking { c, targets, w_stage: DVector::from_iterator(6, w), w_terminal: None };
+        let lin = leader_lineariser(self.model, p.yaw_ref_rad, p.dt_s);
         let x0 = DVector::from_column_slice(state.to_vector().as_slice());
         let (states, iterations, step_norm) = sqp_iteration(p, &self.model, &mut self.plan, x0, &tracking, &lin)?;
         Ok(output(&self.plan, p.yaw_ref_rad, &states, 3, iterations, step_norm))
     }
 }
 
-fn output(plan: &Plan, yaw: f64, states: &[DVector<f64>], vel_offset: usize, it: u32, norm: f64) -> ControlOutput {
+/// The leader model's step (`[x v t]`, eq. 2.3) as a [`Lineariser`].
+pub(crate) fn leader_lineariser(
+    model: PredictionModel,
+    yaw: f64,
+    dt: f64,
+) -> impl Fn(usize, &DVector<f64>, &Vector3<f64>) -> Result<StepLinearisation, ControlError> {
+    move |_: usize, x: &DVector<f64>, u: &Vector3<f64>| {
+        let xs = LeaderState::from_vector(&nalgebra::SVector::<f64, 9>::from_column_slice(x.as_slice()));
+        let l = model.linearise(&xs, &MpcInput::from_vector(u), yaw, dt);
+        let next = DVector::from_column_slice(l.next.to_vector().as_slice());
+        let a = DMatrix::from_column_slice(9, 9, l.a.as_slice());
+        let b = DMatrix::from_column_slice(9, 3, l.b.as_slice());
+        Ok((next, a, b))
+    }
+}
+
+pub(crate) fn output(
+    plan: &Plan,
+    yaw: f64,
+    states: &[DVector<f64>],
+    vel_offset: usize,
+    it: u32,
+    norm: f64,
+) -> ControlOutput {
     ControlOutput {
         input: MpcInput::from_vector(&plan.u[0]),
         yaw_ref_rad: yaw,
@@ -206,7 +239,7 @@ fn output(plan: &Plan, yaw: f64, states: &[DVector<f64>], vel_offset: usize, it:
 
 /// `iterations` SQP iterations (at least one) of a step begun at `t0`: the last output, with the
 /// QP iterations of all of them and the step's wall time.
-fn sqp_step(
+pub(crate) fn sqp_step(
     t0: Instant,
     iterations: u32,
     mut iterate: impl FnMut() -> Result<ControlOutput, ControlError>,
@@ -281,7 +314,7 @@ impl FollowerMpc {
             })
             .collect();
         let w = (0..nn).flat_map(|_| [p.q_rel_pos; 3].into_iter().chain([p.q_rel_vel; 3]));
-        let tracking = Tracking { c, targets, w_stage: DVector::from_iterator(6 * nn, w) };
+        let tracking = Tracking { c, targets, w_stage: DVector::from_iterator(6 * nn, w), w_terminal: None };
         let (model, yaw, dt) = (self.model, p.yaw_ref_rad, p.dt_s);
         let lin = move |s: usize, x: &DVector<f64>, u: &Vector3<f64>| {
             let xs = FollowerState::from_vector(x)?;

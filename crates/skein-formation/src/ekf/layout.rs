@@ -155,7 +155,7 @@ pub struct EkfParams {
     pub mass_kg: f64,
     /// Gravitational acceleration (m/s^2).
     pub g_mps2: f64,
-    /// Power spectral density of the own unmodelled acceleration ((m/s^2)^2/Hz). Default 0.5.
+    /// Power spectral density of the own unmodelled acceleration ((m/s^2)^2/Hz). Default 0.001 (see [`EkfParams::default`]).
     pub accel_psd_m2_s3: f64,
     /// Power spectral density of each neighbour's acceleration ((m/s^2)^2/Hz). Default 2.
     pub neighbour_accel_psd_m2_s3: f64,
@@ -170,7 +170,7 @@ impl Default for EkfParams {
         Self {
             mass_kg: 1.37,
             g_mps2: crate::model::G_MPS2,
-            accel_psd_m2_s3: 0.5,
+            accel_psd_m2_s3: 0.001,
             neighbour_accel_psd_m2_s3: 2.0,
             neighbour_yaw_rate_psd_rad2_s: 0.01,
             noise: SensorNoise::table_4_1(),

@@ -1,0 +1,62 @@
+//! One agent's EKF fed by its simulated sensors (Table 4.1).
+
+use crate::channel::link_seed;
+use crate::ekf::{Ekf, EkfError, EkfLayout, EkfParams, InitialUncertainty, ProcessInput, SensorSim};
+use crate::model::RigidBodyState;
+use crate::scenario::Scenario;
+
+/// One agent's EKF and sensors.
+pub(super) struct Estimator {
+    pub(super) ekf: Ekf,
+    sensors: SensorSim,
+}
+
+/// Salt separating the sensor seeds from the channel seeds of [`link_seed`].
+const SENSOR_SEED_SALT: u64 = 0x5e45_0a5e_45e5_0a5e;
+
+impl Estimator {
+    pub(super) fn new(
+        p: EkfParams,
+        sc: &Scenario,
+        truth: &[RigidBodyState],
+        i: usize,
+        seed: u64,
+    ) -> Result<Self, EkfError> {
+        let nbs: Vec<RigidBodyState> =
+            if i == 0 { Vec::new() } else { sc.formation.neighbours(i).iter().map(|&j| truth[j]).collect() };
+        let layout = if i == 0 { EkfLayout::leader() } else { EkfLayout::follower(nbs.len()) };
+        let x0 = layout.vector_from_truth(&truth[i], &nbs);
+        let p0 = InitialUncertainty::default().covariance(&layout);
+        Ok(Self {
+            ekf: Ekf::new(layout, p, x0, p0)?,
+            sensors: SensorSim::new(p.noise, link_seed(seed ^ SENSOR_SEED_SALT, i, i)),
+        })
+    }
+
+    /// Time and measurement updates after a plant step of agent `i` from `before` to `truth[i]`.
+    pub(super) fn update(
+        &mut self,
+        sc: &Scenario,
+        before: &RigidBodyState,
+        truth: &[RigidBodyState],
+        i: usize,
+        thrust_n: f64,
+    ) -> Result<(), EkfError> {
+        let now = &truth[i];
+        // The gyro reading stands for the IMU samples of the step: the mean of the end rates.
+        let mean = RigidBodyState { rate_body_rad_s: (before.rate_body_rad_s + now.rate_body_rad_s) / 2.0, ..*before };
+        let gyro_rad_s = self.sensors.gyro(&mean);
+        self.ekf.predict(&ProcessInput { thrust_n, gyro_rad_s }, sc.dt_s)?;
+        self.ekf.update_optic_flow(&self.sensors.optic_flow(now))?;
+        self.ekf.update_attitude(&self.sensors.attitude(now))?;
+        if i == 0 {
+            self.ekf.update_absolute_position(&self.sensors.absolute_position(now))?;
+        } else {
+            for (slot, &j) in sc.formation.neighbours(i).iter().enumerate() {
+                let z = self.sensors.relative(now, &truth[j]);
+                self.ekf.update_neighbour(slot, &z)?;
+            }
+        }
+        Ok(())
+    }
+}
