@@ -78,7 +78,7 @@ pub enum Architecture {
     #[default]
     VelocitySharing,
     /// Decentralized MPC (section 3.4): no communication, neighbour velocities estimated and
-    /// held constant; the leader is the same [`LeaderMpc`].
+    /// held constant; the leader is the same [`crate::LeaderMpc`].
     Decentralized,
     /// PSO-based DMPC (Algorithm 3) with these swarm settings.
     Pso(PsoParams),
@@ -97,7 +97,7 @@ pub struct ClosedLoopConfig {
     pub model: PredictionParams,
     /// Every inter-agent link (eq. 4.6).
     pub channel: ChannelParams,
-    /// Run seed (per-link seeds by [`link_seed`]).
+    /// Run seed (per-link seeds by [`crate::link_seed`]).
     pub seed: u64,
     /// Simulated time (s); `None` = the whole trajectory.
     pub duration_s: Option<f64>,
