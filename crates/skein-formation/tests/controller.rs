@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector};
 use skein_formation::closed_loop::{ClosedLoopConfig, Feedback, run};
-use skein_formation::controller::{QpSettings, TrackingQp, hold_shared_velocity};
+use skein_formation::controller::{QpCache, QpSettings, TrackingQp, hold_shared_velocity};
 use skein_formation::scenario::ReferenceSample;
 use skein_formation::{
     ChannelParams, ControlError, ControlInput, DmpcParams, EkfParams, FollowerMpc, FollowerState, FormationController,
@@ -70,6 +70,29 @@ fn unconstrained_qp_matches_the_condensed_normal_equations() {
     for (k, (gk, dxk)) in g.iter().zip(&step.dx).enumerate() {
         assert!((dxk - gk * &du).norm() < 1e-6, "dx[{k}]");
     }
+}
+
+#[test]
+fn a_reused_solver_gives_the_fresh_solvers_answers() {
+    let settings = QpSettings::default();
+    let mut cache = QpCache::default();
+    let mut qp = small_qp();
+    for round in 0..4 {
+        // New values, same pattern (then, in round 3, a bound that binds).
+        qp.targets[1][0] += 0.3;
+        qp.a[2][(0, 1)] *= 1.1;
+        if round == 3 {
+            qp.u_max = dv(&[0.3]);
+        }
+        let (fresh, reused) = (qp.solve(&settings).unwrap(), qp.solve_cached(&settings, &mut cache).unwrap());
+        for (a, b) in fresh.du.iter().zip(&reused.du) {
+            assert!((a - b).norm() < 1e-6, "round {round}: {a} vs {b}");
+        }
+    }
+    // A different pattern (a zero in B) rebuilds the solver and still agrees.
+    qp.b[0][(0, 0)] = 0.0;
+    let (fresh, reused) = (qp.solve(&settings).unwrap(), qp.solve_cached(&settings, &mut cache).unwrap());
+    assert!((&fresh.du[0] - &reused.du[0]).norm() < 1e-6);
 }
 
 #[test]

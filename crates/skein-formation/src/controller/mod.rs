@@ -21,7 +21,7 @@ use crate::scenario::ReferenceSample;
 pub use admm::{AdmmFollower, AdmmParams, Consensus, hold_shifted};
 pub use decentralized::{DecentralizedFollowerMpc, hold_constant_velocity};
 pub use pso::{PsoMpc, PsoParams, PsoStats};
-pub use sqp::{QpSettings, QpStep, TrackingQp};
+pub use sqp::{QpCache, QpSettings, QpStep, TrackingQp};
 pub use velocity_sharing::{FollowerMpc, LeaderMpc, compensate_stale_velocity, hold_shared_velocity};
 
 /// Errors of a controller step.

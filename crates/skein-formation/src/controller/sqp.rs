@@ -114,8 +114,15 @@ impl TrackingQp {
         if ok { Ok((nx, nu)) } else { Err(ControlError::Dimension("tracking QP")) }
     }
 
-    /// Build and solve the QP.
+    /// Build and solve the QP with a fresh solver.
     pub fn solve(&self, settings: &QpSettings) -> Result<QpStep, ControlError> {
+        self.solve_cached(settings, &mut QpCache::default())
+    }
+
+    /// Build and solve the QP, reusing the solver in `cache` (its symbolic factorisation and
+    /// allocations) when the sparsity pattern is the one it was built for; the result is the
+    /// same as [`TrackingQp::solve`] up to the solver tolerance.
+    pub fn solve_cached(&self, settings: &QpSettings, cache: &mut QpCache) -> Result<QpStep, ControlError> {
         let (nx, nu) = self.check()?;
         let n = self.horizon();
         let n_var = n * (nu + nx);
@@ -174,16 +181,7 @@ impl TrackingQp {
         let p_csc = to_csc(n_var, hess);
         let a_csc = to_csc(rhs.len(), a_cols);
         let cones = [SupportedConeT::ZeroConeT(n_eq), SupportedConeT::NonnegativeConeT(2 * n * nu)];
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .max_iter(settings.max_iter)
-            .tol_gap_abs(settings.tol)
-            .tol_gap_rel(settings.tol)
-            .tol_feas(settings.tol)
-            .build()
-            .map_err(|_| ControlError::SolverSetup)?;
-        let mut solver =
-            DefaultSolver::new(&p_csc, &q, &a_csc, &rhs, &cones, settings).map_err(|_| ControlError::SolverSetup)?;
+        let solver = cache.solver_for(&p_csc, &q, &a_csc, &rhs, &cones, settings)?;
         solver.solve();
         let sol = &solver.solution;
         let almost = match sol.status {
@@ -202,6 +200,74 @@ impl TrackingQp {
             .chain((1..=n).map(|k| DVector::from_column_slice(&sol.x[ix(k, 0)..ix(k, 0) + nx])))
             .collect();
         Ok(QpStep { du, dx, iterations: sol.iterations, almost })
+    }
+}
+
+/// A clarabel solver kept between the QPs of one agent, with the sparsity pattern it was built
+/// for. Clarabel does not warm-start the interior-point iterates; reuse saves the ordering
+/// (AMD), the symbolic factorisation and the allocations. Presolve is off so data updates are
+/// always allowed.
+#[derive(Default)]
+pub struct QpCache {
+    built: Option<CachedSolver>,
+}
+
+struct CachedSolver {
+    pattern: [Vec<usize>; 4],
+    settings: QpSettings,
+    solver: DefaultSolver<f64>,
+}
+
+impl QpCache {
+    fn solver_for(
+        &mut self,
+        p: &CscMatrix<f64>,
+        q: &[f64],
+        a: &CscMatrix<f64>,
+        b: &[f64],
+        cones: &[SupportedConeT<f64>],
+        settings: &QpSettings,
+    ) -> Result<&mut DefaultSolver<f64>, ControlError> {
+        let pattern = [p.colptr.clone(), p.rowval.clone(), a.colptr.clone(), a.rowval.clone()];
+        let reusable = self.built.as_ref().is_some_and(|c| c.pattern == pattern && c.settings == *settings);
+        if reusable
+            && let Some(c) = self.built.as_mut()
+            && c.solver.update_data(&p.nzval, &q.to_vec(), &a.nzval, &b.to_vec()).is_ok()
+        {
+            return Ok(&mut self.built.as_mut().ok_or(ControlError::SolverSetup)?.solver);
+        }
+        let s = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .max_iter(settings.max_iter)
+            .tol_gap_abs(settings.tol)
+            .tol_gap_rel(settings.tol)
+            .tol_feas(settings.tol)
+            .build()
+            .map_err(|_| ControlError::SolverSetup)?;
+        let solver = DefaultSolver::new(p, q, a, b, cones, s).map_err(|_| ControlError::SolverSetup)?;
+        let built = self.built.insert(CachedSolver { pattern, settings: *settings, solver });
+        Ok(&mut built.solver)
+    }
+}
+
+impl Clone for QpCache {
+    /// A clone starts without a solver (it is rebuilt on first use).
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl PartialEq for QpCache {
+    /// Caches never make two controllers differ.
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for QpCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QpCache").field("built", &self.built.is_some()).finish()
     }
 }
 

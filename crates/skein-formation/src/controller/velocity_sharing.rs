@@ -16,7 +16,7 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector, Vector3};
 use skein_types::Vec3;
 
-use super::sqp::TrackingQp;
+use super::sqp::{QpCache, TrackingQp};
 use super::{ControlError, ControlInput, ControlOutput, DmpcParams, FormationController};
 use crate::model::{FollowerState, LeaderState, MpcInput, PredictionModel};
 
@@ -68,12 +68,13 @@ pub(crate) struct Plan {
     pub(crate) u: Vec<Vector3<f64>>,
     u_prev: Vec<Vector3<f64>>,
     last_k: Option<u64>,
+    qp: QpCache,
 }
 
 impl Plan {
     pub(crate) fn hover(model: &PredictionModel, n: usize) -> Self {
         let u = vec![model.hover_input().to_vector(); n];
-        Self { u_prev: u.clone(), u, last_k: None }
+        Self { u_prev: u.clone(), u, last_k: None, qp: QpCache::default() }
     }
 
     /// Shift by the steps elapsed since the last solve (last input repeated).
@@ -144,7 +145,7 @@ pub(crate) fn sqp_iteration(
         u_max: u_max.clone(),
         x_bar,
     };
-    let step = qp.solve(&p.qp)?;
+    let step = qp.solve_cached(&p.qp, &mut plan.qp)?;
     let mut norm2 = 0.0;
     for (u, du) in plan.u.iter_mut().zip(&step.du) {
         norm2 += du.norm_squared();
