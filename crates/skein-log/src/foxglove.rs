@@ -60,6 +60,19 @@ pub struct Quaternion {
 impl Quaternion {
     /// No rotation.
     pub const IDENTITY: Self = Self { x: 0.0, y: 0.0, z: 0.0, w: 1.0 };
+
+    /// The rotation of ZYX Euler angles (rad): `R = Rz(yaw) Ry(pitch) Rx(roll)`, body to world.
+    pub fn from_euler_zyx(roll: f64, pitch: f64, yaw: f64) -> Self {
+        let (sr, cr) = (roll / 2.0).sin_cos();
+        let (sp, cp) = (pitch / 2.0).sin_cos();
+        let (sy, cy) = (yaw / 2.0).sin_cos();
+        Self {
+            x: sr * cp * cy - cr * sp * sy,
+            y: cr * sp * cy + sr * cp * sy,
+            z: cr * cp * sy - sr * sp * cy,
+            w: cr * cp * cy + sr * sp * sy,
+        }
+    }
 }
 
 /// A position and orientation.
@@ -329,4 +342,46 @@ pub fn log_schema() -> Value {
             ("line", json!({"type": "integer"})),
         ]),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::Quaternion;
+
+    /// `q v q*` for a unit quaternion.
+    fn rotate(q: Quaternion, v: [f64; 3]) -> [f64; 3] {
+        let (w, x, y, z) = (q.w, q.x, q.y, q.z);
+        let m = [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        ];
+        [0, 1, 2].map(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2])
+    }
+
+    fn close(a: [f64; 3], b: [f64; 3]) -> bool {
+        a.iter().zip(b).all(|(p, q)| (p - q).abs() < 1e-12)
+    }
+
+    #[test]
+    fn euler_angles_rotate_body_axes_into_the_world() {
+        let h = std::f64::consts::FRAC_PI_2;
+        assert_eq!(Quaternion::from_euler_zyx(0.0, 0.0, 0.0), Quaternion::IDENTITY);
+        // Yaw 90 deg: body x points along world y.
+        assert!(close(rotate(Quaternion::from_euler_zyx(0.0, 0.0, h), [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0]));
+        // Pitch 90 deg: body x points down (z-up world, nose-down positive pitch about y).
+        assert!(close(rotate(Quaternion::from_euler_zyx(0.0, h, 0.0), [1.0, 0.0, 0.0]), [0.0, 0.0, -1.0]));
+        // Roll 90 deg: body y points up.
+        assert!(close(rotate(Quaternion::from_euler_zyx(h, 0.0, 0.0), [0.0, 1.0, 0.0]), [0.0, 0.0, 1.0]));
+        // ZYX order: yaw then pitch then roll, applied to the body; compare with the matrices.
+        let (r, p, y) = (0.3, -0.2, 1.1);
+        let q = Quaternion::from_euler_zyx(r, p, y);
+        let rx = |v: [f64; 3]| [v[0], r.cos() * v[1] - r.sin() * v[2], r.sin() * v[1] + r.cos() * v[2]];
+        let ry = |v: [f64; 3]| [p.cos() * v[0] + p.sin() * v[2], v[1], -p.sin() * v[0] + p.cos() * v[2]];
+        let rz = |v: [f64; 3]| [y.cos() * v[0] - y.sin() * v[1], y.sin() * v[0] + y.cos() * v[1], v[2]];
+        let v = [0.4, -1.0, 2.0];
+        assert!(close(rotate(q, v), rz(ry(rx(v)))));
+    }
 }

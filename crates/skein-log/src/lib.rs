@@ -66,6 +66,16 @@ pub enum SchemaId {
     RawPacket,
     /// `skein.End`.
     End,
+    /// `skein.FormationReference`.
+    FormationReference,
+    /// `skein.FormationState`.
+    FormationState,
+    /// `skein.FormationStep`.
+    FormationStep,
+    /// `skein.FormationCommands`.
+    FormationCommands,
+    /// `skein.FormationSummary`.
+    FormationSummary,
 }
 
 impl SchemaId {
@@ -85,6 +95,11 @@ impl SchemaId {
             Self::MocapStats => "skein.MocapStats",
             Self::RawPacket => "skein.RawPacket",
             Self::End => "skein.End",
+            Self::FormationReference => "skein.FormationReference",
+            Self::FormationState => "skein.FormationState",
+            Self::FormationStep => "skein.FormationStep",
+            Self::FormationCommands => "skein.FormationCommands",
+            Self::FormationSummary => "skein.FormationSummary",
         }
     }
 
@@ -123,6 +138,11 @@ impl SchemaId {
                 "How the flight ended, with the live summary",
                 &["timestamp", "t_ns", "completed", "summary"],
             ),
+            Self::FormationReference => records::formation_reference_schema(),
+            Self::FormationState => records::formation_state_schema(),
+            Self::FormationStep => records::formation_step_schema(),
+            Self::FormationCommands => records::formation_commands_schema(),
+            Self::FormationSummary => records::formation_summary_schema(),
         }
     }
 }

@@ -218,3 +218,300 @@ pub fn skein_schema(title: &str, description: &str, fields: &[&str]) -> Value {
         "properties": props,
     })
 }
+
+/// `skein.FormationReference` on `/formation/reference`: the leader's reference at one step of
+/// a formation flight (`t = (k + 1) dt`, when the step's states and errors are taken).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationReferenceRecord {
+    /// Foxglove timestamp.
+    pub timestamp: Time,
+    /// Time (ns).
+    pub t_ns: u64,
+    /// Step `k`.
+    pub k: u64,
+    /// Reference time (s).
+    pub t_s: f64,
+    /// Position `p_ref` (m).
+    pub pos: [f64; 3],
+    /// Velocity `v_ref` (m/s).
+    pub vel: [f64; 3],
+    /// Feed-forward acceleration (m/s^2).
+    pub acc: [f64; 3],
+    /// Direction of travel (rad, 0 = +x).
+    pub heading_rad: f64,
+}
+
+/// One agent's true state in a [`FormationStateRecord`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentStateEntry {
+    /// `leader`, `f1`, `f2`, ...
+    pub name: String,
+    /// Position (m).
+    pub pos: [f64; 3],
+    /// Velocity (m/s).
+    pub vel: [f64; 3],
+    /// Roll, pitch, yaw (rad, ZYX).
+    pub att_rad: [f64; 3],
+    /// Body rates (rad/s, body frame).
+    pub rate_body_rad_s: [f64; 3],
+}
+
+/// `skein.FormationState` on `/formation/state`: the plant's true state of every agent after
+/// step `k`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationStateRecord {
+    /// Foxglove timestamp.
+    pub timestamp: Time,
+    /// Time (ns).
+    pub t_ns: u64,
+    /// Step `k`.
+    pub k: u64,
+    /// Every agent, leader first.
+    pub agents: Vec<AgentStateEntry>,
+}
+
+/// One follower-neighbour pair's eq. 4.3 error in a [`FormationStepRecord`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairErrorEntry {
+    /// `<follower>-<neighbour>`, e.g. `f1-leader`.
+    pub name: String,
+    /// Follower index `i` (1..=M).
+    pub i: u32,
+    /// Neighbour index `j` (0 = leader).
+    pub j: u32,
+    /// `e_ij(k) = ||x_i - x_j - dx^d_ij||` (m).
+    pub e_m: f64,
+}
+
+/// `skein.FormationStep` on `/formation`: the formation errors after step `k`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationStepRecord {
+    /// Foxglove timestamp.
+    pub timestamp: Time,
+    /// Time (ns).
+    pub t_ns: u64,
+    /// Step `k`.
+    pub k: u64,
+    /// Eq. 4.2's `e(k)`: relative errors summed over every pair, divided by `M`.
+    pub error: f64,
+    /// Eq. 4.3's `e_ij(k)` of every follower-neighbour pair.
+    pub pairs: Vec<PairErrorEntry>,
+}
+
+/// One agent's command in a [`FormationCommandsRecord`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentCommandEntry {
+    /// `leader`, `f1`, `f2`, ...
+    pub name: String,
+    /// Roll reference (rad).
+    pub roll_ref_rad: f64,
+    /// Pitch reference (rad).
+    pub pitch_ref_rad: f64,
+    /// Yaw reference (rad).
+    pub yaw_ref_rad: f64,
+    /// Collective thrust (N).
+    pub thrust_n: f64,
+    /// Wall time of the agent's solve this step (us).
+    pub solve_us: u64,
+}
+
+/// `skein.FormationCommands` on `/formation/commands`: the attitude command every agent applied
+/// during step `k`, and its solve time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationCommandsRecord {
+    /// Foxglove timestamp.
+    pub timestamp: Time,
+    /// Time (ns).
+    pub t_ns: u64,
+    /// Step `k`.
+    pub k: u64,
+    /// Every agent, leader first.
+    pub agents: Vec<AgentCommandEntry>,
+}
+
+/// Messages over every inter-agent link of a formation flight, summed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct MessageCounters {
+    /// Messages sent.
+    pub sent: u64,
+    /// Messages lost.
+    pub dropped: u64,
+    /// Messages delivered.
+    pub delivered: u64,
+}
+
+/// One follower-neighbour pair over a whole formation flight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairSummary {
+    /// `<follower>-<neighbour>`, e.g. `f1-leader`.
+    pub name: String,
+    /// Follower index.
+    pub i: u32,
+    /// Neighbour index.
+    pub j: u32,
+    /// Mean `e_ij(k)` (m).
+    pub mean_e_m: f64,
+    /// Largest `e_ij(k)` (m).
+    pub max_e_m: f64,
+    /// Eq. 4.4's `P_ij(eps)` at [`FormationSummary::degradation_eps_m`]: the share of steps
+    /// with `e_ij(k) > eps`.
+    pub p_degraded: f64,
+}
+
+/// The summary of a formation flight (`skein sim --summary-json` on a formation config, and
+/// `skein report --json` on its log); field names are a stable interface.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationSummary {
+    /// Always `formation`.
+    pub mode: String,
+    /// Config name (file stem).
+    pub name: String,
+    /// Controller (`velocity_sharing`, `pso`, ...).
+    pub controller: String,
+    /// State feedback (`ekf` or `perfect`).
+    pub feedback: String,
+    /// Run seed.
+    pub seed: u64,
+    /// The eq. 4.6 channel of every link, as configured.
+    pub channel: Value,
+    /// Agent names, leader first.
+    pub agents: Vec<String>,
+    /// Steps simulated `N`.
+    pub steps: usize,
+    /// Simulated time (s).
+    pub sim_time_s: f64,
+    /// Eq. 4.1's overall average relative formation error `e`, the mean of `e(k)`.
+    pub overall_error: Option<f64>,
+    /// Largest `e(k)`.
+    pub max_step_error: Option<f64>,
+    /// When the largest `e(k)` was reached (s).
+    pub max_step_error_t_s: Option<f64>,
+    /// `e(k)` of the last step.
+    pub final_step_error: Option<f64>,
+    /// The `eps` of every [`PairSummary::p_degraded`] (m).
+    pub degradation_eps_m: f64,
+    /// Every follower-neighbour pair, in the order of `/formation`.
+    pub pairs: Vec<PairSummary>,
+    /// Mean distance of the leader from its reference (m).
+    pub leader_tracking_mean_m: Option<f64>,
+    /// Largest distance of the leader from its reference (m).
+    pub leader_tracking_max_m: Option<f64>,
+    /// Solve times of every agent and step.
+    pub solve: skein_metrics::QpStats,
+    /// Messages over every link.
+    pub messages: MessageCounters,
+    /// Wall time of the run (s).
+    pub wall_time_s: f64,
+}
+
+/// `skein.FormationSummary` on `/formation/summary`: written once, at the end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationEndRecord {
+    /// Foxglove timestamp.
+    pub timestamp: Time,
+    /// Time of the last step (ns).
+    pub t_ns: u64,
+    /// The summary printed by `skein sim`.
+    pub summary: FormationSummary,
+}
+
+fn schema_types() -> (Value, Value, Value, Value) {
+    let num = json!({ "type": "number" });
+    let int = json!({ "type": "integer", "minimum": 0 });
+    let v3 = json!({ "type": "array", "items": num, "minItems": 3, "maxItems": 3 });
+    (num, int, json!({ "type": "string" }), v3)
+}
+
+/// A typed JSON schema of a formation record, so Foxglove's plot panel offers its fields:
+/// `timestamp` and `t_ns`, then `fields`.
+fn formation_schema(title: &str, description: &str, fields: &[(&str, Value)]) -> Value {
+    let (_, int, _, _) = schema_types();
+    let mut props = serde_json::Map::new();
+    props.insert("timestamp".into(), json!({ "type": "object", "properties": { "sec": int, "nsec": int } }));
+    props.insert("t_ns".into(), int);
+    props.extend(fields.iter().map(|(k, v)| (k.to_string(), v.clone())));
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": props,
+    })
+}
+
+fn array_of(fields: &[(&str, Value)]) -> Value {
+    let props: serde_json::Map<String, Value> = fields.iter().map(|(k, v)| (k.to_string(), v.clone())).collect();
+    json!({ "type": "array", "items": { "type": "object", "properties": props } })
+}
+
+/// JSON schema of `skein.FormationReference`.
+pub fn formation_reference_schema() -> Value {
+    let (num, int, _, v3) = schema_types();
+    formation_schema(
+        "skein.FormationReference",
+        "The leader's reference at one step of a formation flight",
+        &[
+            ("k", int),
+            ("t_s", num.clone()),
+            ("pos", v3.clone()),
+            ("vel", v3.clone()),
+            ("acc", v3),
+            ("heading_rad", num),
+        ],
+    )
+}
+
+/// JSON schema of `skein.FormationState`.
+pub fn formation_state_schema() -> Value {
+    let (_, int, s, v3) = schema_types();
+    let agents = array_of(&[
+        ("name", s),
+        ("pos", v3.clone()),
+        ("vel", v3.clone()),
+        ("att_rad", v3.clone()),
+        ("rate_body_rad_s", v3),
+    ]);
+    formation_schema(
+        "skein.FormationState",
+        "True state of every agent after one step",
+        &[("k", int), ("agents", agents)],
+    )
+}
+
+/// JSON schema of `skein.FormationStep`.
+pub fn formation_step_schema() -> Value {
+    let (num, int, s, _) = schema_types();
+    let pairs = array_of(&[("name", s), ("i", int.clone()), ("j", int.clone()), ("e_m", num.clone())]);
+    formation_schema(
+        "skein.FormationStep",
+        "Formation errors after one step: e(k) (eq. 4.2) and e_ij(k) of every pair (eq. 4.3)",
+        &[("k", int), ("error", num), ("pairs", pairs)],
+    )
+}
+
+/// JSON schema of `skein.FormationCommands`.
+pub fn formation_commands_schema() -> Value {
+    let (num, int, s, _) = schema_types();
+    let agents = array_of(&[
+        ("name", s),
+        ("roll_ref_rad", num.clone()),
+        ("pitch_ref_rad", num.clone()),
+        ("yaw_ref_rad", num.clone()),
+        ("thrust_n", num),
+        ("solve_us", int.clone()),
+    ]);
+    formation_schema(
+        "skein.FormationCommands",
+        "Attitude command and solve time of every agent at one step",
+        &[("k", int), ("agents", agents)],
+    )
+}
+
+/// JSON schema of `skein.FormationSummary`.
+pub fn formation_summary_schema() -> Value {
+    formation_schema(
+        "skein.FormationSummary",
+        "How a formation flight ended, with the summary skein sim printed",
+        &[("summary", json!({ "type": "object" }))],
+    )
+}

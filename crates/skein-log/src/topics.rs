@@ -23,6 +23,17 @@ pub const EVENTS: &str = "/events";
 /// `skein.End`.
 pub const END: &str = "/end";
 
+/// `skein.FormationStep`: a formation flight's eq. 4.2 `e(k)` and eq. 4.3 `e_ij(k)`, every step.
+pub const FORMATION: &str = "/formation";
+/// `skein.FormationReference`: the leader's reference at every step of a formation flight.
+pub const FORMATION_REFERENCE: &str = "/formation/reference";
+/// `skein.FormationState`: the true 6-DoF state of every agent at every step.
+pub const FORMATION_STATE: &str = "/formation/state";
+/// `skein.FormationCommands`: every agent's attitude command and solve time at every step.
+pub const FORMATION_COMMANDS: &str = "/formation/commands";
+/// `skein.FormationSummary`: how a formation flight ended, with the summary `skein sim` printed.
+pub const FORMATION_SUMMARY: &str = "/formation/summary";
+
 /// `foxglove.PoseInFrame` of a drone's estimated pose.
 pub fn pose(drone: &str) -> String {
     format!("/drones/{drone}/pose")
@@ -37,3 +48,6 @@ pub fn raw(drone: &str) -> String {
 pub const META_CONFIG: &str = "config";
 /// Metadata record holding the software version and the seed.
 pub const META_SOFTWARE: &str = "software";
+/// Metadata record of a formation flight, written at its end: `controller`, `feedback`, `seed`,
+/// `channel` (JSON), `steps`, `overall_error`.
+pub const META_FORMATION: &str = "formation";
