@@ -334,15 +334,20 @@ impl FlightConfig {
 
     fn parse_inner(text: &str, file: &str, default_name: &str, template: bool) -> Result<Self, ConfigError> {
         let err = |key: String, reason: String| ConfigError { file: file.to_string(), key, line_col: None, reason };
-        let de = toml::Deserializer::parse(text).map_err(|e| toml_error(file, text, "", &e))?;
-        let raw: FileConfig = serde_path_to_error::deserialize(de).map_err(|e| {
-            let key = e.path().to_string();
-            toml_error(file, text, if key == "." { "" } else { &key }, e.inner())
-        })?;
+        let raw: FileConfig = parse_toml(text, file)?;
         let mut cfg = validate(raw, default_name, template).map_err(|(key, reason)| err(key, reason))?;
         cfg.source_toml = text.to_string();
         Ok(cfg)
     }
+}
+
+/// Deserialize TOML text, naming the dotted key (and line and column) of the first problem.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Result<T, ConfigError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| toml_error(file, text, "", &e))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let key = e.path().to_string();
+        toml_error(file, text, if key == "." { "" } else { &key }, e.inner())
+    })
 }
 
 fn toml_error(file: &str, text: &str, key: &str, e: &toml::de::Error) -> ConfigError {

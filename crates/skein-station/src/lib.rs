@@ -11,6 +11,8 @@ pub mod clock;
 pub mod config;
 pub mod flightlog;
 pub mod fly;
+pub mod formation_log;
+pub mod formation_sim;
 pub mod live;
 pub mod observer;
 pub mod replay;
@@ -20,5 +22,7 @@ pub mod sitl_host;
 pub mod swarm;
 
 pub use config::{ConfigError, FlightConfig};
+pub use formation_sim::{FormationConfig, FormationError, FormationOptions, FormationOutcome};
 pub use sim::{SimError, SimOptions, SimOutcome, SimTransport, SitlRig, fly_sitl, run_sim, run_sim_with};
+pub use skein_log::records::FormationSummary;
 pub use swarm::{FlightError, FlightReport, Swarm};

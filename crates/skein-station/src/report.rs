@@ -13,6 +13,7 @@ use skein_types::{Vec3, ellipsoidal_distance, ns_to_s};
 
 use crate::{
     config::{ConfigError, FlightConfig},
+    formation_log::{LoggedFormation, is_formation_log},
     sim::metrics_config,
 };
 
@@ -27,6 +28,24 @@ pub enum ReportError {
     Config(#[from] ConfigError),
 }
 
+/// A flight log of either kind.
+#[derive(Debug, Clone)]
+pub enum AnyLog {
+    /// A swarm flight (`skein sim`, `skein fly` on a swarm config).
+    Swarm(Box<LoggedFlight>),
+    /// A formation flight (`skein sim` on a formation config).
+    Formation(Box<LoggedFormation>),
+}
+
+/// Read a log of either kind.
+pub fn open_any(path: &Path) -> Result<AnyLog, ReportError> {
+    let log = LogReader::open(path)?;
+    if is_formation_log(&log) {
+        return Ok(AnyLog::Formation(Box::new(LoggedFormation::from_log(&log, path)?)));
+    }
+    Ok(AnyLog::Swarm(Box::new(LoggedFlight::from_log(log, path)?)))
+}
+
 /// A flight log with its config.
 #[derive(Debug, Clone)]
 pub struct LoggedFlight {
@@ -39,7 +58,11 @@ pub struct LoggedFlight {
 impl LoggedFlight {
     /// Read a log and the config inside it.
     pub fn open(path: &Path) -> Result<Self, ReportError> {
-        let log = LogReader::open(path)?;
+        Self::from_log(LogReader::open(path)?, path)
+    }
+
+    /// The flight of a log already read (`path` names it in errors).
+    pub fn from_log(log: LogReader, path: &Path) -> Result<Self, ReportError> {
         let meta = log.metadata.get(topics::META_CONFIG).ok_or_else(|| LogError::Missing("config metadata".into()))?;
         let toml = meta.get("toml").ok_or_else(|| LogError::Missing("config text".into()))?;
         let name = meta.get("name").cloned().unwrap_or_else(|| "flight".into());
