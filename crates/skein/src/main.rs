@@ -5,7 +5,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use skein_metrics::Summary;
-use skein_station::{FlightConfig, SimOptions, SimTransport, report::LoggedFlight, run_sim_with};
+use skein_station::{
+    FlightConfig, SimOptions, SimTransport,
+    formation_sim::{ConfigKind, is_formation_config},
+    report::{AnyLog, LoggedFlight, open_any},
+    run_sim_with,
+};
 
 /// `println!` that returns the write error instead of panicking (a closed pipe is not a bug).
 macro_rules! say {
@@ -16,6 +21,7 @@ macro_rules! say {
 }
 
 mod bench;
+mod formation;
 
 /// The default flight: the poster's 10-drone transition.
 pub(crate) const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";
@@ -34,14 +40,15 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Fly a config in SITL (default: the poster's 10-drone transition).
+    /// Fly a config in SITL (default: the poster's 10-drone transition). A formation config
+    /// (`mode = "formation"`, configs/formation/) flies its leader-follower closed loop.
     Sim {
         /// Flight config.
         #[arg(default_value = DEFAULT_CONFIG)]
         config: PathBuf,
-        /// Seed of sensor noise, gusts and packet loss.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        /// Seed of sensor noise, gusts and packet loss [default: 1; a formation config's `seed`].
+        #[arg(long)]
+        seed: Option<u64>,
         /// Write the summary as JSON here.
         #[arg(long)]
         summary_json: Option<PathBuf>,
@@ -61,9 +68,10 @@ enum Cmd {
         #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_name = "ADDR")]
         live: Option<std::net::SocketAddr>,
         /// How the station reaches the simulated drones: function calls, CRTP over UDP
-        /// (Crazyflies, one socket each) or MAVLink over UDP (PX4 vehicles on one socket).
-        #[arg(long, value_enum, default_value_t = Transport::InProcess)]
-        transport: Transport,
+        /// (Crazyflies, one socket each) or MAVLink over UDP (PX4 vehicles on one socket)
+        /// [default: in-process].
+        #[arg(long, value_enum)]
+        transport: Option<Transport>,
         /// Ingest the SITL mocap through a NatNet emulator on loopback and the station's NatNet
         /// client (as `[mocap] kind = "natnet"`, `server = "127.0.0.1:0"` would).
         #[arg(long)]
@@ -155,12 +163,23 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Cmd::Sim { config, seed, summary_json, threads, log, no_log, realtime, live, transport, natnet } => {
             let log = if no_log { None } else { Some(log) };
-            let transport = match transport {
+            if is_formation_config(&config) {
+                let unsupported = formation::Unsupported {
+                    threads: threads.is_some(),
+                    realtime,
+                    live: live.is_some(),
+                    transport: transport.is_some(),
+                    natnet,
+                };
+                return formation::sim(&config, seed, summary_json.as_deref(), log, &unsupported);
+            }
+            let transport = match transport.unwrap_or(Transport::InProcess) {
                 Transport::InProcess => SimTransport::InProcess,
                 Transport::Udp => SimTransport::Udp,
                 Transport::Mavlink => SimTransport::Mavlink,
             };
-            sim(&config, seed, summary_json.as_deref(), SimFlags { threads, log, realtime, live, transport, natnet })
+            let flags = SimFlags { threads, log, realtime, live, transport, natnet };
+            sim(&config, seed.unwrap_or(1), summary_json.as_deref(), flags)
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
         Cmd::Fly { config, log, no_log } => fly(&config, if no_log { None } else { Some(log) }),
@@ -192,8 +211,22 @@ enum Transport {
     Mavlink,
 }
 
+/// A swarm config; a formation config or scenario is refused, naming what to do instead.
+fn load_swarm(config: &Path, command: &str) -> Result<FlightConfig> {
+    match ConfigKind::of_file(config) {
+        ConfigKind::Swarm => FlightConfig::load(config).map_err(anyhow::Error::msg),
+        ConfigKind::Formation => bail!(
+            "{} is a formation config: `skein {command}` takes swarm configs; formation flights fly in SITL \
+             with `skein sim {}`",
+            config.display(),
+            config.display()
+        ),
+        ConfigKind::Scenario => bail!("{}", formation::scenario_not_a_flight(config)),
+    }
+}
+
 fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -> Result<()> {
-    let mut cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let mut cfg = load_swarm(config, "sim")?;
     if flags.natnet {
         cfg.mocap.kind = skein_station::config::MocapKind::Natnet;
         cfg.mocap.server = Some("127.0.0.1:0".into());
@@ -236,7 +269,7 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
 }
 
 /// `runs/<config name>-<UTC time>.mcap`.
-fn default_log_path(name: &str) -> PathBuf {
+pub(crate) fn default_log_path(name: &str) -> PathBuf {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
     let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
     // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
@@ -254,7 +287,10 @@ fn default_log_path(name: &str) -> PathBuf {
 }
 
 fn report(log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
-    let flight = LoggedFlight::open(log).with_context(|| format!("reading {}", log.display()))?;
+    let flight = match open_any(log).with_context(|| format!("reading {}", log.display()))? {
+        AnyLog::Formation(f) => return formation::report(&f, log, json, plots),
+        AnyLog::Swarm(f) => f,
+    };
     if let Some(why) = &flight.log.truncated {
         eprintln!("warning: {} ends early ({why}); reporting what it holds", log.display());
     }
@@ -276,9 +312,16 @@ fn report(log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
 }
 
 fn replay(log: &Path, check: bool, config: Option<&Path>) -> Result<()> {
-    let flight = LoggedFlight::open(log).with_context(|| format!("reading {}", log.display()))?;
+    let flight: Box<LoggedFlight> = match open_any(log).with_context(|| format!("reading {}", log.display()))? {
+        AnyLog::Formation(_) => bail!(
+            "{} is a formation flight's log: it cannot be replayed; the closed loop is deterministic, so \
+             `skein sim CONFIG --seed N` flies it again",
+            log.display()
+        ),
+        AnyLog::Swarm(f) => f,
+    };
     let cfg = match config {
-        Some(path) => FlightConfig::load(path).map_err(anyhow::Error::msg)?,
+        Some(path) => load_swarm(path, "replay --config")?,
         None => flight.cfg.clone(),
     };
     let (steps, divergence) = skein_station::replay::check(&flight, &cfg)?;
@@ -313,6 +356,16 @@ fn print_summary(s: &Summary, r_min: f64) -> Result<()> {
 fn validate(configs: &[PathBuf]) -> Result<()> {
     let mut bad = 0;
     for path in configs {
+        if ConfigKind::of_file(path) != ConfigKind::Swarm {
+            match formation::validate(path) {
+                Ok(what) => say!("{}: ok ({what})", path.display()),
+                Err(e) => {
+                    eprintln!("{e}");
+                    bad += 1;
+                }
+            }
+            continue;
+        }
         match FlightConfig::load(path) {
             Ok(cfg) => say!("{}: ok ({}, {} drones)", path.display(), cfg.name, cfg.drones.len()),
             Err(e) => {
@@ -328,7 +381,7 @@ fn validate(configs: &[PathBuf]) -> Result<()> {
 }
 
 fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
-    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let cfg = load_swarm(config, "sitl")?;
     let duration = match duration {
         Some(d) if d.is_finite() && d > 0.0 => Some(std::time::Duration::from_secs_f64(d)),
         Some(d) => bail!("--duration must be positive, got {d}"),
@@ -357,7 +410,7 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
 }
 
 fn fly(config: &Path, log: Option<Option<PathBuf>>) -> Result<()> {
-    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let cfg = load_swarm(config, "fly")?;
     say!("skein fly: {} ({} drones, mocap {:?})", cfg.name, cfg.drones.len(), cfg.mocap.kind);
     let log = log.map(|l| l.unwrap_or_else(|| default_log_path(&cfg.name)));
     let out = skein_station::fly::fly(&cfg, log).with_context(|| format!("flying {}", config.display()))?;

@@ -255,3 +255,112 @@ fn fly_flies_drones_hosted_by_sitl_in_another_process() {
     assert_eq!(v["collisions"], 0);
     assert!(v["min_distance_m"].as_f64().unwrap() > 0.2, "{v}");
 }
+
+/// `configs/formation/velocity-sharing.toml` shortened to `duration_s` in a scratch file (its
+/// scenario file by absolute path).
+fn short_formation(name: &str, duration_s: f64) -> PathBuf {
+    let dir = root().join("configs/formation");
+    let text = std::fs::read_to_string(dir.join("velocity-sharing.toml")).unwrap();
+    let scenario = dir.join("scenario-1.toml").canonicalize().unwrap();
+    let text = text
+        .replace("seed = 1\n", &format!("seed = 1\nduration_s = {duration_s:?}\n"))
+        .replace("\"scenario-1.toml\"", &format!("{:?}", scenario.display().to_string()));
+    let path = scratch(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn sim_flies_a_formation_config_and_report_recomputes_its_summary() {
+    let cfg = short_formation("short-vs.toml", 1.0);
+    let (json, log) = (scratch("formation.json"), scratch("formation.mcap"));
+    let (cfg_s, json_s, log_s) = (cfg.to_str().unwrap(), json.to_str().unwrap(), log.to_str().unwrap());
+    let out = skein(&["sim", cfg_s, "--seed", "3", "--summary-json", json_s, "--log", log_s]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    for want in [
+        "(formation: velocity_sharing, leader + 2 followers, seed 3)",
+        "steps        20 ",
+        "  formation    e 0.",
+        "pair f1-leader",
+        "P_ij(0.1 m)",
+        "messages     sent ",
+        "formation.mcap (",
+    ] {
+        assert!(stdout.contains(want), "`{want}` missing in\n{stdout}");
+    }
+    let sim: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(sim["mode"], "formation");
+    assert_eq!(sim["seed"], 3);
+    assert_eq!(sim["steps"], 20);
+    // The report recomputes the summary from the log: identical, wall time included.
+    let rjson = scratch("formation-report.json");
+    let out = skein(&["report", log_s, "--json", rjson.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("skein report: short-vs (formation: velocity_sharing"), "{text}");
+    let reported: Value = serde_json::from_str(&std::fs::read_to_string(&rjson).unwrap()).unwrap();
+    assert_eq!(reported, sim);
+    let e_line = |s: &str| s.lines().find(|l| l.contains("  formation    e ")).map(str::to_string);
+    assert_eq!(e_line(&text), e_line(&stdout));
+    // Without --seed the config's own seed flies; --no-log writes nothing.
+    let out = skein(&["sim", cfg_s, "--no-log"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && stdout.contains("seed 1)") && !stdout.contains("  log "), "{stdout}");
+}
+
+#[test]
+fn formation_configs_refuse_what_they_cannot_do_and_validate() {
+    let cfg = short_formation("formation-flags.toml", 0.2);
+    let c = cfg.to_str().unwrap();
+    let out = skein(&["sim", c, "--no-log", "--realtime", "--transport", "udp"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("is a formation config: --realtime, --transport do not apply"), "{err}");
+    for args in [["sim", c, "--natnet"].as_slice(), &["sim", c, "--live"], &["sim", c, "--threads", "2"]] {
+        let out = skein(args);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("does not apply"), "{args:?}");
+    }
+    for cmd in ["sitl", "fly"] {
+        let out = skein(&[cmd, c]);
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains("is a formation config"), "{cmd}");
+    }
+    // A formation log is reported, not replayed, and has no swarm plots.
+    let log = scratch("formation-flags.mcap");
+    assert!(skein(&["sim", c, "--log", log.to_str().unwrap()]).status.success());
+    let out = skein(&["replay", log.to_str().unwrap()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("formation flight's log"));
+    let out = skein(&["report", log.to_str().unwrap(), "--plots", scratch("fplots").to_str().unwrap()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--plots draws swarm plots"));
+    // validate: the shipped formation configs, and a bad one naming its key.
+    let bad = scratch("formation-bad.toml");
+    std::fs::write(&bad, std::fs::read_to_string(&cfg).unwrap().replace("\"velocity_sharing\"", "\"lqr\"")).unwrap();
+    let out = skein(&[
+        "validate",
+        "configs/formation/velocity-sharing.toml",
+        "configs/formation/pso.toml",
+        "configs/formation/decentralized.toml",
+        "configs/formation/wedge-4.toml",
+        "configs/formation/scenario-2.toml",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("wedge-4.toml: ok (formation, velocity_sharing, leader + 4 followers, 566 steps)"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("pso.toml: ok (formation, pso"), "{stdout}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("formation-bad.toml:4:14: `controller`: unknown variant `lqr`"), "{stderr}");
+    assert!(stderr.contains("1 of 6 configs invalid"), "{stderr}");
+    assert!(
+        stdout.contains("scenario-2.toml: ok (formation scenario, leader + 2 followers, 920 steps of 0.05 s)"),
+        "{stdout}"
+    );
+    let out = skein(&["sim", "configs/formation/scenario-1.toml"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is a formation scenario, not a flight config"));
+}

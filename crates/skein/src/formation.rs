@@ -1,0 +1,185 @@
+//! `skein sim`, `report` and `validate` on formation configs and logs (`docs/formation.md`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use skein_station::{
+    ConfigError, FormationConfig, FormationOptions, FormationSummary,
+    formation_log::{DEGRADATION_EPS_M, LoggedFormation},
+    formation_sim::{self, ConfigKind},
+};
+
+/// `skein sim` options that a formation flight cannot honour, by flag name, if given.
+pub(crate) struct Unsupported {
+    pub(crate) threads: bool,
+    pub(crate) realtime: bool,
+    pub(crate) live: bool,
+    pub(crate) transport: bool,
+    pub(crate) natnet: bool,
+}
+
+/// `skein sim CONFIG` on a formation config. `seed` overrides the config's `seed` when given.
+pub(crate) fn sim(
+    config: &Path,
+    seed: Option<u64>,
+    summary_json: Option<&Path>,
+    log: Option<Option<PathBuf>>,
+    unsupported: &Unsupported,
+) -> Result<()> {
+    let given: Vec<&str> = [
+        (unsupported.threads, "--threads"),
+        (unsupported.realtime, "--realtime"),
+        (unsupported.live, "--live"),
+        (unsupported.transport, "--transport"),
+        (unsupported.natnet, "--natnet"),
+    ]
+    .into_iter()
+    .filter_map(|(given, flag)| given.then_some(flag))
+    .collect();
+    if !given.is_empty() {
+        bail!(
+            "{} is a formation config: {} not apply (a formation flight is one in-process closed loop \
+             on simulated time, with no station, links or mocap; see docs/formation.md)",
+            config.display(),
+            if given.len() == 1 { format!("{} does", given[0]) } else { format!("{} do", given.join(", ")) }
+        );
+    }
+    let mut cfg = FormationConfig::load(config).map_err(anyhow::Error::msg)?;
+    if let Some(seed) = seed {
+        cfg.spec.seed = seed;
+    }
+    let followers = cfg.agent_names().len().saturating_sub(1);
+    say!(
+        "skein sim: {} (formation: {}, leader + {followers} followers, seed {})",
+        cfg.name,
+        cfg.spec.controller.name(),
+        cfg.spec.seed
+    );
+    let log = log.map(|l| l.unwrap_or_else(|| crate::default_log_path(&cfg.name)));
+    let out =
+        formation_sim::fly(&cfg, &FormationOptions { log }).with_context(|| format!("flying {}", config.display()))?;
+    print_summary(&out.summary)?;
+    match &out.log {
+        Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
+        Some((path, Err(e))) => eprintln!("warning: flight log {} incomplete: {e}", path.display()),
+        None => {}
+    }
+    if let Some(path) = summary_json {
+        crate::write_json(path, &out.summary)?;
+        say!("  summary written to {}", path.display());
+    }
+    Ok(())
+}
+
+/// `skein report LOG` on a formation log: the summary recomputed from `/formation` and the
+/// other per-step records.
+pub(crate) fn report(flight: &LoggedFormation, log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
+    if plots.is_some() {
+        bail!(
+            "{} is a formation flight's log: --plots draws swarm plots only; open the log in Foxglove \
+             (docs/formation.md)",
+            log.display()
+        );
+    }
+    if let Some(why) = &flight.truncated {
+        eprintln!("warning: {} ends early ({why}); reporting what it holds", log.display());
+    }
+    if flight.end.is_none() {
+        eprintln!("warning: {} has no /formation/summary: message counters and wall time read 0", log.display());
+    }
+    let s = flight.summary();
+    say!(
+        "skein report: {} (formation: {}, leader + {} followers, seed {})",
+        s.name,
+        s.controller,
+        s.agents.len().saturating_sub(1),
+        s.seed
+    );
+    print_summary(&s)?;
+    if let Some(path) = json {
+        crate::write_json(path, &s)?;
+        say!("  summary written to {}", path.display());
+    }
+    Ok(())
+}
+
+/// Why `skein sim`, `sitl` and `fly` refuse a scenario file.
+pub(crate) fn scenario_not_a_flight(path: &Path) -> String {
+    format!(
+        "{} is a formation scenario, not a flight config: name it in a formation config's \
+         `scenario_file` (as configs/formation/velocity-sharing.toml does) and fly that",
+        path.display()
+    )
+}
+
+/// `skein validate` of one formation config or scenario file: what it holds, or the first problem.
+pub(crate) fn validate(path: &Path) -> Result<String, ConfigError> {
+    if ConfigKind::of_file(path) == ConfigKind::Scenario {
+        let (spec, scenario) = formation_sim::load_scenario(path)?;
+        return Ok(format!(
+            "formation scenario, leader + {} followers, {} steps of {} s",
+            spec.formation.slots_m.len(),
+            scenario.steps(),
+            scenario.dt_s
+        ));
+    }
+    let cfg = FormationConfig::load(path)?;
+    let steps = cfg.steps().map_err(|e| ConfigError {
+        file: path.display().to_string(),
+        key: "scenario".into(),
+        line_col: None,
+        reason: e.to_string(),
+    })?;
+    Ok(format!(
+        "formation, {}, leader + {} followers, {steps} steps",
+        cfg.spec.controller.name(),
+        cfg.agent_names().len().saturating_sub(1)
+    ))
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+fn print_summary(s: &FormationSummary) -> Result<()> {
+    say!(
+        "  steps        {} ({:.2} s simulated in {:.2} s), feedback {}",
+        s.steps,
+        s.sim_time_s,
+        s.wall_time_s,
+        s.feedback
+    );
+    say!("  channel      {}", s.channel);
+    say!(
+        "  formation    e {} (eq. 4.1, the mean of e(k)); max e(k) {} at t {} s; final e(k) {}",
+        opt(s.overall_error, 4),
+        opt(s.max_step_error, 4),
+        opt(s.max_step_error_t_s, 2),
+        opt(s.final_step_error, 4)
+    );
+    for p in &s.pairs {
+        say!(
+            "  pair {:<11} e_ij mean {:.3} m, max {:.3} m; P_ij({DEGRADATION_EPS_M} m) {:.3}",
+            p.name,
+            p.mean_e_m,
+            p.max_e_m,
+            p.p_degraded
+        );
+    }
+    say!(
+        "  leader       reference tracking mean {} m, max {} m",
+        opt(s.leader_tracking_mean_m, 3),
+        opt(s.leader_tracking_max_m, 3)
+    );
+    say!(
+        "  controller   {} solves, median {:.0} us, p99 {:.0} us, max {:.0} us",
+        s.solve.count,
+        s.solve.median_us,
+        s.solve.p99_us,
+        s.solve.max_us
+    );
+    let m = &s.messages;
+    let lost = if m.sent == 0 { 0.0 } else { 100.0 * m.dropped as f64 / m.sent as f64 };
+    say!("  messages     sent {}, lost {} ({lost:.1} %), delivered {}", m.sent, m.dropped, m.delivered);
+    Ok(())
+}
