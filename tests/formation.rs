@@ -1,6 +1,8 @@
 //! Formation flights end to end (`skein sim configs/formation/<controller>.toml`): the shipped
 //! configs loaded as the CLI loads them, flown (shortened: debug builds are slow), logged to
-//! MCAP, and read back with skein-log's reader. A module of the `swarm` test binary.
+//! MCAP, and read back with skein-log's reader.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 
@@ -135,9 +137,9 @@ fn the_wedge_flies_four_followers_over_a_lossy_delayed_channel() {
     let (out, log, path) = fly_logged(&cfg, "wedge.mcap");
     check_log(&cfg, &out, &log, &path);
     assert_eq!(out.result.trace[0].states.len(), 5);
-    // Neighbours of F1..F4: 3 + 3 + 2 + 2 pairs.
+    // Neighbours of F1..F4: 2 + 2 + 2 + 2 pairs.
     let names: Vec<&str> = out.summary.pairs.iter().map(|p| p.name.as_str()).collect();
-    assert_eq!(names.len(), 10, "{names:?}");
+    assert_eq!(names.len(), 8, "{names:?}");
     assert!(names.contains(&"f3-f1") && names.contains(&"f4-f3"), "{names:?}");
     let m = out.summary.messages;
     assert!(m.sent > 0 && m.dropped > 0, "5 % loss: {m:?}");

@@ -2,10 +2,6 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-/// Formation flights (`skein sim` on configs/formation/), in this binary so the e2e crate's
-/// manifest keeps its targets: `cargo test -p skein-e2e --test swarm formation`.
-mod formation;
-
 use skein_e2e::circle_config;
 use skein_station::run_sim;
 

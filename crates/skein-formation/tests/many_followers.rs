@@ -12,9 +12,7 @@ use skein_formation::{AdmmParams, ChannelParams, EkfParams, FormationSpec, PsoPa
 fn wedge_4() -> ClosedLoopConfig {
     let mut cfg = ClosedLoopConfig::scenario_1();
     cfg.scenario.formation = FormationSpec {
-        graph: GraphSpec::Explicit {
-            neighbours: vec![vec![1, 2], vec![0, 2, 3], vec![0, 1, 4], vec![1, 4], vec![2, 3]],
-        },
+        graph: GraphSpec::Explicit { neighbours: vec![vec![1, 2], vec![0, 2], vec![0, 1], vec![1, 4], vec![2, 3]] },
         ..FormationSpec::wedge(4)
     };
     ClosedLoopConfig {
@@ -33,18 +31,17 @@ fn every_architecture_flies_four_followers_on_a_sparse_graph() {
         ("pso", Architecture::Pso(PsoParams::default())),
         ("decentralized", Architecture::Decentralized),
     ];
-    // Directed follower links: f1 <- {L, f2, f3}, f2 <- {L, f1, f4}, f3 <- {f1, f4}, f4 <- {f2, f3}.
-    let velocity_links = 10;
-    // ADMM consensus links j -> i for followers i in N_j: f1->f2, f1->f3, f2->f1, f2->f4,
-    // f3->f1, f3->f4, f4->f2, f4->f3.
-    let consensus_links = 8;
+    // Directed follower links: f1 <- {L, f2}, f2 <- {L, f1}, f3 <- {f1, f4}, f4 <- {f2, f3}.
+    let velocity_links = 8;
+    // ADMM consensus links j -> i for followers i in N_j: f1->f2, f2->f1, f3->f1, f3->f4,
+    // f4->f2, f4->f3.
+    let consensus_links = 6;
     for (name, architecture) in archs {
         let r = run(&ClosedLoopConfig { architecture, ..wedge_4() }).unwrap();
         let e = r.overall_error.unwrap();
         println!("{name}: e = {e:.4}, messages {:?}", r.messages);
-        // Eq. 4.2 divides the sum over 10 pairs by M = 4 (2.5 pairs per follower, 2 in Table 4.1).
-        assert!(e < 0.35, "{name}: e = {e}");
-        assert_eq!(r.metrics.pairs().len(), 10, "{name}: eq. 4.1 sums over the graph's follower pairs");
+        assert!(e < 0.3, "{name}: e = {e}");
+        assert_eq!(r.metrics.pairs().len(), 8, "{name}: eq. 4.1 sums over the graph's follower pairs");
         let per_step = match architecture {
             Architecture::Decentralized => 0,
             Architecture::Admm(_) => velocity_links + consensus_links,
