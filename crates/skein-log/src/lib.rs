@@ -5,6 +5,7 @@
 //! `docs/logs.md`. [`LogWriter`] writes (zstd chunks with CRCs, closed at least once a second,
 //! so a crash loses at most a second); [`LogReader`] reads back, tolerating a truncated tail.
 
+pub mod formation_plots;
 pub mod foxglove;
 pub mod plots;
 mod reader;

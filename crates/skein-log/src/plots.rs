@@ -12,7 +12,7 @@ use plotters::{
 use crate::LogError;
 
 /// The font every plot uses (DejaVu Sans, shipped in `assets/`, Bitstream Vera licence).
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+pub(crate) static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// What the plots show.
 #[derive(Debug, Clone, Default)]
