@@ -73,6 +73,45 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value = BENCH_CONFIG)]
         config: PathBuf,
     },
+    /// The report's formation benchmark (issue 6): Table 4.2 (constant delays) and Table 4.3
+    /// (Gaussian delays) of the overall formation error, solve times, and plots. Slow: build
+    /// with `--release`.
+    Formation {
+        /// Constant delays of Table 4.2 (steps), scenario 1.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![0, 3, 5, 7, 10, 13, 15])]
+        delays: Vec<u32>,
+        /// Gaussian delay means of Table 4.3 (steps; sigma 1 step, rounded, clamped at 0).
+        #[arg(long, value_delimiter = ',', default_values_t = vec![0.0, 3.0, 10.0])]
+        gaussian: Vec<f64>,
+        /// Seeds per cell: 1..=N.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// Controllers of Table 4.2 and of the plots [default: all].
+        #[arg(long, value_delimiter = ',')]
+        controllers: Option<Vec<String>>,
+        /// Controllers of Table 4.3.
+        #[arg(long, value_delimiter = ',', default_values = ["velocity_sharing", "decentralized"])]
+        gaussian_controllers: Vec<String>,
+        /// Reference of Table 4.3: scenario 1 (MATLAB) or 2 (Webots, the report's).
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
+        gaussian_scenario: u8,
+        /// Simulated time per run (s) [default: the whole reference].
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Loss probability of every link, both tables.
+        #[arg(long, default_value_t = 0.05)]
+        loss: f64,
+        /// Runs at once [default: one per core]. Solve times are wall-clock and include the
+        /// other runs' contention: use 1 for timing.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the plots (PNG and SVG) into this directory.
+        #[arg(long, default_value = "runs/bench-formation")]
+        plots: PathBuf,
+    },
 }
 
 /// Run one benchmark.
@@ -84,6 +123,41 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
         BenchCmd::Logging { agents, dir, json } => logging(&agents, &dir, json.as_deref()),
         BenchCmd::Links { drones, seconds, json } => links(drones, seconds, json.as_deref()),
         BenchCmd::Mocap { rates, bodies, seconds, json } => mocap(&rates, &bodies, seconds, json.as_deref()),
+        BenchCmd::Formation {
+            delays,
+            gaussian,
+            seeds,
+            controllers,
+            gaussian_controllers,
+            gaussian_scenario,
+            duration,
+            loss,
+            threads,
+            json,
+            plots,
+        } => {
+            use skein_station::bench_formation::{FormationBenchOptions, ScenarioChoice, parse_controllers};
+            let defaults = FormationBenchOptions::default();
+            let options = FormationBenchOptions {
+                controllers: match controllers {
+                    Some(names) => parse_controllers(&names).context("--controllers")?,
+                    None => defaults.controllers,
+                },
+                delays,
+                gaussian_controllers: parse_controllers(&gaussian_controllers).context("--gaussian-controllers")?,
+                gaussian_means: gaussian,
+                gaussian_scenario: if gaussian_scenario == 1 {
+                    ScenarioChoice::Scenario1
+                } else {
+                    ScenarioChoice::Scenario2
+                },
+                seeds,
+                duration_s: duration,
+                loss_probability: loss,
+                threads: threads.unwrap_or(defaults.threads),
+            };
+            crate::bench_formation::formation(&options, json.as_deref(), &plots)
+        }
     }
 }
 

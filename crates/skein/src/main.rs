@@ -16,6 +16,7 @@ macro_rules! say {
 }
 
 mod bench;
+mod bench_formation;
 
 /// The default flight: the poster's 10-drone transition.
 pub(crate) const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";

@@ -170,6 +170,35 @@ fn bench_transitions_writes_its_json() {
 }
 
 #[test]
+fn bench_formation_writes_its_json_and_plots_and_refuses_bad_options() {
+    let (path, plots) = (scratch("formation.json"), scratch("formation-plots"));
+    let (json, dir) = (path.to_str().unwrap(), plots.to_str().unwrap());
+    let tiny = ["--controllers", "velocity_sharing", "--delays", "0", "--seeds", "1", "--duration", "0.5"];
+    let gaussian = ["--gaussian", "3", "--gaussian-controllers", "decentralized"];
+    let args: Vec<&str> = ["bench", "formation"].into_iter().chain(tiny).chain(gaussian).collect();
+    let out = skein(&[args.as_slice(), &["--json", json, "--plots", dir]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("Table 4.2") && stdout.contains("Table 4.3") && stdout.contains("0.1164"), "{stdout}");
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert!(v["constant_delay"]["velocity_sharing"]["0"]["mean"].as_f64().is_some(), "{v}");
+    assert_eq!(v["gaussian_delay"]["decentralized"]["3"]["std"], 0.0, "{v}");
+    assert!(v["solve_us"]["decentralized"]["p99"].as_f64().is_some(), "{v}");
+    assert!(plots.join("velocity_sharing_error.png").exists() && plots.join("error_all.svg").exists());
+
+    for (bad, why) in [
+        (["--controllers", "lqr"], "unknown controller \"lqr\""),
+        (["--seeds", "0"], "seeds must be at least 1"),
+        (["--gaussian-controllers", "nope"], "--gaussian-controllers"),
+    ] {
+        let out = skein(&[&["bench", "formation"], bad.as_slice(), &["--plots", dir]].concat());
+        assert!(!out.status.success(), "{bad:?} accepted");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(why), "{bad:?}: {stderr}");
+    }
+}
+
+#[test]
 fn sitl_hosts_udp_crazyflies_and_refuses_what_it_cannot_host() {
     let cfg = scratch("sitl-udp.toml");
     let drones = "[workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
