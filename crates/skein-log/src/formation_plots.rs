@@ -126,10 +126,16 @@ fn charts(runs: &[FormationPlotData]) -> Vec<Chart> {
             y_range: Some((0.0, 105.0)),
         });
     }
-    if !runs.is_empty() {
+    if let Some(first) = runs.first() {
+        // Name the common setting when every run shares it (one run per controller).
+        let caption = if !first.subtitle.is_empty() && runs.iter().all(|r| r.subtitle == first.subtitle) {
+            format!("e(k) of every run, {}", first.subtitle)
+        } else {
+            "e(k) of every run".to_string()
+        };
         out.push(Chart {
             file: "error_all".into(),
-            caption: "e(k) of every run".into(),
+            caption,
             x_desc: "time (s)".into(),
             y_desc: "e(k) (eq. 4.2)".into(),
             series: runs.iter().map(|r| (r.name.clone(), zip(&r.time_s, &r.step_errors))).collect(),

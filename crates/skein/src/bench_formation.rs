@@ -101,12 +101,7 @@ fn print_table(t: &ErrorTable, gaussian: bool, delay_label: &str) -> Result<()> 
     let has_report: Vec<bool> = t
         .columns
         .iter()
-        .map(|c| {
-            c.cells
-                .iter()
-                .chain(&first.cells)
-                .any(|x| report_value(gaussian, c.controller.name(), x.delay_steps).is_some())
-        })
+        .map(|c| c.cells.iter().any(|x| report_value(gaussian, c.controller.name(), x.delay_steps).is_some()))
         .collect();
     let mut header = format!("{delay_label:>6}");
     for (c, rep) in t.columns.iter().zip(&has_report) {
