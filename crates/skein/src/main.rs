@@ -21,6 +21,7 @@ macro_rules! say {
 }
 
 mod bench;
+mod bench_formation;
 mod formation;
 
 /// The default flight: the poster's 10-drone transition.
