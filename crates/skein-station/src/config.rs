@@ -259,13 +259,7 @@ impl FlightConfig {
     }
 
     fn read(path: &Path, template: bool) -> Result<Self, ConfigError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: file.clone(),
-            key: String::new(),
-            line_col: None,
-            reason: format!("cannot read: {e}"),
-        })?;
+        let (file, text) = read_text(path)?;
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
         Self::parse_inner(&text, &file, &stem, template)
     }
@@ -472,6 +466,15 @@ fn validate_drones(raw: &[DroneSection], p: &DmpcParams, template: bool) -> Resu
         out.push(DroneConfig { name: d.name.clone(), uri, start_world: start, goal_world: goal, rigid_body: body });
     }
     Ok(out)
+}
+
+/// A config file's display name and contents; an unreadable file is a [`ConfigError`] naming it.
+pub(crate) fn read_text(path: &Path) -> Result<(String, String), ConfigError> {
+    let file = path.display().to_string();
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok((file, text)),
+        Err(e) => Err(ConfigError { file, key: String::new(), line_col: None, reason: format!("cannot read: {e}") }),
+    }
 }
 
 #[cfg(test)]

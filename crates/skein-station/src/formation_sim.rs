@@ -95,13 +95,7 @@ pub struct FormationConfig {
 impl FormationConfig {
     /// Read and validate a formation config file; `scenario_file` is relative to its directory.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: file.clone(),
-            key: String::new(),
-            line_col: None,
-            reason: format!("cannot read: {e}"),
-        })?;
+        let (file, text) = crate::config::read_text(path)?;
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "formation".into());
         let dir = path.parent().unwrap_or(Path::new("."));
         Self::parse(&text, &file, dir, &stem)
