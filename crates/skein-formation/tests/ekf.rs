@@ -303,3 +303,29 @@ fn construction_checks_sizes() {
     assert_eq!(layout.dim(), 13);
     assert!(Ekf::new(layout, EkfParams::default(), DVector::zeros(13), p).is_ok());
 }
+
+/// On the closed loop the truth is the 6-DoF plant, not the filter's process model: the own
+/// velocity NEES shows whether the process noise covers what the model leaves out. Chi-square
+/// with 3 degrees of freedom has mean 3; the default filter must not be overconfident (mean well
+/// above 3), and a filter that trusts its model 100x more must be caught by the same bound.
+#[test]
+fn closed_loop_velocity_nees_shows_the_default_filter_is_not_overconfident() {
+    use skein_formation::closed_loop::{ClosedLoopConfig, Feedback, run};
+    let nees = |params: EkfParams| {
+        let cfg = ClosedLoopConfig {
+            duration_s: Some(4.0),
+            seed: 3,
+            feedback: Feedback::Ekf(params),
+            ..ClosedLoopConfig::scenario_1()
+        };
+        run(&cfg).unwrap().ekf_velocity_nees
+    };
+    let default = nees(EkfParams::default());
+    println!("own-velocity NEES per agent, default filter: {default:?}");
+    assert_eq!(default.len(), 3);
+    assert!(default.iter().all(|&n| n > 0.3 && n < 4.5), "{default:?}");
+    let p = EkfParams::default();
+    let overconfident = nees(EkfParams { accel_psd_m2_s3: p.accel_psd_m2_s3 / 100.0, ..p });
+    println!("own-velocity NEES per agent, PSD / 100: {overconfident:?}");
+    assert!(overconfident.iter().any(|&n| n > 4.5), "{overconfident:?}");
+}

@@ -59,4 +59,14 @@ impl Estimator {
         }
         Ok(())
     }
+
+    /// `e^T P_v^-1 e` of the own-velocity estimate against the true velocity (0 if `P_v` is
+    /// singular, which a valid filter never is).
+    pub(super) fn velocity_nees(&self, true_vel_world: skein_types::Vec3) -> f64 {
+        let i = self.ekf.layout().vel();
+        let (x, p) = (self.ekf.state(), self.ekf.covariance());
+        let err = nalgebra::Vector3::new(x[i], x[i + 1], x[i + 2]) - true_vel_world;
+        let p_v = p.fixed_view::<3, 3>(i, i).into_owned();
+        p_v.try_inverse().map_or(0.0, |inv| err.dot(&(inv * err)))
+    }
 }

@@ -158,6 +158,11 @@ pub struct ClosedLoopResult {
     pub trace: Vec<TraceStep>,
     /// Messages over all links, summed.
     pub messages: ChannelStats,
+    /// Per agent, the mean normalised estimation error squared of its EKF's own velocity
+    /// against the plant's true velocity, after every step (chi-square with 3 degrees of
+    /// freedom when the filter is consistent: mean 3; below 3 it is conservative, above it
+    /// overconfident). Empty with perfect state.
+    pub ekf_velocity_nees: Vec<f64>,
 }
 
 /// Run the experiment.
@@ -186,6 +191,7 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
     let mut metrics = FormationMetrics::new(f.clone());
     let (mut solve_us, mut leader_err) = (Vec::with_capacity(steps * agents), Vec::with_capacity(steps));
     let mut trace = Vec::with_capacity(if cfg.record { steps } else { 0 });
+    let mut nees_sum = vec![0.0; if estimators.is_some() { agents } else { 0 }];
     for k in 0..steps {
         let obs = observe(&scenario, &states, estimators.as_deref(), k, n)?;
         let outputs = team.control(k as u64, &obs)?;
@@ -206,6 +212,7 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
         if let Some(es) = estimators.as_mut() {
             for (i, e) in es.iter_mut().enumerate() {
                 e.update(&scenario, &before[i], &states, i, outputs[i].input.thrust_n)?;
+                nees_sum[i] += e.velocity_nees(states[i].vel_world);
             }
         }
         let r = scenario.reference_at_step(k + 1);
@@ -224,6 +231,7 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
         steps,
         trace,
         messages: team.messages(),
+        ekf_velocity_nees: nees_sum.iter().map(|s| s / steps.max(1) as f64).collect(),
     })
 }
 
