@@ -329,3 +329,40 @@ fn closed_loop_velocity_nees_shows_the_default_filter_is_not_overconfident() {
     println!("own-velocity NEES per agent, PSD / 100: {overconfident:?}");
     assert!(overconfident.iter().any(|&n| n > 4.5), "{overconfident:?}");
 }
+
+#[test]
+fn a_shared_velocity_pulls_the_neighbour_velocity_state_and_shrinks_its_variance() {
+    let layout = EkfLayout::follower(2);
+    let p0 = InitialUncertainty::default().covariance(&layout);
+    let mut ekf = Ekf::new(layout, EkfParams::default(), DVector::zeros(layout.dim()), p0).unwrap();
+    let i = layout.neighbour_vel(1);
+    let var_before = ekf.covariance()[(i, i)];
+    let z = Vec3::new(1.0, -0.5, 0.2);
+    ekf.update_shared_velocity(1, &z, 0.1).unwrap();
+    let v = ekf.neighbour_vel_world(1).unwrap();
+    // Prior std 0.2 m/s, measurement 0.1 m/s: the estimate moves 4/5 of the way.
+    assert!((v - z * 0.8).norm() < 1e-9, "{v}");
+    assert!(ekf.covariance()[(i, i)] < var_before / 4.0);
+    assert_eq!(ekf.neighbour_vel_world(0), Some(Vec3::zeros()), "the other slot is untouched");
+    assert!(ekf.update_shared_velocity(1, &z, 0.0).is_err());
+    assert!(ekf.update_shared_velocity(1, &z, f64::NAN).is_err());
+    assert!(ekf.update_shared_velocity(2, &z, 0.1).is_err(), "unknown slot");
+}
+
+#[test]
+fn fusing_shared_velocities_lowers_the_closed_loop_formation_error() {
+    use skein_formation::closed_loop::{ClosedLoopConfig, Feedback, run};
+    let e = |params: EkfParams| {
+        let cfg = ClosedLoopConfig {
+            duration_s: Some(6.0),
+            seed: 2,
+            feedback: Feedback::Ekf(params),
+            ..ClosedLoopConfig::scenario_1()
+        };
+        run(&cfg).unwrap().overall_error.unwrap()
+    };
+    let (with, without) =
+        (e(EkfParams::default()), e(EkfParams { shared_velocity_std_mps: None, ..EkfParams::default() }));
+    println!("e with shared velocities fused {with:.4}, without {without:.4}");
+    assert!(with < 0.9 * without, "{with} vs {without}");
+}

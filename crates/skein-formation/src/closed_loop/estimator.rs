@@ -69,4 +69,22 @@ impl Estimator {
         let p_v = p.fixed_view::<3, 3>(i, i).into_owned();
         p_v.try_inverse().map_or(0.0, |inv| err.dot(&(inv * err)))
     }
+
+    /// Fuse what each neighbour slot's freshest message predicts for now (`(velocity, age)`),
+    /// if the filter is set to ([`EkfParams::shared_velocity_std_mps`]).
+    pub(super) fn fuse_shared_velocities(
+        &mut self,
+        slots: usize,
+        predicted: impl Fn(usize) -> Option<(skein_types::Vec3, u64)>,
+    ) -> Result<(), EkfError> {
+        let p = *self.ekf.params();
+        let Some(std0) = p.shared_velocity_std_mps else { return Ok(()) };
+        for slot in 0..slots {
+            if let Some((v, age)) = predicted(slot) {
+                let std = std0 + p.shared_velocity_std_growth_mps * age.saturating_sub(1) as f64;
+                self.ekf.update_shared_velocity(slot, &v, std)?;
+            }
+        }
+        Ok(())
+    }
 }

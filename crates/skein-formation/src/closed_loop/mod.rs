@@ -213,6 +213,10 @@ pub fn run(cfg: &ClosedLoopConfig) -> Result<ClosedLoopResult, ClosedLoopError> 
             for (i, e) in es.iter_mut().enumerate() {
                 e.update(&scenario, &before[i], &states, i, outputs[i].input.thrust_n)?;
                 nees_sum[i] += e.velocity_nees(states[i].vel_world);
+                if i > 0 {
+                    let slots = scenario.formation.neighbours(i).len();
+                    e.fuse_shared_velocities(slots, |slot| team.shared_velocity(i, slot, k as u64 + 1))?;
+                }
             }
         }
         let r = scenario.reference_at_step(k + 1);

@@ -38,6 +38,14 @@ pub(super) trait Team {
     fn control(&mut self, k: u64, obs: &Observation) -> Result<Vec<ControlOutput>, ClosedLoopError>;
     /// Messages over all links, summed.
     fn messages(&self) -> ChannelStats;
+    /// What the freshest message of follower `i`'s neighbour slot `m` predicts for step `k`,
+    /// and its age (steps); `None` if nothing arrived or nothing is sent.
+    fn shared_velocity(&self, i: usize, m: usize, k: u64) -> Option<(Vec3, u64)>;
+}
+
+fn predicted_now(links: &[Vec<VelocityLink>], i: usize, m: usize, k: u64) -> Option<(Vec3, u64)> {
+    let d = links.get(i)?.get(m)?.1.get()?;
+    Some((hold_shared_velocity(&d.msg, d.sent_step, k, 0)[0], k.saturating_sub(d.sent_step)))
 }
 
 /// Salt separating the PSO seeds from the channel and sensor seeds.
@@ -181,6 +189,10 @@ impl Team for SharingTeam {
     fn messages(&self) -> ChannelStats {
         sum_stats(self.links.iter().flatten().map(|(ch, _)| ch.stats()))
     }
+
+    fn shared_velocity(&self, i: usize, m: usize, k: u64) -> Option<(Vec3, u64)> {
+        if self.sends { predicted_now(&self.links, i, m, k) } else { None }
+    }
 }
 
 /// Algorithm 2: primal step on what arrived of the neighbours' `(z_ji, lambda_ji)`, velocity
@@ -239,5 +251,9 @@ impl Team for AdmmTeam {
     fn messages(&self) -> ChannelStats {
         let vel = self.vel.iter().flatten().map(|(ch, _)| ch.stats());
         sum_stats(vel.chain(self.consensus.iter().flatten().map(|(_, ch, _)| ch.stats())))
+    }
+
+    fn shared_velocity(&self, i: usize, m: usize, k: u64) -> Option<(Vec3, u64)> {
+        predicted_now(&self.vel, i, m, k)
     }
 }

@@ -161,6 +161,13 @@ pub struct EkfParams {
     pub neighbour_accel_psd_m2_s3: f64,
     /// Power spectral density of each neighbour's yaw rate ((rad/s)^2/Hz). Default 0.01.
     pub neighbour_yaw_rate_psd_rad2_s: f64,
+    /// Fuse what a neighbour's own message predicts for its current velocity into the
+    /// neighbour-velocity states, with this noise (m/s per axis) for a message one step old
+    /// (the freshest of Algorithm 1). `None` = never. Only architectures that send velocities
+    /// provide messages (the decentralized MPC has none). Default 0.1 m/s.
+    pub shared_velocity_std_mps: Option<f64>,
+    /// Added to that noise per step of age beyond the first (m/s). Default 0.3 m/s.
+    pub shared_velocity_std_growth_mps: f64,
     /// Sensor noise.
     pub noise: SensorNoise,
 }
@@ -173,6 +180,8 @@ impl Default for EkfParams {
             accel_psd_m2_s3: 0.001,
             neighbour_accel_psd_m2_s3: 2.0,
             neighbour_yaw_rate_psd_rad2_s: 0.01,
+            shared_velocity_std_mps: Some(0.1),
+            shared_velocity_std_growth_mps: 0.3,
             noise: SensorNoise::table_4_1(),
         }
     }

@@ -79,6 +79,24 @@ pub fn neighbour(
     Ok(MeasurementModel { h, jac, noise_cov: r, angle_rows: vec![3] })
 }
 
+/// A neighbour's velocity as its own message predicts it: `h = v_j` of slot `j`, noise `std_mps`
+/// per axis.
+pub fn shared_velocity(
+    layout: &EkfLayout,
+    x: &DVector<f64>,
+    j: usize,
+    std_mps: f64,
+) -> Result<MeasurementModel, EkfError> {
+    if j >= layout.neighbours() {
+        return Err(EkfError::UnknownNeighbour { slot: j, neighbours: layout.neighbours() });
+    }
+    let i = layout.neighbour_vel(j);
+    let mut jac = DMatrix::zeros(3, layout.dim());
+    jac.fixed_view_mut::<3, 3>(0, i).copy_from(&Matrix3::identity());
+    let h = DVector::from_column_slice(block3(x, i).as_slice());
+    Ok(MeasurementModel { h, jac, noise_cov: iso(3, std_mps), angle_rows: Vec::new() })
+}
+
 /// `R(t)^T w` for the world vector `w` at `idx`, and its Jacobian (attitude and `w` columns).
 fn body_frame_of(layout: &EkfLayout, x: &DVector<f64>, idx: usize) -> (DVector<f64>, DMatrix<f64>) {
     let att = block3(x, layout.att());

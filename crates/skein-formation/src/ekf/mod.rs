@@ -141,6 +141,16 @@ impl Ekf {
         self.update(&m, &zv)
     }
 
+    /// Update neighbour slot `j`'s velocity with what its own message predicts for now.
+    /// A noise that is not positive and finite is refused.
+    pub fn update_shared_velocity(&mut self, j: usize, vel_world: &Vec3, std_mps: f64) -> Result<Innovation, EkfError> {
+        if !(std_mps.is_finite() && std_mps > 0.0) {
+            return Err(EkfError::NonFinite("shared velocity noise"));
+        }
+        let m = measurement::shared_velocity(&self.layout, &self.x, j, std_mps)?;
+        self.update(&m, &DVector::from_column_slice(vel_world.as_slice()))
+    }
+
     /// Generic EKF update with measurement `z` under model `m` (Joseph form).
     pub fn update(&mut self, m: &MeasurementModel, z: &DVector<f64>) -> Result<Innovation, EkfError> {
         if z.len() != m.h.len() {
