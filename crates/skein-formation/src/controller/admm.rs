@@ -320,20 +320,22 @@ impl SlackProblem<'_> {
                     }
                 }
             }
-            // Formation terms G_ij: trapezoidal relative position at n = 1..=N.
+            // Formation terms G_ij: dx_ij[s] = dx_ij[0] + dt sum_{t<s} ((z_ij + z_ij') - (z_i + z_i'))/2
+            // (trapezoid): entry 0 is data, entries 1..s-1 weigh dt, entry s weighs dt/2.
             for (slot, b) in self.slots.iter().zip(&block_of) {
-                let mut row = DVector::zeros(dim);
-                let mut known = slot.rel0[axis] + self.dt / 2.0 * (slot.vel[0][axis] - self.own_vel[0][axis]);
+                let start = slot.rel0[axis] + self.dt / 2.0 * (slot.vel[0][axis] - self.own_vel[0][axis]);
                 for s in 1..=n {
-                    // Entries up to s - 1 count fully, entry s half (trapezoid).
-                    if s > 1 {
-                        self.trapezoid(&mut row, &mut known, slot, *b, s - 1, axis, 1.0);
+                    let (mut row, mut known) = (DVector::zeros(dim), start);
+                    for t in 1..=s {
+                        let c = if t == s { self.dt / 2.0 } else { self.dt };
+                        row[t - 1] -= c;
+                        match b {
+                            Some(b) => row[b * n + t - 1] += c,
+                            None => known += c * slot.vel[t][axis],
+                        }
                     }
-                    let mut r = row.clone();
-                    let mut kn = known;
-                    self.trapezoid(&mut r, &mut kn, slot, *b, s, axis, 0.5);
                     let w = if s == n { self.w_pos_terminal } else { self.w_pos };
-                    add(&r, slot.desired[axis] - kn, w);
+                    add(&row, slot.desired[axis] - known, w);
                 }
             }
             let chol = h.cholesky().ok_or(ControlError::Solver("ADMM slack system not positive definite".into()))?;
@@ -346,26 +348,5 @@ impl SlackProblem<'_> {
             return Err(ControlError::NonFinite("ADMM slack"));
         }
         Ok((take(0), block_of.iter().map(|b| b.map(take)).collect()))
-    }
-
-    /// Add `frac * dt * (z_ij[s] - z_i[s])` (1-based `s`) to the affine row `(row, known)`.
-    #[allow(clippy::too_many_arguments)]
-    fn trapezoid(
-        &self,
-        row: &mut DVector<f64>,
-        known: &mut f64,
-        slot: &SlackSlot<'_>,
-        block: Option<usize>,
-        s: usize,
-        axis: usize,
-        frac: f64,
-    ) {
-        let n = self.own.z.len();
-        let c = frac * self.dt;
-        row[s - 1] -= c;
-        match block {
-            Some(b) => row[b * n + s - 1] += c,
-            None => *known += c * slot.vel[s][axis],
-        }
     }
 }

@@ -128,12 +128,12 @@ impl TrackingQp {
         let n_var = n * (nu + nx);
         let iu = |k: usize, r: usize| k * nu + r;
         let ix = |k: usize, r: usize| n * nu + (k - 1) * nx + r; // state k in 1..=N
-        let mut hess: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n_var];
+        let mut hess = Triplets::default();
         let mut q = vec![0.0; n_var];
         for k in 0..n {
             for r in 0..nu {
                 let (wu, wd) = (self.r_input[r], self.r_rate[r]);
-                hess[iu(k, r)].push((iu(k, r), 2.0 * (wu + wd)));
+                hess.push(iu(k, r), iu(k, r), 2.0 * (wu + wd));
                 q[iu(k, r)] =
                     2.0 * (wu * (self.u_bar[k][r] - self.u_ref[r]) + wd * (self.u_bar[k][r] - self.u_prev[k][r]));
             }
@@ -145,41 +145,39 @@ impl TrackingQp {
             let g = &cw * (&self.c * &self.x_bar[k] - &self.targets[k - 1]) * 2.0;
             for col in 0..nx {
                 for row in 0..=col {
-                    if p[(row, col)] != 0.0 {
-                        hess[ix(k, col)].push((ix(k, row), p[(row, col)]));
-                    }
+                    hess.push(ix(k, row), ix(k, col), p[(row, col)]);
                 }
                 q[ix(k, col)] = g[col];
             }
         }
         // Rows: N nx dynamics equalities, then 2 N nu input bounds.
         let n_eq = n * nx;
-        let mut a_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n_var];
+        let mut a_mat = Triplets::default();
         let mut rhs = vec![0.0; n_eq + 2 * n * nu];
         for k in 0..n {
             // dx_{k+1} - A_k dx_k - B_k du_k = 0
             for r in 0..nx {
                 let row = k * nx + r;
-                a_cols[ix(k + 1, r)].push((row, 1.0));
+                a_mat.push(row, ix(k + 1, r), 1.0);
                 for c in 0..nu {
-                    push_nz(&mut a_cols[iu(k, c)], row, -self.b[k][(r, c)]);
+                    a_mat.push(row, iu(k, c), -self.b[k][(r, c)]);
                 }
                 if k > 0 {
                     for c in 0..nx {
-                        push_nz(&mut a_cols[ix(k, c)], row, -self.a[k][(r, c)]);
+                        a_mat.push(row, ix(k, c), -self.a[k][(r, c)]);
                     }
                 }
             }
             for r in 0..nu {
                 let row = n_eq + 2 * (k * nu + r);
-                a_cols[iu(k, r)].push((row, 1.0));
+                a_mat.push(row, iu(k, r), 1.0);
                 rhs[row] = self.u_max[r] - self.u_bar[k][r];
-                a_cols[iu(k, r)].push((row + 1, -1.0));
+                a_mat.push(row + 1, iu(k, r), -1.0);
                 rhs[row + 1] = self.u_bar[k][r] - self.u_min[r];
             }
         }
-        let p_csc = to_csc(n_var, hess);
-        let a_csc = to_csc(rhs.len(), a_cols);
+        let p_csc = hess.into_csc(n_var, n_var);
+        let a_csc = a_mat.into_csc(rhs.len(), n_var);
         let cones = [SupportedConeT::ZeroConeT(n_eq), SupportedConeT::NonnegativeConeT(2 * n * nu)];
         let solver = cache.solver_for(&p_csc, &q, &a_csc, &rhs, &cones, settings)?;
         solver.solve();
@@ -271,22 +269,26 @@ impl std::fmt::Debug for QpCache {
     }
 }
 
-fn push_nz(col: &mut Vec<(usize, f64)>, row: usize, v: f64) {
-    if v != 0.0 {
-        col.push((row, v));
-    }
+/// Non-zero entries `(row, col, value)` of a sparse matrix under construction; exact zeros are
+/// skipped, so the pattern is the structural one (what [`QpCache`] compares).
+#[derive(Default)]
+struct Triplets {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
 }
 
-fn to_csc(n_rows: usize, mut cols: Vec<Vec<(usize, f64)>>) -> CscMatrix<f64> {
-    let mut colptr = vec![0];
-    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
-    for col in &mut cols {
-        col.sort_by_key(|e| e.0);
-        for &(r, v) in col.iter() {
-            rowval.push(r);
-            nzval.push(v);
+impl Triplets {
+    fn push(&mut self, row: usize, col: usize, v: f64) {
+        if v != 0.0 {
+            self.rows.push(row);
+            self.cols.push(col);
+            self.vals.push(v);
         }
-        colptr.push(rowval.len());
     }
-    CscMatrix::new(n_rows, cols.len(), colptr, rowval, nzval)
+
+    /// The `m x n` CSC matrix (clarabel sorts the entries by column, then row).
+    fn into_csc(self, m: usize, n: usize) -> CscMatrix<f64> {
+        CscMatrix::new_from_triplets(m, n, self.rows, self.cols, self.vals)
+    }
 }

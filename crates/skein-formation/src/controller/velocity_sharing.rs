@@ -16,6 +16,7 @@ use std::time::Instant;
 use nalgebra::{DMatrix, DVector, Vector3};
 use skein_types::Vec3;
 
+use super::admm::hold_shifted;
 use super::sqp::{QpCache, TrackingQp};
 use super::{ControlError, ControlInput, ControlOutput, DmpcParams, FormationController};
 use crate::model::{FollowerState, LeaderState, MpcInput, PredictionModel};
@@ -26,14 +27,7 @@ use crate::model::{FollowerState, LeaderState, MpcInput, PredictionModel};
 /// messages are used the same way. An empty message (nothing received yet) gives zeros, as
 /// Algorithm 1 starts.
 pub fn hold_shared_velocity(msg: &[Vec3], sent_step: u64, k: u64, horizon: usize) -> Vec<Vec3> {
-    let Some(last) = msg.len().checked_sub(1) else { return vec![Vec3::zeros(); horizon + 1] };
-    let age = k.saturating_sub(sent_step);
-    (0..=horizon)
-        .map(|n| {
-            let m = usize::try_from(age.saturating_add(n as u64)).unwrap_or(usize::MAX).min(last);
-            msg[m]
-        })
-        .collect()
+    hold_shifted(msg, k.saturating_sub(sent_step), horizon + 1)
 }
 
 /// Delay compensation of a shared prediction (our extension of eq. 3.8): a message `age`
