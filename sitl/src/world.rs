@@ -121,6 +121,8 @@ impl SitlWorld {
                 }
             }
             Command::EmergencyStop => cf.lock(),
+            // Arming, on-board take-off and landing, and motor stop are not modelled yet.
+            Command::Arm | Command::StopMotors | Command::Takeoff { .. } | Command::Land { .. } => {}
             Command::ExternalPose { .. } => cf.external_pose(),
         }
     }
@@ -186,6 +188,7 @@ impl SitlWorld {
         let frame = MocapFrame {
             t_ns: self.t_ns + latency_ns,
             frame_number: self.frame_number,
+            t_source_ns: Some(self.t_ns),
             latency_ns: Some(latency_ns),
             bodies,
         };

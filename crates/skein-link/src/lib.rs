@@ -20,8 +20,30 @@ pub enum Command {
     Setpoint(Setpoint),
     /// Stop streaming setpoints: the drone's own high-level commander takes over.
     NotifyStop,
-    /// Cut the motors now.
+    /// Cut the motors now, wherever the drone is (the drone falls; Crazyflie: locked until reboot).
     EmergencyStop,
+    /// Allow the motors to spin, before take-off: the Crazyflie supervisor's arm request; a
+    /// MAVLink vehicle starts its engagement sequence (offboard or GUIDED mode, then arm).
+    Arm,
+    /// Stop the motors of a drone that is down: the Crazyflie's stop setpoint; MAVLink disarm
+    /// (COMMAND_LONG 400, param1 = 0). Not for the air: that is [`Command::EmergencyStop`].
+    StopMotors,
+    /// Take off on board (Crazyflie high-level commander, every group): rise vertically to
+    /// `height_m` over `duration_s`.
+    Takeoff {
+        /// Absolute target height (m, world frame).
+        height_m: f64,
+        /// Time to get there (s).
+        duration_s: f64,
+    },
+    /// Land on board (Crazyflie high-level commander, every group): descend vertically to
+    /// `height_m` over `duration_s`; the motors keep idling until [`Command::StopMotors`].
+    Land {
+        /// Absolute target height (m, world frame).
+        height_m: f64,
+        /// Time to get there (s).
+        duration_s: f64,
+    },
     /// The drone's pose from motion capture, forwarded as external position/pose.
     ExternalPose {
         /// Position (m, world frame).
@@ -54,6 +76,17 @@ pub enum Telemetry {
         t_ns: u64,
         /// Voltage (V).
         volts: f64,
+        /// Remaining charge (%), when the drone estimates it (PX4, ArduPilot).
+        remaining_pct: Option<f64>,
+    },
+    /// The drone's own view of its arming and ground state, as far as it reports them.
+    Status {
+        /// Time the report was received (ns).
+        t_ns: u64,
+        /// Motors armed (MAVLink HEARTBEAT's safety-armed flag).
+        armed: Option<bool>,
+        /// On the ground (MAVLink EXTENDED_SYS_STATE landed state).
+        landed: Option<bool>,
     },
 }
 
@@ -83,6 +116,9 @@ pub enum LinkError {
     /// The transport failed.
     #[error("transport error: {0}")]
     Transport(String),
+    /// This kind of drone has no such command (e.g. an on-board take-off over MAVLink).
+    #[error("not supported by this link: {0}")]
+    Unsupported(&'static str),
 }
 
 /// One drone's link. Implementations must not block.

@@ -35,6 +35,10 @@ pub struct MocapFrame {
     pub t_ns: u64,
     /// The system's frame counter.
     pub frame_number: u64,
+    /// Capture time on the mocap system's own clock (ns since its own epoch), when the system
+    /// reports one (NatNet, QTM, VRPN and the SITL do). The station maps it onto its clock
+    /// (`skein_mocap::timeline`): dynamics use it, arrival time `t_ns` is for latency only.
+    pub t_source_ns: Option<u64>,
     /// Capture-to-arrival latency as the system reports it (ns), when it does (NatNet's and the
     /// SITL's timestamps do).
     pub latency_ns: Option<u64>,

@@ -67,6 +67,23 @@ pub fn crtp_message(cmd: &Command) -> crtp::CrtpMessage {
         Command::Setpoint(sp) => crtp::full_state(sp),
         Command::NotifyStop => crtp::CrtpMessage::NotifySetpointsStop { remain_valid_ms: NOTIFY_STOP_VALID_MS },
         Command::EmergencyStop => crtp::CrtpMessage::EmergencyStop,
+        Command::Arm => crtp::CrtpMessage::Arm(true),
+        // The generic commander's stop setpoint: motors off until the next setpoint.
+        Command::StopMotors => crtp::CrtpMessage::Stop,
+        Command::Takeoff { height_m, duration_s } => crtp::CrtpMessage::Takeoff {
+            group_mask: 0,
+            height_m: *height_m,
+            yaw_rad: 0.0,
+            use_current_yaw: true,
+            duration_s: *duration_s,
+        },
+        Command::Land { height_m, duration_s } => crtp::CrtpMessage::Land {
+            group_mask: 0,
+            height_m: *height_m,
+            yaw_rad: 0.0,
+            use_current_yaw: true,
+            duration_s: *duration_s,
+        },
         Command::ExternalPose { pos_world, quat_world_body } => {
             crtp::CrtpMessage::ExtPose { pos_world: *pos_world, quat: *quat_world_body }
         }

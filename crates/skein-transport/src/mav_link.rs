@@ -83,7 +83,9 @@ impl MavVehicleLink {
         self.sequencer.on_report(t_ns, report);
         match report {
             VehicleReport::LocalPosition { state, .. } => out.push(Telemetry::State { t_ns, state: *state }),
-            VehicleReport::Battery { volts, .. } => out.push(Telemetry::Battery { t_ns, volts: *volts }),
+            VehicleReport::Battery { volts, remaining_pct } => {
+                out.push(Telemetry::Battery { t_ns, volts: *volts, remaining_pct: remaining_pct.map(f64::from) })
+            }
             VehicleReport::CommandAck { command, .. } => {
                 if let Some((_, when)) = self.pending_ack.take_if(|(c, _)| c == command) {
                     let us = at.saturating_duration_since(when).as_micros();
@@ -123,6 +125,17 @@ impl Link for MavVehicleLink {
             // PX4/ArduPilot have no "hand back to the onboard planner" message: stop streaming
             // and the vehicle's offboard-loss failsafe (COM_OF_LOSS_T) takes over.
             Command::NotifyStop => return Ok(()),
+            // The engagement sequence starts on its own today (see OffboardSequencer).
+            Command::Arm => return Ok(()),
+            Command::StopMotors => mav::command_long(
+                self.target,
+                mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                0,
+            ),
+            Command::Takeoff { .. } | Command::Land { .. } => {
+                return Err(LinkError::Unsupported("on-board take-off and landing: stream setpoints"));
+            }
             // Flight termination: MAV_CMD_COMPONENT_ARM_DISARM with the force magic 21196.
             Command::EmergencyStop => mav::command_long(
                 self.target,

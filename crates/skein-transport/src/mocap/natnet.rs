@@ -313,7 +313,13 @@ impl NatNetSource {
             self.request_model_def(t_ns)?;
         }
         let latency_ns = self.latency_ns(&f.suffix);
-        Ok(MocapFrame { t_ns, frame_number: u64::from(f.frame_number.cast_unsigned()), latency_ns, bodies })
+        Ok(MocapFrame {
+            t_ns,
+            frame_number: u64::from(f.frame_number.cast_unsigned()),
+            t_source_ns: None,
+            latency_ns,
+            bodies,
+        })
     }
 
     /// Mid-exposure to transmission, from the suffix's high-resolution stamps.

@@ -345,7 +345,13 @@ impl QualisysSource {
             })
             .collect();
         // QTM's timestamp counts from the measurement's start on QTM's clock: no latency from it.
-        Some(MocapFrame { t_ns, frame_number: u64::from(data.frame_number), latency_ns: None, bodies })
+        Some(MocapFrame {
+            t_ns,
+            frame_number: u64::from(data.frame_number),
+            t_source_ns: None,
+            latency_ns: None,
+            bodies,
+        })
     }
 }
 

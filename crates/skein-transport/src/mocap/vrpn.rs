@@ -229,6 +229,7 @@ impl VrpnSource {
                 let f = frame.get_or_insert_with(|| MocapFrame {
                     t_ns,
                     frame_number: self.frame_number,
+                    t_source_ns: None,
                     // The server's timestamp is on its own clock: no latency from it.
                     latency_ns: None,
                     bodies: Vec::new(),
