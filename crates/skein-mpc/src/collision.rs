@@ -15,6 +15,11 @@
 //! used for `n` because it is always well defined, whereas the predicted separation can
 //! pass through zero when the previous plans overlap (and then points anywhere).
 //! Rows share one slack variable per neighbour.
+//!
+//! A neighbour whose plan says it will not move aside ([`crate::Intent::obstacle_m`]: taking
+//! off, landing, holding, lost) is an obstacle instead: the plane is anchored on its own
+//! trajectory rather than on the midpoint, and we keep the whole `r_plan + obstacle_m` on
+//! our side, so the same convex-hull argument holds with the neighbour's plan fixed.
 
 use skein_spline::{SplineError, bezier_map};
 use skein_types::{DroneId, Vec3, ellipsoidal_distance};
@@ -110,6 +115,9 @@ pub(crate) fn conflicts(
     let mut out = Vec::new();
     for nb in neighbours.iter().filter(|nb| nb.id != me) {
         let theirs = Track::of_plan(nb.plan, t_ns);
+        let obstacle = nb.plan.intent().and_then(|i| i.obstacle_m).map(|m| m.max(0.0));
+        let extra = obstacle.unwrap_or(0.0);
+        let r_detect = r_detect + extra;
         if ellipsoidal_distance(&(own_prev.position(0.0) - theirs.position(0.0)), p.z_scale) > r_detect + reach + 0.5 {
             continue;
         }
@@ -125,16 +133,24 @@ pub(crate) fn conflicts(
         let now = own[0] - theirs.position(0.0);
         let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
         let mut rows = Vec::new();
-        let half = 0.5 * p.r_plan_m();
+        // Cooperative: each keeps half of r_plan from the midpoint. Obstacle: we keep it all.
+        let r_need = p.r_plan_m() + extra;
+        let half = if obstacle.is_some() { r_need } else { 0.5 * r_need };
         let mut sep = now;
         let mut last_w = None;
         for (q, c) in cuts.windows(2).enumerate() {
-            sep = piece_separation(p, (c[0], c[1]), own_prev, &theirs, sep);
-            let normal = separating_normal(p, (me, nb.id), sep);
+            sep = piece_separation(p, r_need, (c[0], c[1]), own_prev, &theirs, sep);
+            let normal = separating_normal(p, r_need, (me, nb.id), sep);
             let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
-            let range = anchor_range(p, w, half);
             let e = bezier_map(&h.knots, c[0], c[1])?;
-            let mid = midpoint_bezier(h, p.degree, w, (c[0], c[1]), range, own_prev, &theirs);
+            let mid = match obstacle {
+                Some(_) => anchor_bezier(h, p.degree, w, (c[0], c[1]), UNCLAMPED, |s| theirs.position(s)),
+                None => {
+                    let range = anchor_range(p, w, half);
+                    let midpoint = |s| (own_prev.position(s) + theirs.position(s)) * 0.5;
+                    anchor_bezier(h, p.degree, w, (c[0], c[1]), range, midpoint)
+                }
+            };
             // Both curves are continuous, so with the same plane a piece's first Bezier
             // point repeats the previous piece's last one: skip it.
             let first = usize::from(q > 0 && last_w == Some(w));
@@ -149,17 +165,24 @@ pub(crate) fn conflicts(
 
 /// The separation (world frame, from them to us) whose direction gives a piece its plane
 /// normal: the predicted separation at the middle of the piece, if the predictions are at
-/// least `r_plan` apart there and it turns by at most `normal_turn_max_deg` from the
-/// previous piece's (`prev`, the current separation for the first piece); `prev` otherwise.
-/// Planes then follow the drones round each other over the horizon, smoothly enough to be
-/// feasible, and never flip where predictions cross.
-fn piece_separation(p: &DmpcParams, (a, b): (f64, f64), own: &Track<'_>, theirs: &Track<'_>, prev: Vec3) -> Vec3 {
+/// least `r` (the radius planned for) apart there and it turns by at most
+/// `normal_turn_max_deg` from the previous piece's (`prev`, the current separation for the
+/// first piece); `prev` otherwise. Planes then follow the drones round each other over the
+/// horizon, smoothly enough to be feasible, and never flip where predictions cross.
+fn piece_separation(
+    p: &DmpcParams,
+    r: f64,
+    (a, b): (f64, f64),
+    own: &Track<'_>,
+    theirs: &Track<'_>,
+    prev: Vec3,
+) -> Vec3 {
     let t = 0.5 * (a + b);
     let d = own.position(t) - theirs.position(t);
     let scale = |v: Vec3| Vec3::new(v.x, v.y, v.z / p.z_scale);
     let (ds, ps) = (scale(d), scale(prev));
     let turn_ok = ds.dot(&ps) >= p.normal_turn_max_deg.to_radians().cos() * ds.norm() * ps.norm();
-    if ds.norm() >= p.r_plan_m() && turn_ok { d } else { prev }
+    if ds.norm() >= r && turn_ok { d } else { prev }
 }
 
 /// Sorted, de-duplicated cut points in `[0, t_end]`: our knots and the neighbour's.
@@ -171,22 +194,22 @@ fn piece_bounds(h: &Horizon, t_end: f64, theirs: impl Iterator<Item = f64>) -> V
     cuts
 }
 
-/// `w . M_m` for the Bezier points `M_m` of the midpoint of the two tracks on `[a, b]`
-/// (a single polynomial there, as `[a, b]` crosses no knot of either), its samples clamped
-/// into `[lo, hi]` (see [`anchor_range`]).
-fn midpoint_bezier(
+/// No clamping of an anchor (obstacles: their trajectory is what it is).
+const UNCLAMPED: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
+
+/// `w . M_m` for the Bezier points `M_m` of the anchor curve (the midpoint of the two
+/// tracks, or an obstacle's own track) on `[a, b]` (a single polynomial there, as `[a, b]`
+/// crosses no knot of either), its samples clamped into `[lo, hi]` (see [`anchor_range`]).
+fn anchor_bezier(
     h: &Horizon,
     deg: usize,
     w: Vec3,
     (a, b): (f64, f64),
     (lo, hi): (f64, f64),
-    own: &Track<'_>,
-    theirs: &Track<'_>,
+    anchor: impl Fn(f64) -> Vec3,
 ) -> Vec<f64> {
-    let samples: Vec<f64> = (0..=deg)
-        .map(|m| a + (b - a) * m as f64 / deg as f64)
-        .map(|s| w.dot(&((own.position(s) + theirs.position(s)) * 0.5)).clamp(lo, hi))
-        .collect();
+    let samples: Vec<f64> =
+        (0..=deg).map(|m| a + (b - a) * m as f64 / deg as f64).map(|s| w.dot(&anchor(s)).clamp(lo, hi)).collect();
     (0..=deg).map(|m| (0..=deg).map(|r| h.colloc_inv[(m, r)] * samples[r]).sum()).collect()
 }
 
@@ -215,9 +238,10 @@ fn row(e: &nalgebra::DMatrix<f64>, m: usize) -> Vec<f64> {
 /// Unit normal (scaled space) along the current separation `d_world` (from them to us),
 /// turned about +z by the right-hand-rule angle. Antisymmetric: the neighbour gets `-n`.
 ///
-/// The turn is reduced when the drones are close, so that `n . d >= r_plan` still holds
-/// where it holds for `d` itself: turning must never make the current state infeasible.
-fn separating_normal(p: &DmpcParams, (me, them): (DroneId, DroneId), d_world: Vec3) -> Vec3 {
+/// The turn is reduced when the drones are close, so that `n . d >= r` (the radius planned
+/// for) still holds where it holds for `d` itself: turning must never make the current state
+/// infeasible.
+fn separating_normal(p: &DmpcParams, r: f64, (me, them): (DroneId, DroneId), d_world: Vec3) -> Vec3 {
     let d = Vec3::new(d_world.x, d_world.y, d_world.z / p.z_scale);
     let dist = d.norm();
     let n = if dist > 1e-9 {
@@ -230,7 +254,7 @@ fn separating_normal(p: &DmpcParams, (me, them): (DroneId, DroneId), d_world: Ve
     let horiz = (n.x * n.x + n.y * n.y).sqrt();
     let max_turn = if dist * horiz > 1e-9 {
         // n_t . d = dist (n_z^2 + horiz^2 cos t) >= r_plan
-        let c_min = ((p.r_plan_m() / dist - n.z * n.z) / (horiz * horiz)).clamp(-1.0, 1.0);
+        let c_min = ((r / dist - n.z * n.z) / (horiz * horiz)).clamp(-1.0, 1.0);
         c_min.acos()
     } else {
         0.0
@@ -283,6 +307,51 @@ mod tests {
         assert_eq!(c[0].rows.len(), 8);
         assert!(c[0].rows[..4].iter().all(|r| r.near) && c[0].rows[4..].iter().all(|r| !r.near));
         assert_ne!(c[0].rows[0].w, c[0].rows[4].w);
+    }
+
+    #[test]
+    fn an_obstacle_is_passed_at_the_whole_radius_plus_its_extra() {
+        use crate::Intent;
+        use skein_types::s_to_ns;
+        let p = DmpcParams::default();
+        let extra = 0.1;
+        // A drone holding at the origin (it will not move), and one flying straight at it.
+        let hold = Vec3::new(0.0, 0.0, 1.0);
+        let obstacle = Plan::brake(0, hold, Vec3::zeros(), p.acc_max_mps2).with_intent(Intent {
+            goal_world: hold,
+            stuck: false,
+            obstacle_m: Some(extra),
+        });
+        let goal = Vec3::new(1.2, 0.0, 1.0);
+        let mut c = DmpcController::new(DroneId(0), p.clone(), goal).unwrap();
+        let mut state = State::at_rest(Vec3::new(-1.2, 0.03, 1.0));
+        let nbs = [Neighbour { id: DroneId(1), plan: &obstacle }];
+        let (mut closest, mut slack) = (f64::INFINITY, 0.0f64);
+        let h_ns = s_to_ns(p.h_s);
+        for k in 0..60u64 {
+            let t = k * h_ns;
+            let out = c.step(&StepInput { t_ns: t, measured: state, neighbours: &nbs }).unwrap();
+            slack = slack.max(out.max_slack_m);
+            for i in 0..=100u64 {
+                let s = out.plan.sample(t + i * h_ns / 100);
+                closest = closest.min((s.pos_world - hold).norm());
+            }
+            let s = out.plan.sample(t + h_ns);
+            state = State { pos_world: s.pos_world, vel_world: s.vel_world };
+        }
+        assert!((state.pos_world - goal).norm() < 0.05, "did not get past: {:?}", state.pos_world);
+        assert!(closest >= p.r_plan_m() + extra - slack - 1e-6, "closest {closest} (slack {slack})");
+        assert!(slack < 1e-3, "slack {slack}");
+        // The same neighbour, cooperating, would only be given half of the room.
+        let coop = Plan::brake(0, hold, Vec3::zeros(), p.acc_max_mps2);
+        let own = Track::ConstVel { pos_world: Vec3::new(-0.3, 0.0, 1.0), vel_world: Vec3::new(1.0, 0.0, 0.0) };
+        let h = Horizon::new(&p).unwrap();
+        let rhs = |plan: &Plan| {
+            let c = conflicts(&h, &p, DroneId(0), 0, &own, &[Neighbour { id: DroneId(1), plan }]).unwrap();
+            c[0].rows[0].rhs
+        };
+        // Ours at x = -0.3: the plane sits r_plan + extra off the obstacle, r_plan / 2 off the midpoint.
+        assert!(rhs(&obstacle) > rhs(&coop) + 0.05, "{} vs {}", rhs(&obstacle), rhs(&coop));
     }
 
     #[test]

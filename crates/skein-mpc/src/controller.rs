@@ -211,7 +211,7 @@ impl DmpcController {
             }
             None => self.fallback(t, &x0, sol.status),
         };
-        let plan = plan.with_intent(Intent { goal_world: self.goal_world, stuck });
+        let plan = plan.with_intent(Intent { goal_world: self.goal_world, stuck, obstacle_m: None });
         self.prev = Some(plan.clone());
         let detouring = self.deadlock.detouring();
         Ok(StepOutput {

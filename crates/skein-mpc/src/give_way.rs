@@ -103,7 +103,11 @@ mod tests {
     use crate::{Intent, Plan};
 
     fn hold(pos: Vec3, goal: Vec3, stuck: bool) -> Plan {
-        Plan::brake(0, pos, Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0)).with_intent(Intent { goal_world: goal, stuck })
+        Plan::brake(0, pos, Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0)).with_intent(Intent {
+            goal_world: goal,
+            stuck,
+            obstacle_m: None,
+        })
     }
 
     #[test]

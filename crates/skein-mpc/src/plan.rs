@@ -25,6 +25,10 @@ pub struct Intent {
     pub goal_world: Vec3,
     /// True while the drone is blocked far from its goal (or detouring round a deadlock).
     pub stuck: bool,
+    /// `Some(extra_m)`: the drone will not move aside for anyone (it is taking off, landing,
+    /// holding or lost). Neighbours then keep the whole `r_plan + extra_m` from this plan
+    /// themselves, instead of sharing the avoidance half and half.
+    pub obstacle_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +83,9 @@ pub struct IntentRecord {
     pub goal: [f64; 3],
     /// Stuck.
     pub stuck: bool,
+    /// Not cooperating: the extra room neighbours keep (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obstacle_m: Option<f64>,
 }
 
 impl PlanRecord {
@@ -92,7 +99,8 @@ impl PlanRecord {
 
 impl From<Plan> for PlanRecord {
     fn from(p: Plan) -> Self {
-        let intent = p.intent.map(|i| IntentRecord { goal: i.goal_world.into(), stuck: i.stuck });
+        let intent =
+            p.intent.map(|i| IntentRecord { goal: i.goal_world.into(), stuck: i.stuck, obstacle_m: i.obstacle_m });
         match p.traj {
             Trajectory::Spline { pos, .. } => PlanRecord::Spline {
                 t0_ns: p.t0_ns,
@@ -112,7 +120,13 @@ impl TryFrom<PlanRecord> for Plan {
     type Error = skein_spline::SplineError;
 
     fn try_from(r: PlanRecord) -> Result<Self, Self::Error> {
-        let to_intent = |i: Option<IntentRecord>| i.map(|i| Intent { goal_world: i.goal.into(), stuck: i.stuck });
+        let to_intent = |i: Option<IntentRecord>| {
+            i.map(|i| Intent {
+                goal_world: i.goal.into(),
+                stuck: i.stuck,
+                obstacle_m: i.obstacle_m.filter(|m| m.is_finite() && *m >= 0.0),
+            })
+        };
         match r {
             PlanRecord::Spline { t0_ns, intent, degree, knots, ctrl } => {
                 let knots = Knots::new(degree, knots)?;
@@ -130,6 +144,9 @@ impl TryFrom<PlanRecord> for Plan {
         }
     }
 }
+
+/// Shortest [`Plan::transfer`] (s).
+const MIN_TRANSFER_S: f64 = 0.05;
 
 /// Position, velocity and acceleration of a plan at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -170,6 +187,29 @@ impl Plan {
             .fold(f64::INFINITY, f64::min);
         let t_stop_s = speed / decel;
         Self { t0_ns, traj: Trajectory::Brake { p0, v0, acc: -dir * decel, t_stop_s }, intent: None }
+    }
+
+    /// A smooth move from the state `from` (position, velocity, acceleration) to rest at
+    /// `to_world` in `duration_s`: one 7th-order Bezier piece whose start matches `from` up
+    /// to the acceleration with zero jerk, and whose end has zero velocity, acceleration and
+    /// jerk. From rest it is the smooth step `35s^4 - 84s^5 + 70s^6 - 20s^7`, whose peak speed
+    /// is 35/16 of the mean (see `skein_supervisor::transfer_duration_s`). Take-offs and
+    /// landings fly it.
+    pub fn transfer(
+        t0_ns: u64,
+        from: PlanSample,
+        to_world: Vec3,
+        duration_s: f64,
+    ) -> Result<Self, skein_spline::SplineError> {
+        const DEGREE: usize = 7;
+        let t = duration_s.max(MIN_TRANSFER_S);
+        let (p0, v0, a0) = (from.pos_world, from.vel_world, from.acc_world);
+        let p1 = p0 + v0 * (t / DEGREE as f64);
+        let p2 = p1 * 2.0 - p0 + a0 * (t * t / (DEGREE * (DEGREE - 1)) as f64);
+        let p3 = p2 * 3.0 - p1 * 3.0 + p0;
+        let ctrl = vec![p0, p1, p2, p3, to_world, to_world, to_world, to_world];
+        let knots = Knots::new(DEGREE, [vec![0.0; DEGREE + 1], vec![t; DEGREE + 1]].concat())?;
+        Plan::from_spline(t0_ns, Spline3::new(knots, ctrl)?)
     }
 
     /// This plan, carrying `intent`.
@@ -294,7 +334,12 @@ mod tests {
         let plans = [
             Plan::from_spline(42, Spline3::new(k, ctrl).unwrap()).unwrap(),
             Plan::brake(7, Vec3::new(1.0, 2.0, 3.0), Vec3::new(0.3, -0.1, 0.7), Vec3::new(2.0, 2.0, 1.0))
-                .with_intent(Intent { goal_world: Vec3::new(0.5, 0.25, 1.0), stuck: true }),
+                .with_intent(Intent { goal_world: Vec3::new(0.5, 0.25, 1.0), stuck: true, obstacle_m: None }),
+            Plan::brake(9, Vec3::new(1.0, 2.0, 0.0), Vec3::zeros(), Vec3::new(2.0, 2.0, 1.0)).with_intent(Intent {
+                goal_world: Vec3::new(1.0, 2.0, 0.0),
+                stuck: false,
+                obstacle_m: Some(0.125),
+            }),
         ];
         for p in plans {
             let json = serde_json::to_string(&p).unwrap();
@@ -304,6 +349,32 @@ mod tests {
         assert!(
             serde_json::from_str::<Plan>(r#"{"kind":"spline","t0_ns":0,"degree":3,"knots":[0,1],"ctrl":[]}"#).is_err()
         );
+    }
+
+    #[test]
+    fn transfers_start_from_the_state_and_end_at_rest() {
+        let from = PlanSample {
+            pos_world: Vec3::new(1.0, 0.0, 1.0),
+            vel_world: Vec3::new(0.4, 0.0, -0.1),
+            acc_world: Vec3::new(-0.5, 0.2, 0.0),
+        };
+        let to = Vec3::new(1.2, 0.1, 0.02);
+        let p = Plan::transfer(1_000, from, to, 3.0).unwrap();
+        let s0 = p.sample(1_000);
+        assert!((s0.pos_world - from.pos_world).norm() < 1e-12);
+        assert!((s0.vel_world - from.vel_world).norm() < 1e-9, "{:?}", s0.vel_world);
+        assert!((s0.acc_world - from.acc_world).norm() < 1e-9, "{:?}", s0.acc_world);
+        let end = p.sample(p.end_ns() - 1);
+        assert!((end.pos_world - to).norm() < 1e-9 && end.vel_world.norm() < 1e-6);
+        assert_eq!(p.sample(p.end_ns() + 5).pos_world, to);
+        // From rest: the smooth step, whose peak speed is 35/16 of the mean, at half time.
+        let rest = PlanSample { vel_world: Vec3::zeros(), acc_world: Vec3::zeros(), ..from };
+        let up = Plan::transfer(0, rest, from.pos_world + Vec3::new(0.0, 0.0, 1.0), 4.375).unwrap();
+        let peak = up.sample(s_to_ns(4.375 / 2.0)).vel_world.z;
+        assert!((peak - 0.5).abs() < 1e-9, "peak {peak}");
+        let speeds = (0..=100).map(|i| up.sample(s_to_ns(4.375 * i as f64 / 100.0)).vel_world.norm());
+        assert!(speeds.fold(0.0, f64::max) <= 0.5 + 1e-9);
+        assert!(Plan::transfer(0, rest, Vec3::new(f64::NAN, 0.0, 0.0), 1.0).is_err());
     }
 
     #[test]
