@@ -21,7 +21,8 @@ pub fn root() -> PathBuf {
 /// A config of `n` drones on a circle of `radius` (m) at 1 m height, each flying to the
 /// antipodal point, with `extra` TOML prepended (sections such as `[bus]`).
 pub fn circle_config(n: usize, radius: f64, extra: &str) -> FlightConfig {
-    let mut text = format!("{extra}\n[workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n");
+    let fly = if extra.contains("[fly]") { "" } else { "[fly]\nstart = \"air\"\n" };
+    let mut text = format!("{extra}\n{fly}[workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n");
     for i in 0..n {
         let a = std::f64::consts::TAU * i as f64 / n as f64;
         let b = a + std::f64::consts::PI;

@@ -77,6 +77,8 @@ pub enum SchemaId {
     FormationCommands,
     /// `skein.FormationSummary`.
     FormationSummary,
+    /// `skein.Supervisor`.
+    Supervisor,
 }
 
 impl SchemaId {
@@ -101,6 +103,7 @@ impl SchemaId {
             Self::FormationStep => "skein.FormationStep",
             Self::FormationCommands => "skein.FormationCommands",
             Self::FormationSummary => "skein.FormationSummary",
+            Self::Supervisor => "skein.Supervisor",
         }
     }
 
@@ -144,6 +147,11 @@ impl SchemaId {
             Self::FormationStep => records::formation_step_schema(),
             Self::FormationCommands => records::formation_commands_schema(),
             Self::FormationSummary => records::formation_summary_schema(),
+            Self::Supervisor => s(
+                "skein.Supervisor",
+                "Every drone's supervisor state and health at one round",
+                &["timestamp", "t_ns", "drones"],
+            ),
         }
     }
 }

@@ -66,8 +66,55 @@ pub struct RoundRecord {
     pub t_ns: u64,
     /// Round number.
     pub round: u64,
-    /// Per drone, in config order.
+    /// Per drone flying its mission, in config order.
     pub drones: Vec<DroneRound>,
+    /// Plans shared for the other drones (take-offs, holds, landings: obstacles).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shared: Vec<SharedPlan>,
+    /// Plans controllers were seeded with before this round (a mission (re)starting).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub seeds: Vec<SharedPlan>,
+}
+
+/// A drone's plan that no controller made this round: shared as an obstacle, or seeded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SharedPlan {
+    /// Drone index.
+    pub drone: u32,
+    /// The plan (exact).
+    pub plan: Plan,
+}
+
+/// `skein.Supervisor` on `/supervisor`: every drone's supervisor state at a round.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SupervisorRecord {
+    /// Foxglove timestamp.
+    pub timestamp: Time,
+    /// Round time (ns).
+    pub t_ns: u64,
+    /// Per drone, in config order.
+    pub drones: Vec<SupervisorEntry>,
+}
+
+/// One drone in a [`SupervisorRecord`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SupervisorEntry {
+    /// Drone name.
+    pub drone: String,
+    /// State (`flying`, `holding`, ...).
+    pub state: String,
+    /// Why (`mocap_stale`, ...).
+    pub reason: String,
+    /// Since when (ns).
+    pub since_ns: u64,
+    /// Age of the last accepted mocap measurement (s).
+    pub mocap_age_s: Option<f64>,
+    /// Time since the link last heard from the drone (s).
+    pub link_silent_s: f64,
+    /// Battery voltage (V), as reported.
+    pub battery_v: Option<f64>,
+    /// Battery level (`unknown`, `ok`, `warning`, `critical`).
+    pub battery: String,
 }
 
 /// `skein.Start` on `/start`: the plans every drone starts from.

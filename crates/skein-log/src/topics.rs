@@ -18,7 +18,9 @@ pub const SCENE: &str = "/scene";
 pub const LINK_STATS: &str = "/link_stats";
 /// `skein.MocapStats`.
 pub const MOCAP_STATS: &str = "/mocap_stats";
-/// `foxglove.Log`: supervisor events.
+/// `skein.Supervisor`: every drone's supervisor state at each round.
+pub const SUPERVISOR: &str = "/supervisor";
+/// `foxglove.Log`: supervisor transitions and other events.
 pub const EVENTS: &str = "/events";
 /// `skein.End`.
 pub const END: &str = "/end";

@@ -12,14 +12,15 @@ use std::{
 };
 
 use serde::Serialize;
-use skein_link::{LinkStats, LinkUri};
+use skein_link::LinkUri;
 use skein_mpc::Plan;
+use skein_supervisor::Transition;
 use skein_types::{Setpoint, State, Vec3};
 
 use crate::{
     config::{DroneConfig, FlightConfig},
     flightlog::FlightLog,
-    observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters},
+    observer::{EventLevel, FlightObserver, RoundView},
     sim::{SimError, SitlRig},
     swarm::FlightReport,
 };
@@ -128,15 +129,11 @@ impl<O: FlightObserver> FlightObserver for Timed<O> {
     fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<Plan>]) {
         self.time(|o| o.on_start(t0_ns, hold_plans));
     }
-    fn on_round(
-        &mut self,
-        round: u64,
-        t_ns: u64,
-        drones: &[DroneRoundView<'_>],
-        links: &[LinkStats],
-        mocap: &MocapCounters,
-    ) {
-        self.time(|o| o.on_round(round, t_ns, drones, links, mocap));
+    fn on_round(&mut self, round: &RoundView<'_>) {
+        self.time(|o| o.on_round(round));
+    }
+    fn on_transition(&mut self, drone: usize, transition: &Transition) {
+        self.time(|o| o.on_transition(drone, transition));
     }
     fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
         self.time(|o| o.on_tick(t_ns, setpoints, estimates));

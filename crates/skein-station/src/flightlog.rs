@@ -2,7 +2,6 @@
 
 use std::{collections::BTreeMap, path::Path, sync::Arc};
 
-use skein_link::LinkStats;
 use skein_log::{
     LogError, LogWriter, SchemaId,
     foxglove::{
@@ -11,7 +10,8 @@ use skein_log::{
     },
     records::{
         BodyMocapEntry, ConstraintRecord, DroneRound, EndRecord, LinkStatsEntry, LinkStatsRecord, MocapStatsRecord,
-        PlanRef, RoundRecord, SetpointEntry, SetpointsRecord, StartRecord, StateRecord, TruthRecord,
+        PlanRef, RoundRecord, SetpointEntry, SetpointsRecord, SharedPlan, StartRecord, StateRecord, SupervisorEntry,
+        SupervisorRecord, TruthRecord,
     },
     topics,
 };
@@ -23,7 +23,7 @@ use skein_types::{Setpoint, State, Vec3};
 use crate::{
     config::FlightConfig,
     live::LiveServer,
-    observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters},
+    observer::{DroneRoundView, EventLevel, FlightObserver, RoundView},
     swarm::FlightReport,
 };
 
@@ -141,14 +141,14 @@ impl FlightLog {
     fn scene(&self, t_ns: u64, drones: &[DroneRoundView<'_>]) -> SceneUpdate {
         let entities = drones
             .iter()
-            .enumerate()
-            .map(|(i, d)| {
+            .map(|d| {
+                let i = d.drone;
                 let plan_pts = (0..=20).map(|k| d.plan.sample_local(k as f64 * 0.05).pos_world.into()).collect();
                 let mut lines = vec![line(0, plan_pts, BLUE, 0.01)];
                 let links: Vec<Vector3> = d
                     .constraints
                     .iter()
-                    .filter_map(|c| drones.get(c.neighbour.0 as usize))
+                    .filter_map(|c| drones.iter().find(|n| n.drone == c.neighbour.0 as usize))
                     .flat_map(|n| [d.measured.pos_world.into(), n.measured.pos_world.into()])
                     .collect();
                 if !links.is_empty() {
@@ -224,24 +224,22 @@ impl FlightObserver for FlightLog {
         self.check();
     }
 
-    fn on_round(
-        &mut self,
-        round: u64,
-        t_ns: u64,
-        drones: &[DroneRoundView<'_>],
-        links: &[LinkStats],
-        mocap: &MocapCounters,
-    ) {
+    fn on_round(&mut self, view: &RoundView<'_>) {
+        let RoundView { round, t_ns, drones, links, mocap, .. } = *view;
         let ts = Time::from_ns(t_ns);
+        let shared = |v: &[(usize, Arc<Plan>)]| {
+            v.iter().map(|(i, p)| SharedPlan { drone: *i as u32, plan: p.as_ref().clone() }).collect()
+        };
         let rec = RoundRecord {
             timestamp: ts,
             t_ns,
             round,
+            shared: shared(view.shared),
+            seeds: shared(view.seeds),
             drones: drones
                 .iter()
-                .enumerate()
-                .map(|(i, d)| DroneRound {
-                    drone: i as u32,
+                .map(|d| DroneRound {
+                    drone: d.drone as u32,
                     measured: state(&d.measured),
                     inbox: d.inbox.iter().map(|(id, p)| PlanRef { drone: id.0, t0_ns: p.t0_ns }).collect(),
                     plan: d.plan.clone(),
@@ -296,6 +294,26 @@ impl FlightObserver for FlightLog {
             .collect();
         let m = MocapStatsRecord { timestamp: ts, frames: mocap.frames, rejected: mocap.rejected, bodies };
         self.emit(topics::MOCAP_STATS, SchemaId::MocapStats, t_ns, &m);
+        let sup = SupervisorRecord {
+            timestamp: ts,
+            t_ns,
+            drones: view
+                .supervisors
+                .iter()
+                .zip(&self.names)
+                .map(|(s, name)| SupervisorEntry {
+                    drone: name.clone(),
+                    state: s.state.as_str().into(),
+                    reason: s.reason.as_str().into(),
+                    since_ns: s.since_ns,
+                    mocap_age_s: s.mocap_age_s.filter(|a| a.is_finite()),
+                    link_silent_s: s.link_silent_s,
+                    battery_v: s.battery.map(|b| b.0).filter(|v| v.is_finite()),
+                    battery: format!("{:?}", s.battery_level).to_lowercase(),
+                })
+                .collect(),
+        };
+        self.emit(topics::SUPERVISOR, SchemaId::Supervisor, t_ns, &sup);
         self.check();
     }
 

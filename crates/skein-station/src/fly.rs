@@ -6,10 +6,11 @@
 
 use std::{path::PathBuf, sync::Arc, time::Instant};
 
-use skein_link::{Link, LinkStats, LinkUri};
+use skein_link::{Link, LinkUri};
 use skein_metrics::{FlightMetrics, Summary};
 use skein_mocap::MocapSource;
 use skein_mpc::Plan;
+use skein_supervisor::Transition;
 use skein_transport::{
     TransportOptions, Transports,
     mocap::{
@@ -24,7 +25,7 @@ use crate::{
     clock::WallClock,
     config::{FlightConfig, MocapKind},
     flightlog::FlightLog,
-    observer::{DroneRoundView, EventLevel, FlightObserver, MocapCounters},
+    observer::{EventLevel, FlightObserver, RoundView},
     sim::metrics_config,
     swarm::{FlightError, FlightReport, Swarm},
 };
@@ -143,8 +144,12 @@ impl FlightObserver for EstimateMetrics {
         self.inner.on_start(t0_ns, hold_plans);
     }
 
-    fn on_round(&mut self, round: u64, t_ns: u64, d: &[DroneRoundView<'_>], l: &[LinkStats], m: &MocapCounters) {
-        self.inner.on_round(round, t_ns, d, l, m);
+    fn on_round(&mut self, round: &RoundView<'_>) {
+        self.inner.on_round(round);
+    }
+
+    fn on_transition(&mut self, drone: usize, transition: &Transition) {
+        self.inner.on_transition(drone, transition);
     }
 
     fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {

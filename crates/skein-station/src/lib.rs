@@ -26,4 +26,4 @@ pub use config::{ConfigError, FlightConfig};
 pub use formation_sim::{FormationConfig, FormationError, FormationOptions, FormationOutcome};
 pub use sim::{SimError, SimOptions, SimOutcome, SimTransport, SitlRig, fly_sitl, run_sim, run_sim_with};
 pub use skein_log::records::FormationSummary;
-pub use swarm::{FlightError, FlightReport, Swarm};
+pub use swarm::{FlightError, FlightReport, OperatorCommand, PreflightFailure, Swarm};

@@ -4,13 +4,16 @@ use std::sync::Arc;
 
 use skein_link::LinkStats;
 use skein_mpc::{ActiveConstraint, Outcome, Plan};
+use skein_supervisor::{BatteryLevel, DroneState, Reason, Transition};
 use skein_types::{DroneId, Setpoint, State};
 
 use crate::swarm::FlightReport;
 
-/// One drone's part of a round, as the observer sees it.
+/// One drone's part of a round, as the observer sees it (drones flying their mission only).
 #[derive(Debug, Clone, Copy)]
 pub struct DroneRoundView<'a> {
+    /// Which drone (index in the config).
+    pub drone: usize,
     /// State estimate handed to the controller.
     pub measured: State,
     /// Neighbour plans it was given.
@@ -23,6 +26,47 @@ pub struct DroneRoundView<'a> {
     pub step_us: f64,
     /// Active collision constraints.
     pub constraints: &'a [ActiveConstraint],
+}
+
+/// A round as the observer sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct RoundView<'a> {
+    /// Round number.
+    pub round: u64,
+    /// Round time (ns).
+    pub t_ns: u64,
+    /// The controllers that ran (drones flying their mission).
+    pub drones: &'a [DroneRoundView<'a>],
+    /// Plans shared for the other drones (take-offs, holds, landings: obstacles), by drone.
+    pub shared: &'a [(usize, Arc<Plan>)],
+    /// Plans controllers were seeded with since the last round (a drone starting its
+    /// mission after its take-off or a hold), by drone.
+    pub seeds: &'a [(usize, Arc<Plan>)],
+    /// Link counters so far, every drone.
+    pub links: &'a [LinkStats],
+    /// Mocap counters so far.
+    pub mocap: &'a MocapCounters,
+    /// Every drone's supervisor.
+    pub supervisors: &'a [SupervisorView],
+}
+
+/// One drone's supervisor and health at a round.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupervisorView {
+    /// State.
+    pub state: DroneState,
+    /// Why it is in it.
+    pub reason: Reason,
+    /// Since when (ns).
+    pub since_ns: u64,
+    /// Age of its last accepted mocap measurement (s).
+    pub mocap_age_s: Option<f64>,
+    /// Time since its link last heard from it (s).
+    pub link_silent_s: f64,
+    /// Battery voltage as reported (V) and remaining charge (%).
+    pub battery: Option<(f64, Option<f64>)>,
+    /// Battery level.
+    pub battery_level: BatteryLevel,
 }
 
 /// Mocap counters of a flight so far.
@@ -63,16 +107,10 @@ pub enum EventLevel {
 pub trait FlightObserver: Send {
     /// The flight starts at `t0_ns`; every drone holds `hold_plans[i]`.
     fn on_start(&mut self, _t0_ns: u64, _hold_plans: &[Arc<Plan>]) {}
-    /// A round finished; `links` and `mocap` are the counters so far.
-    fn on_round(
-        &mut self,
-        _round: u64,
-        _t_ns: u64,
-        _drones: &[DroneRoundView<'_>],
-        _links: &[LinkStats],
-        _mocap: &MocapCounters,
-    ) {
-    }
+    /// A round finished.
+    fn on_round(&mut self, _round: &RoundView<'_>) {}
+    /// A drone's supervisor changed state.
+    fn on_transition(&mut self, _drone: usize, _transition: &Transition) {}
     /// Setpoints were streamed at `t_ns`; `estimates` are the station's state estimates.
     fn on_tick(&mut self, _t_ns: u64, _setpoints: &[Option<Setpoint>], _estimates: &[Option<State>]) {}
     /// Something worth telling a reviewer happened.

@@ -29,6 +29,14 @@ pub enum ReplayError {
     /// A controller could not be rebuilt or stepped.
     #[error("controller failed")]
     Controller(#[from] StepError),
+    /// The log names a drone the config does not have.
+    #[error("round {round}: the log has drone {drone}, the config fewer drones")]
+    UnknownDrone {
+        /// Round.
+        round: u64,
+        /// The drone index.
+        drone: u32,
+    },
     /// The log refers to a plan it does not contain.
     #[error("round {round}: drone {drone} had a plan of drone {of} from t = {t0_ns} ns that the log lacks")]
     MissingPlan {
@@ -61,8 +69,19 @@ pub fn check(flight: &LoggedFlight, cfg: &FlightConfig) -> Result<(u64, Option<D
     }
     let mut checked = 0;
     for round in flight.rounds()? {
+        for s in &round.seeds {
+            if let Some(ctrl) = ctrls.get_mut(s.drone as usize) {
+                ctrl.seed(s.plan.clone());
+            }
+        }
+        for s in &round.shared {
+            plans.insert((s.drone, s.plan.t0_ns), s.plan.clone());
+        }
         let mut made = Vec::with_capacity(round.drones.len());
-        for (d, ctrl) in round.drones.iter().zip(&mut ctrls) {
+        for d in &round.drones {
+            let Some(ctrl) = ctrls.get_mut(d.drone as usize) else {
+                return Err(ReplayError::UnknownDrone { round: round.round, drone: d.drone });
+            };
             let mut neighbours = Vec::with_capacity(d.inbox.len());
             for r in &d.inbox {
                 let plan = plans.get(&(r.drone, r.t0_ns)).ok_or(ReplayError::MissingPlan {

@@ -5,6 +5,8 @@
 use skein_station::{FlightConfig, run_sim};
 
 const PAIR: &str = r#"
+    [fly]
+    start = "air"
     [workspace]
     min = [-2.0, -2.0, 0.2]
     max = [2.0, 2.0, 2.0]

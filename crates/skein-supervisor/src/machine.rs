@@ -133,6 +133,14 @@ impl Supervisor {
         self.ground_z_m
     }
 
+    /// Set the height its body rests at (preflight measures it).
+    pub fn set_ground_z_m(&mut self, ground_z_m: f64) {
+        if ground_z_m.is_finite() {
+            self.ground_z_m = ground_z_m;
+            self.fence_min.z = self.fence_min.z.min(ground_z_m);
+        }
+    }
+
     /// The thresholds.
     pub fn config(&self) -> &SafetyConfig {
         &self.cfg

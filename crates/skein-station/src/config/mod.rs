@@ -1,8 +1,13 @@
 //! Flight configs: TOML in, validated [`FlightConfig`] out, or an error naming file, key and reason.
 
+mod sections;
+
+pub use sections::{BusConfig, FlyConfig, LinkConfig, MissionConfig, MocapConfig, MocapKind, StartOn};
+pub use skein_supervisor::SafetyConfig;
+
 use std::{collections::HashSet, fmt, path::Path, sync::Arc};
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use skein_link::LinkUri;
 use skein_mpc::DmpcParams;
 use skein_sitl::SitlConfig;
@@ -42,141 +47,6 @@ struct WorkspaceSection {
     max: [f64; 3],
 }
 
-/// `[bus]`: how predictions travel between drone tasks.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BusConfig {
-    /// Extra communication delay (rounds). 0: a plan shared at the end of round k is used
-    /// in round k + 1 (the synchronous algorithm's own lag); d: in round k + 1 + d.
-    pub delay_rounds: u32,
-    /// Probability that a message is lost.
-    pub drop_prob: f64,
-}
-
-impl Default for BusConfig {
-    fn default() -> Self {
-        Self { delay_rounds: 0, drop_prob: 0.0 }
-    }
-}
-
-/// `[link]`: setpoint streaming.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LinkConfig {
-    /// Setpoints per second per drone.
-    pub setpoint_rate_hz: f64,
-}
-
-impl Default for LinkConfig {
-    fn default() -> Self {
-        Self { setpoint_rate_hz: 50.0 }
-    }
-}
-
-/// `[mission]`: when a flight is done.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MissionConfig {
-    /// Give up after this long (s).
-    pub max_time_s: f64,
-    /// A drone has arrived within this distance of its goal (m) ...
-    pub goal_tol_m: f64,
-    /// ... and below this speed (m/s).
-    pub goal_vel_tol_mps: f64,
-    /// All drones must stay arrived this long before the flight ends (s).
-    pub settle_s: f64,
-}
-
-impl Default for MissionConfig {
-    fn default() -> Self {
-        Self { max_time_s: 30.0, goal_tol_m: 0.05, goal_vel_tol_mps: 0.05, settle_s: 1.0 }
-    }
-}
-
-/// `[mocap]` (or `mocap = { ... }`): the motion-capture system.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MocapConfig {
-    /// Which system: `sitl` (in-process), `natnet` (OptiTrack Motive), `qualisys` (QTM RT), `vrpn`.
-    pub kind: MocapKind,
-    /// The mocap server: `IP` or `IP:PORT` (default ports: NatNet 1510, Qualisys 22223, VRPN
-    /// 3883). In `skein sim`, a `natnet` server on a loopback address is emulated by SITL.
-    pub server: Option<String>,
-    /// Local interface to receive on (NatNet), default `0.0.0.0`.
-    pub local: Option<String>,
-    /// NatNet: receive frames by multicast (Motive's default) instead of unicast.
-    pub multicast: bool,
-    /// Which axis of the mocap system points up (default: `y` for NatNet, Motive's default; `z`
-    /// otherwise).
-    pub up: Option<skein_mocap::UpAxis>,
-    /// VRPN tracker names to subscribe to (default: every drone's rigid body).
-    pub trackers: Option<Vec<String>>,
-    /// Frame rate (Hz): sets the SITL system, and the tracker's gains.
-    pub rate_hz: f64,
-    /// Position noise, standard deviation (m): applied by SITL, assumed by the tracker.
-    pub noise_m: f64,
-}
-
-/// Kinds of mocap systems.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum MocapKind {
-    /// Poses from the in-process SITL plant.
-    Sitl,
-    /// OptiTrack Motive's NatNet (UDP).
-    Natnet,
-    /// Qualisys Track Manager's real-time protocol (TCP).
-    Qualisys,
-    /// A VRPN server's trackers (TCP).
-    Vrpn,
-}
-
-impl Default for MocapConfig {
-    fn default() -> Self {
-        Self {
-            kind: MocapKind::Sitl,
-            server: None,
-            local: None,
-            multicast: false,
-            up: None,
-            trackers: None,
-            rate_hz: 100.0,
-            noise_m: 0.0005,
-        }
-    }
-}
-
-impl MocapConfig {
-    /// The up axis in effect.
-    pub fn up_axis(&self) -> skein_mocap::UpAxis {
-        self.up.unwrap_or(if self.kind == MocapKind::Natnet { skein_mocap::UpAxis::Y } else { skein_mocap::UpAxis::Z })
-    }
-
-    /// The server's address, with the system's default port when none is given.
-    pub fn server_addr(&self) -> Result<std::net::SocketAddr, String> {
-        let port = match self.kind {
-            MocapKind::Sitl => return Err("the sitl mocap has no server".into()),
-            MocapKind::Natnet => 1510,
-            MocapKind::Qualisys => 22223,
-            MocapKind::Vrpn => 3883,
-        };
-        let s = self.server.as_deref().ok_or("needs `server = \"IP\"` (or \"IP:PORT\")")?;
-        let s = s.strip_prefix("localhost").map_or(s.to_string(), |rest| format!("127.0.0.1{rest}"));
-        if let Ok(a) = s.parse::<std::net::SocketAddr>() {
-            return Ok(a);
-        }
-        s.parse::<std::net::IpAddr>()
-            .map(|ip| std::net::SocketAddr::new(ip, port))
-            .map_err(|_| format!("`{s}` is not IP or IP:PORT"))
-    }
-
-    /// The local interface to receive on.
-    pub fn local_ip(&self) -> Result<std::net::IpAddr, String> {
-        let s = self.local.as_deref().unwrap_or("0.0.0.0");
-        s.parse().map_err(|_| format!("`{s}` is not an IP address"))
-    }
-}
-
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct DroneSection {
@@ -202,6 +72,10 @@ struct FileConfig {
     mission: MissionConfig,
     #[serde(default)]
     mocap: MocapConfig,
+    #[serde(default)]
+    fly: FlyConfig,
+    #[serde(default)]
+    safety: SafetyConfig,
     #[serde(default)]
     sitl: SitlConfig,
     #[serde(default)]
@@ -238,6 +112,10 @@ pub struct FlightConfig {
     pub mission: MissionConfig,
     /// Motion capture.
     pub mocap: MocapConfig,
+    /// The flight lifecycle.
+    pub fly: FlyConfig,
+    /// The safety ladder's thresholds.
+    pub safety: SafetyConfig,
     /// SITL plant settings.
     pub sitl: SitlConfig,
     /// The drones.
@@ -288,12 +166,14 @@ impl FlightConfig {
         let e = |e: toml::ser::Error| e.to_string();
         let mut t = toml::Table::new();
         t.insert("name".into(), self.name.clone().into());
-        let sections: [(&str, toml::Table); 6] = [
+        let sections: [(&str, toml::Table); 8] = [
             ("mpc", toml::Table::try_from(&self.mpc).map_err(e)?),
             ("bus", toml::Table::try_from(self.bus).map_err(e)?),
             ("link", toml::Table::try_from(self.link).map_err(e)?),
             ("mission", toml::Table::try_from(self.mission).map_err(e)?),
             ("mocap", toml::Table::try_from(&self.mocap).map_err(e)?),
+            ("fly", toml::Table::try_from(self.fly).map_err(e)?),
+            ("safety", toml::Table::try_from(self.safety).map_err(e)?),
             ("sitl", toml::Table::try_from(&self.sitl).map_err(e)?),
         ];
         for (k, v) in sections {
@@ -387,6 +267,8 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<Fligh
         mc.server_addr().map_err(|why| ("mocap.server".to_string(), why))?;
         mc.local_ip().map_err(|why| ("mocap.local".to_string(), why))?;
     }
+    raw.fly.validate()?;
+    raw.safety.validate().map_err(|e| (format!("safety.{}", e.key), e.reason))?;
     raw.sitl.validate().map_err(|(f, why)| (format!("sitl.{f}"), why))?;
     let drones = validate_drones(&raw.drones, &mpc, template)?;
     for (k, f) in raw.sitl.mocap_faults.iter().enumerate() {
@@ -402,6 +284,8 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<Fligh
         link: raw.link,
         mission: raw.mission,
         mocap: mc,
+        fly: raw.fly,
+        safety: raw.safety,
         sitl: raw.sitl,
         drones,
         source_toml: String::new(),
@@ -478,126 +362,4 @@ pub(crate) fn read_text(path: &Path) -> Result<(String, String), ConfigError> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const OK: &str = r#"
-        [workspace]
-        min = [-2.0, -2.0, 0.2]
-        max = [2.0, 2.0, 2.0]
-        [[drones]]
-        name = "cf1"
-        uri = "sitl://cf1"
-        start = [-1.0, 0.0, 1.0]
-        goal = [1.0, 0.0, 1.0]
-        [[drones]]
-        name = "cf2"
-        uri = "sitl://cf2"
-        start = [1.0, 0.0, 1.0]
-        goal = [-1.0, 0.0, 1.0]
-    "#;
-
-    fn parse(text: &str) -> Result<FlightConfig, ConfigError> {
-        FlightConfig::parse(text, "t.toml", "t")
-    }
-
-    #[test]
-    fn a_minimal_config_gets_table_1_defaults() {
-        let c = parse(OK).unwrap();
-        assert_eq!(c.name, "t");
-        assert_eq!(c.drones.len(), 2);
-        assert_eq!(c.mpc.h_s, 0.2);
-        assert_eq!(&*c.drones[1].rigid_body, "cf2");
-    }
-
-    #[test]
-    fn unknown_keys_are_reported_with_line_and_key() {
-        let e = parse(&OK.replace("[workspace]", "[workspace]\nfoo = 1")).unwrap_err();
-        assert!(e.reason.contains("unknown field `foo`"), "{e}");
-        assert_eq!(e.key, "workspace.foo");
-        assert_eq!(e.line_col.map(|l| l.0), Some(3));
-        let e = parse(&OK.replace("name = \"cf2\"", "name = \"cf2\"\nspeed = 3")).unwrap_err();
-        assert_eq!(e.key, "drones[1].speed", "{e}");
-    }
-
-    #[test]
-    fn wrong_types_name_the_key() {
-        let e = parse(&OK.replace("start = [1.0, 0.0, 1.0]", "start = [1.0, 0.0]")).unwrap_err();
-        assert_eq!(e.key, "drones[1].start", "{e}");
-        let e = parse(&format!("[mpc]\nh_s = \"fast\"\n{OK}")).unwrap_err();
-        assert_eq!(e.key, "mpc.h_s", "{e}");
-    }
-
-    #[test]
-    fn semantic_errors_name_the_key() {
-        let cases = [
-            (OK.replace("goal = [1.0, 0.0, 1.0]", "goal = [3.0, 0.0, 1.0]"), "drones[0].goal"),
-            (OK.replace("uri = \"sitl://cf2\"", "uri = \"cf2\""), "drones[1].uri"),
-            (OK.replace("name = \"cf2\"", "name = \"cf1\""), "drones[1].name"),
-            (OK.replace("start = [1.0, 0.0, 1.0]", "start = [-1.1, 0.0, 1.0]"), "drones[1].start"),
-            (format!("[mpc]\nh_s = -1.0\n{OK}"), "mpc.h_s"),
-            (format!("[bus]\ndrop_prob = 2.0\n{OK}"), "bus.drop_prob"),
-            (format!("[sitl]\nphysics_hz = 100.0\n{OK}"), "sitl.physics_hz"),
-            (format!("[mocap]\nkind = \"natnet\"\n{OK}"), "mocap.server"),
-            (format!("[mocap]\nkind = \"vrpn\"\nserver = \"mocap.lab\"\n{OK}"), "mocap.server"),
-            (
-                format!(
-                    "[sitl]\nmocap_faults = [{{ kind = \"dropout\", body = \"cf9\", at_s = 1.0, duration_s = 1.0 }}]\n{OK}"
-                ),
-                "sitl.mocap_faults[0]",
-            ),
-            (
-                format!(
-                    "[sitl]\nmocap_faults = [{{ kind = \"jump\", body = \"cf1\", offset_m = [0.2, 0.0, 0.0], at_s = 1.0, duration_s = -1.0 }}]\n{OK}"
-                ),
-                "sitl.mocap_faults",
-            ),
-        ];
-        for (text, key) in cases {
-            let e = parse(&text).unwrap_err();
-            assert_eq!(e.key, key, "{e}");
-            assert!(e.to_string().starts_with("t.toml"), "{e}");
-        }
-    }
-
-    #[test]
-    fn generated_flights_store_the_config_they_fly() {
-        let cfg = parse(OK).unwrap();
-        let mut drones = cfg.drones.clone();
-        drones.truncate(1);
-        drones[0].goal_world = Vec3::new(0.5, 0.5, 1.5);
-        let mut template = cfg.clone();
-        template.mpc.workspace_max.x = 2.5;
-        template.mission.max_time_s = 12.0;
-        let g = template.with_drones(drones).unwrap();
-        let again = FlightConfig::parse(&g.source_toml, "g", "g").unwrap();
-        assert_eq!(again.drones, g.drones);
-        assert_eq!(again.mpc, g.mpc);
-        assert_eq!(again.mission, g.mission);
-        assert_eq!(again.sitl, g.sitl);
-        assert_eq!(
-            FlightConfig { source_toml: String::new(), ..again },
-            FlightConfig { source_toml: String::new(), ..g }
-        );
-    }
-
-    #[test]
-    fn shipped_configs_are_valid() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-        let mut n = 0;
-        let subs = [
-            ("sim", FlightConfig::load as fn(&Path) -> _),
-            ("sitl", FlightConfig::load),
-            ("bench", FlightConfig::load_template),
-        ];
-        for (sub, load) in subs {
-            for e in std::fs::read_dir(dir.join(sub)).unwrap().flatten() {
-                if e.path().extension().is_some_and(|x| x == "toml") {
-                    load(&e.path()).unwrap_or_else(|err| panic!("{err}"));
-                    n += 1;
-                }
-            }
-        }
-        assert!(n >= 4);
-    }
-}
+mod tests;

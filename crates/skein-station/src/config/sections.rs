@@ -1,0 +1,216 @@
+//! The tables of a flight config, each with its defaults.
+
+use serde::{Deserialize, Serialize};
+
+/// `[bus]`: how predictions travel between drone tasks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusConfig {
+    /// Extra communication delay (rounds). 0: a plan shared at the end of round k is used
+    /// in round k + 1 (the synchronous algorithm's own lag); d: in round k + 1 + d.
+    pub delay_rounds: u32,
+    /// Probability that a message is lost.
+    pub drop_prob: f64,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        Self { delay_rounds: 0, drop_prob: 0.0 }
+    }
+}
+
+/// `[link]`: setpoint streaming.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// Setpoints per second per drone.
+    pub setpoint_rate_hz: f64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self { setpoint_rate_hz: 50.0 }
+    }
+}
+
+/// `[mission]`: when a flight is done.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionConfig {
+    /// Give up after this long (s).
+    pub max_time_s: f64,
+    /// A drone has arrived within this distance of its goal (m) ...
+    pub goal_tol_m: f64,
+    /// ... and below this speed (m/s).
+    pub goal_vel_tol_mps: f64,
+    /// All drones must stay arrived this long before the flight ends (s).
+    pub settle_s: f64,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        Self { max_time_s: 30.0, goal_tol_m: 0.05, goal_vel_tol_mps: 0.05, settle_s: 1.0 }
+    }
+}
+
+/// `[mocap]` (or `mocap = { ... }`): the motion-capture system.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MocapConfig {
+    /// Which system: `sitl` (in-process), `natnet` (OptiTrack Motive), `qualisys` (QTM RT), `vrpn`.
+    pub kind: MocapKind,
+    /// The mocap server: `IP` or `IP:PORT` (default ports: NatNet 1510, Qualisys 22223, VRPN
+    /// 3883). In `skein sim`, a `natnet` server on a loopback address is emulated by SITL.
+    pub server: Option<String>,
+    /// Local interface to receive on (NatNet), default `0.0.0.0`.
+    pub local: Option<String>,
+    /// NatNet: receive frames by multicast (Motive's default) instead of unicast.
+    pub multicast: bool,
+    /// Which axis of the mocap system points up (default: `y` for NatNet, Motive's default; `z`
+    /// otherwise).
+    pub up: Option<skein_mocap::UpAxis>,
+    /// VRPN tracker names to subscribe to (default: every drone's rigid body).
+    pub trackers: Option<Vec<String>>,
+    /// Frame rate (Hz): sets the SITL system, and the tracker's gains.
+    pub rate_hz: f64,
+    /// Position noise, standard deviation (m): applied by SITL, assumed by the tracker.
+    pub noise_m: f64,
+}
+
+/// Kinds of mocap systems.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MocapKind {
+    /// Poses from the in-process SITL plant.
+    Sitl,
+    /// OptiTrack Motive's NatNet (UDP).
+    Natnet,
+    /// Qualisys Track Manager's real-time protocol (TCP).
+    Qualisys,
+    /// A VRPN server's trackers (TCP).
+    Vrpn,
+}
+
+impl Default for MocapConfig {
+    fn default() -> Self {
+        Self {
+            kind: MocapKind::Sitl,
+            server: None,
+            local: None,
+            multicast: false,
+            up: None,
+            trackers: None,
+            rate_hz: 100.0,
+            noise_m: 0.0005,
+        }
+    }
+}
+
+impl MocapConfig {
+    /// The up axis in effect.
+    pub fn up_axis(&self) -> skein_mocap::UpAxis {
+        self.up.unwrap_or(if self.kind == MocapKind::Natnet { skein_mocap::UpAxis::Y } else { skein_mocap::UpAxis::Z })
+    }
+
+    /// The server's address, with the system's default port when none is given.
+    pub fn server_addr(&self) -> Result<std::net::SocketAddr, String> {
+        let port = match self.kind {
+            MocapKind::Sitl => return Err("the sitl mocap has no server".into()),
+            MocapKind::Natnet => 1510,
+            MocapKind::Qualisys => 22223,
+            MocapKind::Vrpn => 3883,
+        };
+        let s = self.server.as_deref().ok_or("needs `server = \"IP\"` (or \"IP:PORT\")")?;
+        let s = s.strip_prefix("localhost").map_or(s.to_string(), |rest| format!("127.0.0.1{rest}"));
+        if let Ok(a) = s.parse::<std::net::SocketAddr>() {
+            return Ok(a);
+        }
+        s.parse::<std::net::IpAddr>()
+            .map(|ip| std::net::SocketAddr::new(ip, port))
+            .map_err(|_| format!("`{s}` is not IP or IP:PORT"))
+    }
+
+    /// The local interface to receive on.
+    pub fn local_ip(&self) -> Result<std::net::IpAddr, String> {
+        let s = self.local.as_deref().unwrap_or("0.0.0.0");
+        s.parse().map_err(|_| format!("`{s}` is not an IP address"))
+    }
+}
+
+/// Where the drones are when a flight starts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StartOn {
+    /// On the floor below their `start`: preflight, arm, take off to `start`, fly to `goal`,
+    /// land below it and stop the motors.
+    #[default]
+    Ground,
+    /// Hovering at their `start` (SITL only, e.g. the poster's benchmark): the mission starts
+    /// at once and the flight ends when every drone has arrived.
+    Air,
+}
+
+/// `[fly]`: the flight lifecycle (take-off, landing, preflight checks).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlyConfig {
+    /// Where the drones start.
+    pub start: StartOn,
+    /// Height of the floor in the world frame (m).
+    pub floor_z_m: f64,
+    /// Peak climb speed of a take-off (m/s).
+    pub takeoff_speed_mps: f64,
+    /// Peak descent speed of a landing (m/s).
+    pub landing_speed_mps: f64,
+    /// How long preflight watches the mocap before arming (s).
+    pub preflight_s: f64,
+    /// Preflight: each body within this of its `start` in x and y (m) ...
+    pub start_tol_m: f64,
+    /// ... and within this of the floor (m).
+    pub floor_tol_m: f64,
+    /// Preflight: each body tracked at no less than this fraction of `mocap.rate_hz`.
+    pub mocap_rate_min: f64,
+    /// Crazyflies take off and land with their own high-level commander (the firmware flies
+    /// the move, so a lost link cannot leave one hanging mid-way); `false` streams the moves.
+    pub onboard_takeoff: bool,
+    /// Every link must be up and (PX4/ArduPilot) engaged within this after arming (s).
+    pub engage_timeout_s: f64,
+}
+
+impl Default for FlyConfig {
+    fn default() -> Self {
+        Self {
+            start: StartOn::Ground,
+            floor_z_m: 0.0,
+            takeoff_speed_mps: 0.5,
+            landing_speed_mps: 0.3,
+            preflight_s: 1.0,
+            start_tol_m: 0.3,
+            floor_tol_m: 0.1,
+            mocap_rate_min: 0.8,
+            onboard_takeoff: true,
+            engage_timeout_s: 10.0,
+        }
+    }
+}
+
+impl FlyConfig {
+    /// Check every key's range; the error names the key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let check = |key: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err((format!("fly.{key}"), format!("must be in [{lo}, {hi}], got {v}")))
+            }
+        };
+        check("floor_z_m", self.floor_z_m, -100.0, 100.0)?;
+        check("takeoff_speed_mps", self.takeoff_speed_mps, 0.05, 3.0)?;
+        check("landing_speed_mps", self.landing_speed_mps, 0.05, 2.0)?;
+        check("preflight_s", self.preflight_s, 0.1, 60.0)?;
+        check("start_tol_m", self.start_tol_m, 0.01, 5.0)?;
+        check("floor_tol_m", self.floor_tol_m, 0.01, 2.0)?;
+        check("mocap_rate_min", self.mocap_rate_min, 0.0, 1.0)?;
+        check("engage_timeout_s", self.engage_timeout_s, 1.0, 600.0)
+    }
+}

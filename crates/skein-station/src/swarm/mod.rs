@@ -1,0 +1,661 @@
+//! The flight loop: preflight, arming, take-off, the DMPC mission, landing and motor stop,
+//! with one supervisor per drone watching over it (`skein_supervisor`).
+//!
+//! Every `h` seconds a round runs: the drones flying their mission solve their QPs in parallel
+//! (one tokio task each, a barrier), and every other drone's take-off, hold or landing is put
+//! on the bus as an obstacle. Between rounds, at the link rate, the loop reads mocap, polls the
+//! links, lets each supervisor react to what it sees, and streams each drone what its state
+//! asks for. Time comes only from the [`Clock`], so the same loop flies SITL and hardware.
+//! No path out of the loop leaves a drone in the air on purpose: errors and Ctrl-C land the
+//! swarm, and the loop ends only when every drone is stopped (or lost to its own failsafe).
+
+mod drone;
+mod mocap_in;
+mod preflight;
+mod round;
+
+pub use preflight::PreflightFailure;
+
+use std::sync::{Arc, mpsc as std_mpsc};
+
+use skein_estimate::TrackEvent;
+use skein_link::{Command, Link, LinkStats, Telemetry};
+use skein_mocap::{MocapError, MocapSource};
+use skein_mpc::{DmpcController, Plan, StepError};
+use skein_supervisor::{DroneState, Reason, Request, Severity, Transition};
+use skein_types::{Clock, DroneId, Setpoint, State, Vec3, ellipsoidal_distance, s_to_ns};
+
+use self::{
+    drone::{Drone, Lifecycle},
+    mocap_in::{MocapIn, describe},
+    round::{TaskMsg, spawn_controller},
+};
+use crate::{
+    bus::{Bus, BusStats},
+    config::{FlightConfig, StartOn},
+    observer::{BodyMocapStats, EventLevel, FlightObserver, NoObserver, SupervisorView},
+};
+
+/// Errors that stop a flight before anything flew.
+#[derive(Debug, thiserror::Error)]
+pub enum FlightError {
+    /// A controller could not be built (bad parameters).
+    #[error("controller of {drone} failed")]
+    Controller {
+        /// Which drone.
+        drone: String,
+        /// Why.
+        source: StepError,
+    },
+    /// The mocap source failed.
+    #[error("mocap source failed")]
+    Mocap(#[from] MocapError),
+    /// Some rigid bodies were never seen.
+    #[error("no mocap data for rigid bodies {0:?} within {1} s")]
+    NoMocap(Vec<String>, f64),
+    /// Some links never became ready (e.g. a PX4 that would not enter offboard mode).
+    #[error("links not ready within {1} s: {0:?}")]
+    LinksNotReady(Vec<String>, f64),
+    /// Preflight found the world unlike the config; no motor was started.
+    #[error("preflight failed, no motor was started:{}", lines(.0))]
+    Preflight(Vec<PreflightFailure>),
+    /// An operator cancelled the flight before take-off.
+    #[error("cancelled before take-off")]
+    Cancelled,
+}
+
+fn lines(failures: &[PreflightFailure]) -> String {
+    failures.iter().map(|f| format!("\n  {f}")).collect()
+}
+
+/// How the rounds went, per outcome.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OutcomeCounts {
+    /// Optimal plans.
+    pub optimal: u64,
+    /// Plans at reduced accuracy.
+    pub reduced: u64,
+    /// Failed solves that kept the previous plan.
+    pub keep_previous: u64,
+    /// Failed solves that braked.
+    pub brake: u64,
+}
+
+/// What a flight did, from the station's side.
+#[derive(Debug, Clone, Default)]
+pub struct FlightReport {
+    /// Rounds run.
+    pub rounds: u64,
+    /// Controller step wall times (us), one per flying drone per round.
+    pub step_us: Vec<f64>,
+    /// Outcome counts.
+    pub outcomes: OutcomeCounts,
+    /// Largest collision slack used (m).
+    pub max_slack_m: f64,
+    /// Bus counters.
+    pub bus: BusStats,
+    /// Link counters per drone.
+    pub links: Vec<LinkStats>,
+    /// True if every drone arrived and settled before `mission.max_time_s`.
+    pub completed: bool,
+    /// Start of the first round (ns).
+    pub t0_ns: u64,
+    /// When the swarm took off (ns); `None` for flights that start in the air or never did.
+    pub takeoff_ns: Option<u64>,
+    /// When the mission ended: every drone arrived, or the time limit, a shutdown or an
+    /// error sent the swarm down (ns).
+    pub mission_end_ns: Option<u64>,
+    /// End of the flight (ns).
+    pub t_end_ns: u64,
+    /// Mocap frames received.
+    pub mocap_frames: u64,
+    /// Mocap measurements the estimators rejected.
+    pub rejected_measurements: u64,
+    /// Setpoints replaced by the previous one because the plan was not finite.
+    pub non_finite_setpoints: u64,
+    /// Mocap poses forwarded to the drones as external pose.
+    pub poses_forwarded: u64,
+    /// Telemetry messages received from the drones.
+    pub telemetry: u64,
+    /// What the mocap tracker noticed (swaps, jumps, stale bodies), with the frame time (ns).
+    pub track_events: Vec<(u64, TrackEvent)>,
+    /// Each drone's rigid body at the end: tracker counters, last rate, reported latency.
+    pub mocap_bodies: Vec<BodyMocapStats>,
+    /// Every supervisor transition, by drone.
+    pub transitions: Vec<(usize, Transition)>,
+    /// Each drone's state at the end, and why.
+    pub final_states: Vec<(DroneState, Reason)>,
+    /// Why the station brought the swarm down early, if it did (an error, links not ready).
+    pub aborted: Option<String>,
+}
+
+impl FlightReport {
+    /// Drones that ended lost (their own failsafe flies them), by index.
+    pub fn lost(&self) -> Vec<usize> {
+        self.final_states.iter().enumerate().filter(|(_, s)| s.0 == DroneState::Lost).map(|(i, _)| i).collect()
+    }
+
+    /// Drones whose motors were cut rather than stopped after a landing, by index.
+    pub fn cut(&self) -> Vec<usize> {
+        let cut = |s: &(DroneState, Reason)| s.0 == DroneState::Stopped && s.1 != Reason::MotorsStopped;
+        self.final_states.iter().enumerate().filter(|(_, s)| cut(s)).map(|(i, _)| i).collect()
+    }
+}
+
+/// A command from outside the loop (an operator's console, Ctrl-C): `request` for `drone`,
+/// or for every drone when `None`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OperatorCommand {
+    /// Which drone (`None`: all).
+    pub drone: Option<usize>,
+    /// What.
+    pub request: Request,
+    /// Why (logged with the transition).
+    pub reason: Reason,
+}
+
+/// A swarm ready to fly.
+pub struct Swarm {
+    cfg: FlightConfig,
+    lifecycle: Lifecycle,
+    clock: Arc<dyn Clock>,
+    mocap: MocapIn,
+    drones: Vec<Drone>,
+    bus: Bus,
+    commands: Option<std_mpsc::Receiver<OperatorCommand>>,
+    /// Plans to seed controllers with, not yet sent to their tasks.
+    pending_seeds: Vec<(usize, Arc<Plan>)>,
+    /// Seeds sent since the last round, for the observer.
+    seeds: Vec<(usize, Arc<Plan>)>,
+    transitions: Vec<(usize, Transition)>,
+}
+
+/// How often the loop reads mocap (ns): a frame waits at most 1 ms before it is tracked and
+/// forwarded (`skein bench mocap`).
+pub const MOCAP_POLL_NS: u64 = 1_000_000;
+
+/// How long a flight that starts in the air waits for the first mocap frame of every body (s).
+const MOCAP_WAIT_S: f64 = 2.0;
+/// How long a flight that starts in the air waits for every link (s).
+const LINK_WAIT_S: f64 = 10.0;
+/// Beyond the mission's time limit, the landing gets this long before the motors are cut (s).
+const LANDING_BUDGET_S: f64 = 60.0;
+
+impl Swarm {
+    /// Build the swarm and spawn one controller task per drone (call inside a tokio runtime).
+    pub fn new(
+        cfg: FlightConfig,
+        clock: Arc<dyn Clock>,
+        mocap: Box<dyn MocapSource>,
+        links: Vec<Box<dyn Link>>,
+        seed: u64,
+    ) -> Result<Self, FlightError> {
+        let now = clock.now_ns();
+        let mut drones = Vec::with_capacity(cfg.drones.len());
+        for (i, (d, link)) in cfg.drones.iter().zip(links).enumerate() {
+            let ctrl = DmpcController::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world)
+                .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
+            drones.push(Drone::new(&cfg, i, link, spawn_controller(ctrl), now));
+        }
+        Ok(Self {
+            lifecycle: Lifecycle::of(&cfg),
+            mocap: MocapIn::new(&cfg, mocap),
+            bus: Bus::new(cfg.drones.len(), cfg.bus, seed),
+            cfg,
+            clock,
+            drones,
+            commands: None,
+            pending_seeds: Vec::new(),
+            seeds: Vec::new(),
+            transitions: Vec::new(),
+        })
+    }
+
+    /// A channel for commands into the flight (console keys, Ctrl-C).
+    pub fn commands(&mut self) -> std_mpsc::Sender<OperatorCommand> {
+        let (tx, rx) = std_mpsc::channel();
+        self.commands = Some(rx);
+        tx
+    }
+
+    /// Fly the whole lifecycle.
+    pub async fn run(self) -> Result<FlightReport, FlightError> {
+        self.run_observed(&mut NoObserver).await
+    }
+
+    /// [`Self::run`], telling `obs` what happens.
+    pub async fn run_observed(mut self, obs: &mut dyn FlightObserver) -> Result<FlightReport, FlightError> {
+        let ground = self.cfg.fly.start == StartOn::Ground;
+        let t0 = if ground {
+            self.preflight(obs).await?
+        } else {
+            self.wait_for_mocap().await?;
+            self.wait_for_links(obs).await?
+        };
+        let mut report = FlightReport { t0_ns: t0, ..FlightReport::default() };
+        self.share_initial_plans(t0, obs).await;
+        if ground {
+            for i in 0..self.drones.len() {
+                self.request(i, t0, Request::Arm, Reason::Armed, obs);
+            }
+        }
+        self.fly_rounds(t0, &mut report, obs).await;
+        report.bus = self.bus.stats();
+        report.links = self.drones.iter().map(|d| d.link.stats()).collect();
+        report.mocap_bodies = self.mocap.stats(self.cfg.mpc.h_s).bodies;
+        report.mocap_frames = self.mocap.frames;
+        report.rejected_measurements = self.mocap.rejected;
+        report.transitions = std::mem::take(&mut self.transitions);
+        report.final_states = self.drones.iter().map(|d| (d.sup.state(), d.sup.reason())).collect();
+        obs.on_end(&report);
+        Ok(report)
+    }
+
+    /// Rounds and link ticks until the flight is over.
+    async fn fly_rounds(&mut self, t0: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        let h_ns = s_to_ns(self.cfg.mpc.h_s);
+        let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
+        let poll_ns = tick_ns.min(MOCAP_POLL_NS);
+        let mut arrived_since: Option<u64> = None;
+        for round in 0u64.. {
+            let t_round = t0 + round * h_ns;
+            self.clock.sleep_until(t_round).await;
+            self.ingest_mocap(t_round, report);
+            self.flush_seeds().await;
+            self.run_round(round, t_round, report, obs).await;
+            report.rounds += 1;
+            let next_round = t_round + h_ns;
+            // Mocap is read (and forwarded) at the mocap rate, the links at the link rate.
+            let (mut t, mut next_tick) = (t_round, t_round);
+            while t < next_round {
+                self.clock.sleep_until(t).await;
+                self.ingest_mocap(t, report);
+                if t >= next_tick {
+                    self.tick(t, report, obs).await;
+                    next_tick += tick_ns;
+                }
+                t = (t + poll_ns).min(next_tick);
+            }
+            arrived_since = if self.all_arrived(next_round) { arrived_since.or(Some(next_round)) } else { None };
+            let settled = arrived_since.is_some_and(|s| next_round - s >= s_to_ns(self.cfg.mission.settle_s));
+            if self.mission_step(t0, next_round, settled, report, obs) {
+                self.clock.sleep_until(next_round).await;
+                report.t_end_ns = next_round;
+                return;
+            }
+        }
+    }
+
+    /// The swarm-level lifecycle after a round ending at `t_ns`: take-off once every link is
+    /// ready, landing at the mission's end. Returns true when the flight is over.
+    fn mission_step(
+        &mut self,
+        t0: u64,
+        t_ns: u64,
+        settled: bool,
+        report: &mut FlightReport,
+        obs: &mut dyn FlightObserver,
+    ) -> bool {
+        let states: Vec<DroneState> = self.drones.iter().map(|d| d.sup.state()).collect();
+        let max_ns = s_to_ns(self.cfg.mission.max_time_s);
+        if self.cfg.fly.start == StartOn::Air {
+            report.completed |= settled;
+            if self.mocap.failed.is_some() || states.iter().all(|s| !s.airborne() || *s == DroneState::Lost) {
+                report.mission_end_ns.get_or_insert(t_ns);
+                return states.iter().all(|s| matches!(s, DroneState::Stopped | DroneState::Lost));
+            }
+            let moving =
+                states.iter().any(|s| !matches!(s, DroneState::Flying | DroneState::Stopped | DroneState::Lost));
+            if (settled && !moving) || t_ns >= t0 + max_ns {
+                report.mission_end_ns = Some(t_ns);
+                return true;
+            }
+            return false;
+        }
+        if report.takeoff_ns.is_none() && states.iter().all(|s| *s == DroneState::Armed) {
+            if self.drones.iter().all(|d| d.link.ready()) {
+                report.takeoff_ns = Some(t_ns);
+                self.request_all(t_ns, Request::Takeoff, Reason::Takeoff, obs);
+            } else if t_ns - t0 >= s_to_ns(self.cfg.fly.engage_timeout_s)
+                || self.drones.iter().any(|d| d.link.failure().is_some())
+            {
+                let waiting: Vec<String> = self
+                    .drones
+                    .iter()
+                    .filter(|d| !d.link.ready())
+                    .map(|d| d.link.failure().map_or_else(|| d.name.clone(), |why| format!("{}: {why}", d.name)))
+                    .collect();
+                self.abort(
+                    t_ns,
+                    format!("links not ready within {} s: {}", self.cfg.fly.engage_timeout_s, waiting.join(", ")),
+                    report,
+                    obs,
+                );
+            }
+        }
+        if let Some(why) = self.mocap.failed.clone() {
+            self.abort(t_ns, format!("mocap source failed: {why}"), report, obs);
+        }
+        let taken_off = report.takeoff_ns;
+        if report.mission_end_ns.is_none()
+            && let Some(t_up) = taken_off
+        {
+            let busy = states.iter().any(|s| matches!(s, DroneState::Armed | DroneState::TakingOff));
+            let flying = states.iter().any(|s| *s == DroneState::Flying);
+            if settled && flying && !busy {
+                report.completed = true;
+                report.mission_end_ns = Some(t_ns);
+                self.request_all(t_ns, Request::Land, Reason::MissionComplete, obs);
+            } else if t_ns >= t_up + max_ns {
+                report.mission_end_ns = Some(t_ns);
+                self.request_all(t_ns, Request::Land, Reason::MissionTimeout, obs);
+            }
+        }
+        if taken_off.is_some_and(|t| t_ns >= t + max_ns + s_to_ns(LANDING_BUDGET_S)) {
+            self.request_all(t_ns, Request::EmergencyStop, Reason::StopTimeout, obs);
+        }
+        let states: Vec<DroneState> = self.drones.iter().map(|d| d.sup.state()).collect();
+        states.iter().all(|s| matches!(s, DroneState::Stopped | DroneState::Lost))
+    }
+
+    /// Bring the swarm down because of `why` (once): land everything that flies.
+    fn abort(&mut self, t_ns: u64, why: String, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        if report.aborted.is_some() {
+            return;
+        }
+        tracing::error!("{why}: landing every drone");
+        obs.on_event(t_ns, EventLevel::Error, "station", &format!("{why}: landing every drone"));
+        report.aborted = Some(why);
+        report.mission_end_ns.get_or_insert(t_ns);
+        self.request_all(t_ns, Request::Land, Reason::Aborted, obs);
+    }
+
+    fn request_all(&mut self, t_ns: u64, request: Request, reason: Reason, obs: &mut dyn FlightObserver) {
+        for i in 0..self.drones.len() {
+            self.request(i, t_ns, request, reason, obs);
+        }
+    }
+
+    /// Ask drone `i`'s supervisor for `request`; applies the transition it makes.
+    fn request(&mut self, i: usize, t_ns: u64, request: Request, reason: Reason, obs: &mut dyn FlightObserver) {
+        if let Some(tr) = self.drones[i].sup.request(t_ns, request, reason) {
+            self.transitioned(i, tr, obs);
+        }
+    }
+
+    /// Log a transition and do what entering its state asks.
+    fn transitioned(&mut self, i: usize, tr: Transition, obs: &mut dyn FlightObserver) {
+        let level = match tr.reason.severity() {
+            Severity::Info => EventLevel::Info,
+            Severity::Warning => EventLevel::Warning,
+            Severity::Critical => EventLevel::Error,
+        };
+        self.event(tr.t_ns, level, i, &tr.to_string(), obs);
+        obs.on_transition(i, &tr);
+        self.transitions.push((i, tr));
+        let est = self.mocap.estimate(i, tr.t_ns);
+        if let Some(seed) = self.drones[i].enter(&tr, tr.t_ns, est.as_ref(), &self.lifecycle) {
+            self.pending_seeds.push((i, seed));
+        }
+    }
+
+    /// An event about drone `i`, to the log and the observer.
+    fn event(&self, t_ns: u64, level: EventLevel, i: usize, message: &str, obs: &mut dyn FlightObserver) {
+        let name = self.drones.get(i).map_or("station", |d| d.name.as_str());
+        match level {
+            EventLevel::Info => tracing::info!(drone = %name, "{message}"),
+            EventLevel::Warning => tracing::warn!(drone = %name, "{message}"),
+            EventLevel::Error => tracing::error!(drone = %name, "{message}"),
+        }
+        obs.on_event(t_ns, level, name, message);
+    }
+
+    /// Hand the controllers the plans they restart from.
+    async fn flush_seeds(&mut self) {
+        for (i, plan) in std::mem::take(&mut self.pending_seeds) {
+            if self.drones[i].tx.send(TaskMsg::Seed(plan.clone())).await.is_ok() {
+                self.seeds.push((i, plan));
+            }
+        }
+    }
+
+    /// One link tick: telemetry, commands, the supervisors, then what each drone is sent.
+    async fn tick(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        self.report_track_events(report, obs);
+        self.poll_links(t_ns, report, obs);
+        self.take_commands(t_ns, obs);
+        self.check_separation(t_ns);
+        for i in 0..self.drones.len() {
+            let est = self.mocap.estimate(i, t_ns);
+            let o = self.drones[i].observe(t_ns, est.as_ref());
+            if let Some(tr) = self.drones[i].sup.update(t_ns, &o) {
+                self.transitioned(i, tr, obs);
+            }
+        }
+        self.flush_seeds().await;
+        self.stream(t_ns, report, obs);
+    }
+
+    fn report_track_events(&mut self, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        for (t, e) in std::mem::take(&mut self.mocap.events) {
+            let (body, what) = describe(&e);
+            self.event(t, EventLevel::Warning, body, &format!("mocap: {what}"), obs);
+            report.track_events.push((t, e));
+        }
+    }
+
+    /// Read every link: telemetry, mode changes, failures.
+    fn poll_links(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        let mut telemetry = Vec::new();
+        for i in 0..self.drones.len() {
+            telemetry.clear();
+            let d = &mut self.drones[i];
+            if let Err(e) = d.link.poll(t_ns, &mut telemetry) {
+                tracing::warn!(drone = %d.name, error = %e, "link poll failed");
+            }
+            report.telemetry += telemetry.len() as u64;
+            d.take_telemetry(t_ns, &telemetry, &self.cfg);
+            let failure = d.link.failure().filter(|_| !d.link_failure_reported);
+            d.link_failure_reported |= failure.is_some();
+            for tm in &telemetry {
+                if let Telemetry::Mode { mode, .. } = tm {
+                    self.event(t_ns, EventLevel::Info, i, mode, obs);
+                }
+            }
+            if let Some(why) = failure {
+                self.event(t_ns, EventLevel::Error, i, &format!("link failed: {why}"), obs);
+            }
+        }
+    }
+
+    /// Apply what the operator (or Ctrl-C) asked for.
+    fn take_commands(&mut self, t_ns: u64, obs: &mut dyn FlightObserver) {
+        let Some(rx) = self.commands.as_ref() else { return };
+        let commands: Vec<OperatorCommand> = rx.try_iter().collect();
+        for c in commands {
+            match c.drone {
+                Some(i) if i < self.drones.len() => self.request(i, t_ns, c.request, c.reason, obs),
+                Some(_) => {}
+                None => self.request_all(t_ns, c.request, c.reason, obs),
+            }
+        }
+    }
+
+    /// Mark every pair of drones in the air whose trusted estimates are closer than r_min.
+    fn check_separation(&mut self, t_ns: u64) {
+        let hold_s = self.cfg.safety.mocap_hold_s;
+        let pos: Vec<Option<Vec3>> = (0..self.drones.len())
+            .map(|i| {
+                let airborne = self.drones[i].sup.state().airborne() && self.drones[i].sup.state() != DroneState::Lost;
+                self.mocap.estimate(i, t_ns).filter(|e| airborne && e.age_s <= hold_s).map(|e| e.state.pos_world)
+            })
+            .collect();
+        for d in &mut self.drones {
+            d.too_close = false;
+        }
+        for i in 0..pos.len() {
+            for j in i + 1..pos.len() {
+                let (Some(a), Some(b)) = (pos[i], pos[j]) else { continue };
+                if ellipsoidal_distance(&(a - b), self.cfg.mpc.z_scale) < self.cfg.mpc.r_min_m {
+                    self.drones[i].too_close = true;
+                    self.drones[j].too_close = true;
+                }
+            }
+        }
+    }
+
+    /// Send every drone what its state asks for at `t_ns`; never a non-finite setpoint.
+    fn stream(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
+        let mut sent = Vec::with_capacity(self.drones.len());
+        let mut estimates = Vec::with_capacity(self.drones.len());
+        for i in 0..self.drones.len() {
+            let est = self.mocap.estimate(i, t_ns);
+            sent.push(self.drones[i].stream(t_ns, est.as_ref(), &mut report.non_finite_setpoints));
+            estimates.push(est.map(|e| e.state));
+        }
+        obs.on_tick(t_ns, &sent, &estimates);
+    }
+
+    /// Read mocap at `t_ns` and forward what the tracker accepted to the drones.
+    fn ingest_mocap(&mut self, t_ns: u64, report: &mut FlightReport) {
+        for (i, pos_world, quat_world_body) in self.mocap.ingest(t_ns) {
+            let d = &mut self.drones[i];
+            if d.sup.state() == DroneState::Stopped {
+                continue;
+            }
+            match d.link.send(t_ns, &Command::ExternalPose { pos_world, quat_world_body }) {
+                Ok(()) => report.poses_forwarded += 1,
+                Err(e) => tracing::warn!(drone = %d.name, error = %e, "pose not forwarded"),
+            }
+        }
+    }
+
+    /// Every drone flying its mission is within tolerance of its goal, and its plan has come
+    /// to rest there (the plan's velocity, not the estimate's: with many drones, one noisy
+    /// velocity estimate over the threshold would otherwise keep resetting the settle timer).
+    fn all_arrived(&self, t_ns: u64) -> bool {
+        let m = &self.cfg.mission;
+        let flying: Vec<usize> =
+            (0..self.drones.len()).filter(|&i| self.drones[i].sup.state() == DroneState::Flying).collect();
+        !flying.is_empty()
+            && flying.iter().all(|&i| {
+                let goal = self.cfg.drones[i].goal_world;
+                let near =
+                    self.mocap.estimate(i, t_ns).is_some_and(|e| (e.state.pos_world - goal).norm() < m.goal_tol_m);
+                let plan = self.drones[i].plan.as_ref();
+                near && plan.is_some_and(|p| p.sample(t_ns).vel_world.norm() < m.goal_vel_tol_mps)
+            })
+    }
+
+    /// Every supervisor's state, for the observer.
+    fn supervisor_views(&self, t_ns: u64) -> Vec<SupervisorView> {
+        (0..self.drones.len())
+            .map(|i| {
+                let d = &self.drones[i];
+                SupervisorView {
+                    state: d.sup.state(),
+                    reason: d.sup.reason(),
+                    since_ns: d.sup.since_ns(),
+                    mocap_age_s: self.mocap.estimate(i, t_ns).map(|e| e.age_s),
+                    link_silent_s: d.silent_s(t_ns),
+                    battery: d.battery,
+                    battery_level: d.battery_level,
+                }
+            })
+            .collect()
+    }
+
+    /// Before the first round every drone shares a plan of staying where it is: a hold plan
+    /// its controller starts from (in the air), or its spot on the floor (an obstacle). The
+    /// plans start one round before the flight, so no real plan has their time stamp.
+    async fn share_initial_plans(&mut self, t0: u64, obs: &mut dyn FlightObserver) {
+        let t_hold = t0.saturating_sub(s_to_ns(self.cfg.mpc.h_s));
+        let mut holds = Vec::with_capacity(self.drones.len());
+        for i in 0..self.drones.len() {
+            let pos = self.mocap.estimate(i, t0).map_or(self.cfg.drones[i].start_world, |e| e.state.pos_world);
+            let brake = Plan::brake(t_hold, pos, Vec3::zeros(), self.cfg.mpc.acc_max_mps2);
+            let hold = Arc::new(if self.drones[i].sup.state() == DroneState::Flying {
+                brake
+            } else {
+                brake.with_intent(skein_mpc::Intent { goal_world: pos, stuck: false, obstacle_m: Some(0.0) })
+            });
+            if self.drones[i].tx.send(TaskMsg::Seed(hold.clone())).await.is_err() {
+                tracing::error!(drone = %self.drones[i].name, "controller task stopped");
+            }
+            self.bus.seed(i, hold.clone());
+            self.drones[i].plan = Some(hold.clone());
+            holds.push(hold);
+        }
+        obs.on_start(t0, &holds);
+    }
+
+    /// Flights that start in the air: poll mocap until every rigid body has been seen.
+    async fn wait_for_mocap(&mut self) -> Result<u64, FlightError> {
+        let start = self.clock.now_ns();
+        let mut scratch = FlightReport::default();
+        loop {
+            let now = self.clock.now_ns();
+            self.ingest_mocap(now, &mut scratch);
+            if let Some(e) = self.mocap.failed.clone() {
+                return Err(FlightError::Mocap(e));
+            }
+            let missing: Vec<String> = (0..self.drones.len())
+                .filter(|&i| self.mocap.estimate(i, now).is_none())
+                .map(|i| self.cfg.drones[i].rigid_body.to_string())
+                .collect();
+            if missing.is_empty() {
+                return Ok(now);
+            }
+            if now - start > s_to_ns(MOCAP_WAIT_S) {
+                return Err(FlightError::NoMocap(missing, MOCAP_WAIT_S));
+            }
+            self.clock.sleep_until(now + 10_000_000).await;
+        }
+    }
+
+    /// Flights that start in the air: arm, and stream hover setpoints where each drone is
+    /// until every link is ready (a PX4 engages offboard only under a setpoint stream).
+    async fn wait_for_links(&mut self, obs: &mut dyn FlightObserver) -> Result<u64, FlightError> {
+        let start = self.clock.now_ns();
+        let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
+        let mut scratch = FlightReport::default();
+        for d in &mut self.drones {
+            if let Err(e) = d.link.send(start, &Command::Arm) {
+                tracing::warn!(drone = %d.name, error = %e, "arm not sent");
+            }
+        }
+        let mut t = start;
+        loop {
+            self.poll_links(t, &mut scratch, obs);
+            let waiting: Vec<String> = self
+                .drones
+                .iter()
+                .filter(|d| !d.link.ready())
+                .map(|d| d.link.failure().map_or_else(|| d.name.clone(), |why| format!("{}: {why}", d.name)))
+                .collect();
+            if waiting.is_empty() {
+                return Ok(t);
+            }
+            if self.drones.iter().any(|d| d.link.failure().is_some()) || t - start > s_to_ns(LINK_WAIT_S) {
+                return Err(FlightError::LinksNotReady(waiting, LINK_WAIT_S));
+            }
+            self.ingest_mocap(t, &mut scratch);
+            for i in 0..self.drones.len() {
+                let pos = self.mocap.estimate(i, t).map_or(self.cfg.drones[i].start_world, |e| e.state.pos_world);
+                if let Ok(sp) = Setpoint::hover(pos) {
+                    let d = &mut self.drones[i];
+                    if let Err(e) = d.link.send(t, &Command::Setpoint(sp)) {
+                        tracing::warn!(drone = %d.name, error = %e, "hold setpoint not sent");
+                    }
+                }
+            }
+            t += tick_ns;
+            self.clock.sleep_until(t).await;
+        }
+    }
+
+    /// The station's estimate of drone `i` (for tests and the console).
+    pub fn estimate(&self, i: usize, t_ns: u64) -> Option<State> {
+        self.mocap.estimate(i, t_ns).map(|e| e.state)
+    }
+}

@@ -1,0 +1,183 @@
+//! One synchronous DMPC round: the controllers of the drones flying their mission solve in
+//! parallel (one tokio task each) against what the bus delivered; every other drone's
+//! take-off, hold or landing is shared as an obstacle.
+
+use std::{sync::Arc, time::Instant};
+
+use skein_mpc::{ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, Plan, StepError, StepInput};
+use skein_supervisor::{DroneState, Reason, Request};
+use skein_types::{DroneId, State};
+use tokio::sync::mpsc;
+
+use super::{FlightReport, OutcomeCounts, Swarm};
+use crate::observer::{DroneRoundView, EventLevel, FlightObserver, RoundView};
+
+/// What the coordinator tells a drone task.
+pub(crate) enum TaskMsg {
+    /// Adopt this plan as the controller's own (the initial hold plan, or the take-off or
+    /// hold the drone flew before its mission (re)starts).
+    Seed(Arc<Plan>),
+    /// Run a round.
+    Round { t_ns: u64, measured: State, inbox: Vec<(DroneId, Arc<Plan>)> },
+}
+
+/// A controller step's result: plan, outcome, active constraints, near-term slack.
+type StepResult = (Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64);
+
+/// What a drone task answers.
+pub(crate) struct RoundOutput {
+    result: Result<StepResult, StepError>,
+    step_us: f64,
+}
+
+/// Spawn the task that owns one controller; it solves each round it is handed.
+pub(crate) fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<TaskMsg>, mpsc::Receiver<RoundOutput>) {
+    let (in_tx, mut in_rx) = mpsc::channel::<TaskMsg>(4);
+    let (out_tx, out_rx) = mpsc::channel::<RoundOutput>(1);
+    tokio::spawn(async move {
+        while let Some(msg) = in_rx.recv().await {
+            let (t_ns, measured, inbox) = match msg {
+                TaskMsg::Seed(plan) => {
+                    ctrl.seed(plan.as_ref().clone());
+                    continue;
+                }
+                TaskMsg::Round { t_ns, measured, inbox } => (t_ns, measured, inbox),
+            };
+            let neighbours: Vec<Neighbour<'_>> =
+                inbox.iter().map(|(id, plan)| Neighbour { id: *id, plan: plan.as_ref() }).collect();
+            let started = Instant::now();
+            let result = ctrl.step(&StepInput { t_ns, measured, neighbours: &neighbours });
+            let step_us = started.elapsed().as_secs_f64() * 1e6;
+            let result = result.map(|o| (Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m));
+            if out_tx.send(RoundOutput { result, step_us }).await.is_err() {
+                break;
+            }
+        }
+    });
+    (in_tx, out_rx)
+}
+
+fn count(c: &mut OutcomeCounts, o: Outcome) {
+    match o {
+        Outcome::Optimal => c.optimal += 1,
+        Outcome::ReducedAccuracy => c.reduced += 1,
+        Outcome::Fallback { action: FallbackAction::KeepPrevious, .. } => c.keep_previous += 1,
+        Outcome::Fallback { action: FallbackAction::Brake, .. } => c.brake += 1,
+    }
+}
+
+impl Swarm {
+    /// The extra room neighbours keep round drone `i` while it is not flying its mission:
+    /// a lost drone's margin, and how far an old estimate may have drifted (`a t^2 / 2`).
+    fn obstacle_extra_m(&self, i: usize, t_ns: u64) -> f64 {
+        let sup = &self.drones[i].sup;
+        let c = sup.config();
+        let bad_s = sup.mocap_bad_s(t_ns).min(60.0);
+        let drift = (0.5 * c.drift_accel_mps2 * bad_s * bad_s).min(c.drift_radius_max_m);
+        let lost = if sup.state() == DroneState::Lost { c.lost_margin_m } else { 0.0 };
+        (lost + drift).min(c.drift_radius_max_m + c.lost_margin_m)
+    }
+
+    /// Put every drone that is not flying its mission on the bus as an obstacle, as if it had
+    /// shared its plan at the end of the previous round (it changed during its ticks).
+    fn share_obstacles(&mut self, round: u64, t_ns: u64) -> Vec<(usize, Arc<Plan>)> {
+        let mut shared = Vec::new();
+        for i in 0..self.drones.len() {
+            if self.drones[i].sup.state() == DroneState::Flying {
+                continue;
+            }
+            let extra = self.obstacle_extra_m(i, t_ns);
+            let Some(plan) = self.drones[i].obstacle_plan(extra) else { continue };
+            match round.checked_sub(1) {
+                Some(prev) => self.bus.publish(prev, i, plan.clone()),
+                None => self.bus.seed(i, plan.clone()),
+            }
+            shared.push((i, plan));
+        }
+        shared
+    }
+
+    /// One round at `t_ns`: obstacles shared, the flying drones' controllers stepped in
+    /// parallel (the barrier), their plans published.
+    pub(super) async fn run_round(
+        &mut self,
+        round: u64,
+        t_ns: u64,
+        report: &mut FlightReport,
+        obs: &mut dyn FlightObserver,
+    ) {
+        let shared = self.share_obstacles(round, t_ns);
+        self.bus.advance(round);
+        let mut inputs = Vec::new();
+        for i in 0..self.drones.len() {
+            if self.drones[i].sup.state() != DroneState::Flying {
+                continue;
+            }
+            let est = self.mocap.estimate(i, t_ns);
+            let measured = self.drones[i].measured(t_ns, est.as_ref());
+            let inbox = self.bus.inbox(i);
+            let msg = TaskMsg::Round { t_ns, measured, inbox: inbox.clone() };
+            if self.drones[i].tx.send(msg).await.is_ok() {
+                inputs.push((i, measured, inbox));
+            } else {
+                self.controller_lost(i, t_ns, obs, "its controller task stopped");
+            }
+        }
+        let mut outputs = Vec::with_capacity(inputs.len());
+        for (i, measured, inbox) in inputs {
+            let Some(out) = self.drones[i].rx.recv().await else {
+                self.controller_lost(i, t_ns, obs, "its controller task stopped");
+                continue;
+            };
+            match out.result {
+                Ok(step) => outputs.push((i, measured, inbox, step, out.step_us)),
+                Err(e) => self.controller_lost(i, t_ns, obs, &format!("its controller failed: {e}")),
+            }
+        }
+        for (i, _, _, (plan, outcome, _, slack), step_us) in &outputs {
+            report.step_us.push(*step_us);
+            report.max_slack_m = report.max_slack_m.max(*slack);
+            count(&mut report.outcomes, *outcome);
+            let failed = matches!(outcome, Outcome::Fallback { .. });
+            if let Outcome::Fallback { status, action } = outcome {
+                let msg = format!("round {round}: no usable QP solution ({status:?}), {action:?}");
+                self.event(t_ns, EventLevel::Warning, *i, &msg, obs);
+            }
+            self.bus.publish(round, *i, plan.clone());
+            self.drones[*i].on_solve(plan.clone(), failed);
+        }
+        let views: Vec<DroneRoundView<'_>> = outputs
+            .iter()
+            .map(|(i, measured, inbox, (plan, outcome, constraints, _), step_us)| DroneRoundView {
+                drone: *i,
+                measured: *measured,
+                inbox,
+                plan,
+                outcome: *outcome,
+                step_us: *step_us,
+                constraints,
+            })
+            .collect();
+        let seeds = std::mem::take(&mut self.seeds);
+        let links: Vec<_> = self.drones.iter().map(|d| d.link.stats()).collect();
+        let mocap = self.mocap.stats(self.cfg.mpc.h_s);
+        let supervisors = self.supervisor_views(t_ns);
+        let view = RoundView {
+            round,
+            t_ns,
+            drones: &views,
+            shared: &shared,
+            seeds: &seeds,
+            links: &links,
+            mocap: &mocap,
+            supervisors: &supervisors,
+        };
+        obs.on_round(&view);
+    }
+
+    /// A drone whose controller cannot plan any more lands.
+    fn controller_lost(&mut self, i: usize, t_ns: u64, obs: &mut dyn FlightObserver, why: &str) {
+        self.event(t_ns, EventLevel::Error, i, why, obs);
+        self.request(i, t_ns, Request::Land, Reason::Aborted, obs);
+    }
+}
