@@ -91,7 +91,9 @@ pub struct FlightMetrics {
     min_distance_m: f64,
     min_scaled_m: f64,
     collided: Vec<bool>,
-    reached_since_ns: Vec<Option<u64>>,
+    /// Per drone, the intervals it spent at its goal: (from, until), the last maybe open.
+    at_goal: Vec<Vec<(u64, Option<u64>)>>,
+    mission_end_ns: Option<u64>,
     outside_workspace: Vec<bool>,
     samples: u64,
 }
@@ -106,7 +108,8 @@ impl FlightMetrics {
             min_distance_m: f64::INFINITY,
             min_scaled_m: f64::INFINITY,
             collided: vec![false; n * n.saturating_sub(1) / 2],
-            reached_since_ns: vec![None; n],
+            at_goal: vec![Vec::new(); n],
+            mission_end_ns: None,
             outside_workspace: vec![false; n],
             samples: 0,
             cfg,
@@ -140,8 +143,13 @@ impl FlightMetrics {
         for i in 0..n {
             let at_goal = (pos_world[i] - self.cfg.goals_world[i]).norm() < self.cfg.goal_tol_m
                 && vel_world[i].norm() < self.cfg.goal_vel_tol_mps;
-            let since = &mut self.reached_since_ns[i];
-            *since = if at_goal { Some(since.unwrap_or(t_ns)) } else { None };
+            let visits = &mut self.at_goal[i];
+            match visits.last_mut() {
+                Some((_, until @ None)) if !at_goal => *until = Some(t_ns),
+                Some((_, None)) => {}
+                _ if at_goal => visits.push((t_ns, None)),
+                _ => {}
+            }
             let p = pos_world[i];
             let inside = (0..3).all(|d| p[d] >= self.cfg.workspace_min[d] && p[d] <= self.cfg.workspace_max[d]);
             self.outside_workspace[i] |= !inside;
@@ -154,22 +162,35 @@ impl FlightMetrics {
         self.t0_ns = Some(t0_ns);
     }
 
+    /// Judge arrival at `t_ns`, the end of the mission, instead of at the last sample: a
+    /// flight that lands afterwards ends with every drone on the floor below its goal.
+    pub fn set_mission_end_ns(&mut self, t_ns: u64) {
+        self.mission_end_ns = Some(t_ns);
+    }
+
+    /// When drone `i`'s stay at its goal that covers the judging instant began.
+    fn arrived_ns(&self, i: usize) -> Option<u64> {
+        let at = self.mission_end_ns.unwrap_or(self.last_ns);
+        let covers = |&&(from, until): &&(u64, Option<u64>)| from <= at && until.is_none_or(|u| u > at);
+        self.at_goal[i].iter().rev().find(covers).map(|v| v.0)
+    }
+
     /// Number of samples observed.
     pub fn samples(&self) -> u64 {
         self.samples
     }
 
-    /// Drones currently at their goal.
+    /// Drones at their goal at the end (of the mission, if set; else of the samples).
     pub fn reached(&self) -> usize {
-        self.reached_since_ns.iter().filter(|r| r.is_some()).count()
+        (0..self.at_goal.len()).filter(|&i| self.arrived_ns(i).is_some()).count()
     }
 
-    /// Time (s, from the first sample) at which the last drone reached its goal for good.
+    /// Time (s, from the start) at which the last drone reached its goal for good.
     pub fn transition_time_s(&self) -> Option<f64> {
         let t0 = self.t0_ns?;
         let mut latest = 0;
-        for r in &self.reached_since_ns {
-            latest = latest.max((*r)?);
+        for i in 0..self.at_goal.len() {
+            latest = latest.max(self.arrived_ns(i)?);
         }
         Some(ns_to_s(latest.saturating_sub(t0)))
     }
@@ -257,6 +278,13 @@ mod tests {
         assert_eq!(m.transition_time_s(), Some(3.0));
         assert_eq!(m.reached(), 2);
         assert_eq!(m.workspace_violations(), 0);
+        // The swarm lands afterwards: arrival is judged at the end of the mission.
+        m.observe(5_000_000_000, &[g[0] - Vec3::new(0.0, 0.0, 1.0), g[1] - Vec3::new(0.0, 0.0, 1.0)], &z);
+        assert_eq!(m.reached(), 0);
+        m.set_mission_end_ns(4_000_000_000);
+        assert_eq!((m.reached(), m.transition_time_s()), (2, Some(3.0)));
+        m.set_mission_end_ns(2_500_000_000);
+        assert_eq!((m.reached(), m.transition_time_s()), (1, None));
     }
 
     #[test]

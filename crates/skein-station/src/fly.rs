@@ -21,9 +21,12 @@ use skein_transport::{
 };
 use skein_types::{Clock, Setpoint, State};
 
+use skein_supervisor::{Reason, Request};
+
 use crate::{
+    OperatorCommand,
     clock::WallClock,
-    config::{FlightConfig, MocapKind},
+    config::{FlightConfig, MocapKind, StartOn},
     flightlog::FlightLog,
     observer::{EventLevel, FlightObserver, RoundView},
     sim::metrics_config,
@@ -48,6 +51,9 @@ pub enum FlyError {
     /// The async runtime could not start.
     #[error("async runtime")]
     Runtime(#[from] std::io::Error),
+    /// The config starts the drones in the air, which only SITL can.
+    #[error("`fly.start = \"air\"` is for SITL only: real drones take off from the floor (fly.start = \"ground\")")]
+    AirStart,
 }
 
 /// What a real flight did.
@@ -103,6 +109,9 @@ fn open_mocap(cfg: &FlightConfig, clock: Arc<dyn Clock>) -> Result<Box<dyn Mocap
 
 /// Fly `cfg` for real, logging to `log` if given.
 pub fn fly(cfg: &FlightConfig, log: Option<PathBuf>) -> Result<FlyOutcome, FlyError> {
+    if cfg.fly.start == StartOn::Air {
+        return Err(FlyError::AirStart);
+    }
     if let Some(d) = cfg.drones.iter().find(|d| matches!(d.uri, LinkUri::Sitl { .. })) {
         return Err(FlyError::Link(
             d.name.clone(),
@@ -123,14 +132,62 @@ pub fn fly(cfg: &FlightConfig, log: Option<PathBuf>) -> Result<FlyOutcome, FlyEr
         }
         let mut obs = EstimateMetrics { inner: rec, metrics: FlightMetrics::new(metrics_config(cfg)) };
         let started = Instant::now();
-        let swarm = Swarm::new(cfg.clone(), Arc::new(clock), mocap, links, 0)?;
-        let report = swarm.run_observed(&mut obs).await?;
+        let mut swarm = Swarm::new(cfg.clone(), Arc::new(clock), mocap, links, 0)?;
+        let signals = tokio::spawn(forward_signals(swarm.commands()));
+        let flown = swarm.run_observed(&mut obs).await;
+        signals.abort();
+        let report = match flown {
+            Ok(report) => report,
+            Err(e) => {
+                // Nothing flew (preflight, a cancel): still close the log, with what it saw.
+                let _ = obs
+                    .inner
+                    .finish(&obs.metrics.summary(&[], started.elapsed().as_secs_f64()), &FlightReport::default());
+                return Err(e.into());
+            }
+        };
         let mut metrics = obs.metrics;
-        metrics.set_start_ns(report.t0_ns);
+        metrics.set_start_ns(report.takeoff_ns.unwrap_or(report.t0_ns));
+        if let Some(end) = report.mission_end_ns {
+            metrics.set_mission_end_ns(end);
+        }
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
         let written = obs.inner.finish(&summary, &report);
         Ok(FlyOutcome { summary, report, log: log.map(|p| (p, written)) })
     })
+}
+
+/// Turn Ctrl-C and SIGTERM into commands: the first lands every drone, the next ones stop
+/// every motor. Runs until aborted.
+pub async fn forward_signals(tx: std::sync::mpsc::Sender<OperatorCommand>) {
+    #[cfg(unix)]
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+    for n in 0u32.. {
+        #[cfg(unix)]
+        let terminated = async {
+            match term.as_mut() {
+                Some(t) => {
+                    t.recv().await;
+                }
+                None => std::future::pending::<()>().await,
+            }
+        };
+        #[cfg(not(unix))]
+        let terminated = std::future::pending::<()>();
+        tokio::select! {
+            r = tokio::signal::ctrl_c() => if r.is_err() { return },
+            () = terminated => {}
+        }
+        let (request, what) = if n == 0 {
+            (Request::Land, "landing every drone (again: stop every motor)")
+        } else {
+            (Request::EmergencyStop, "emergency stop: cutting every motor")
+        };
+        eprintln!("skein: interrupted: {what}");
+        if tx.send(OperatorCommand { drone: None, request, reason: Reason::Shutdown }).is_err() {
+            return;
+        }
+    }
 }
 
 /// The flight log, plus flight metrics computed from the station's estimates at each tick.

@@ -24,7 +24,7 @@ use skein_log::LogError;
 
 use crate::{
     clock::PacedClock,
-    config::{FlightConfig, MocapKind},
+    config::{FlightConfig, MocapKind, StartOn},
     flightlog::FlightLog,
     live::LiveServer,
     observer::{FlightObserver, NoObserver},
@@ -126,6 +126,7 @@ pub fn run_sim_with(cfg: &FlightConfig, seed: u64, options: &SimOptions) -> Resu
         let mut rig = SitlRig::with_transport(cfg, seed, options.transport)?;
         if options.realtime || options.live.is_some() {
             rig.clock = Arc::new(PacedClock::new(rig.clock));
+            rig.signals = true;
         }
         if options.log.is_none() && options.live.is_none() {
             return rig.fly(cfg, seed).await;
@@ -157,6 +158,8 @@ pub struct SitlRig {
     pub clock: Arc<dyn Clock>,
     /// The simulated mocap system.
     pub mocap: Box<dyn MocapSource>,
+    /// Turn Ctrl-C into commands (land all, then stop all), for flights paced on wall time.
+    pub signals: bool,
 }
 
 impl SitlRig {
@@ -191,7 +194,7 @@ impl SitlRig {
         };
         let Some(mut host) = host else {
             let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
-            return Ok(Self { links, clock: Arc::new(sitl.clock()), mocap, sitl });
+            return Ok(Self { links, clock: Arc::new(sitl.clock()), mocap, sitl, signals: false });
         };
         if let Some(server) = natnet {
             host = host.with_natnet(server, cfg.mocap.up_axis());
@@ -202,7 +205,7 @@ impl SitlRig {
             _ => Box::new(sitl.mocap()),
         };
         let clock: Arc<dyn Clock> = Arc::new(clock);
-        Ok(Self { sitl, links, clock, mocap })
+        Ok(Self { sitl, links, clock, mocap, signals: false })
     }
 
     /// Fly `cfg` through this rig's seams and collect the ground truth.
@@ -218,15 +221,23 @@ impl SitlRig {
         obs: &mut dyn FlightObserver,
     ) -> Result<SimOutcome, SimError> {
         let started = Instant::now();
-        let swarm = Swarm::new(cfg.clone(), self.clock, self.mocap, self.links, seed)?;
-        let report = swarm.run_observed(obs).await?;
+        let mut swarm = Swarm::new(cfg.clone(), self.clock, self.mocap, self.links, seed)?;
+        let signals = self.signals.then(|| tokio::spawn(crate::fly::forward_signals(swarm.commands())));
+        let flown = swarm.run_observed(obs).await;
+        if let Some(s) = signals {
+            s.abort();
+        }
+        let report = flown?;
         let (metrics, final_pos_world) = {
             let mut w = self.sitl.world();
             let finals = w.drones().iter().map(|d| d.state.pos_world).collect();
             (w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?, finals)
         };
         let mut metrics = metrics;
-        metrics.set_start_ns(report.t0_ns);
+        metrics.set_start_ns(report.takeoff_ns.unwrap_or(report.t0_ns));
+        if let (Some(end), StartOn::Ground) = (report.mission_end_ns, cfg.fly.start) {
+            metrics.set_mission_end_ns(end);
+        }
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
         Ok(SimOutcome { summary, report, metrics, final_pos_world, log: None })
     }

@@ -142,11 +142,50 @@ fn main() -> std::process::ExitCode {
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) if is_broken_pipe(&e) => std::process::ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<Unclean>().is_some() => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// A flight that flew but did not end with every drone landed and its motors stopped (a drone
+/// lost, its motors cut, or the flight aborted): exit code 2.
+#[derive(Debug)]
+struct Unclean(String);
+
+impl std::fmt::Display for Unclean {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Unclean {}
+
+/// Each drone's lifecycle as it ended, one line each; `Err` when a ground flight did not end
+/// with every drone landed and its motors stopped.
+fn print_lifecycle(cfg: &skein_station::FlightConfig, r: &skein_station::FlightReport) -> Result<()> {
+    use skein_supervisor::{DroneState, Reason};
+    let ground = cfg.fly.start == skein_station::config::StartOn::Ground;
+    let mut bad = Vec::new();
+    for (i, (d, (state, reason))) in cfg.drones.iter().zip(&r.final_states).enumerate() {
+        let path: Vec<String> =
+            r.transitions.iter().filter(|(j, _)| *j == i).map(|(_, t)| format!("{} ({})", t.to, t.reason)).collect();
+        let path = if path.is_empty() { state.to_string() } else { path.join(" > ") };
+        say!("  drone {:<8} {path}", d.name);
+        let landed = *state == DroneState::Stopped && *reason == Reason::MotorsStopped;
+        if ground && !landed {
+            bad.push(format!("{} ended {state} ({reason})", d.name));
+        }
+    }
+    if let Some(why) = &r.aborted {
+        bad.push(format!("the station aborted the mission: {why}"));
+    }
+    if bad.is_empty() { Ok(()) } else { Err(Unclean(bad.join("; ")).into()) }
 }
 
 /// True when the error is stdout having been closed by the reader (e.g. `skein sim | head`).
@@ -257,6 +296,11 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         r.outcomes.brake,
         r.max_slack_m
     );
+    let lifecycle = if cfg.fly.start == skein_station::config::StartOn::Ground || !r.transitions.is_empty() {
+        print_lifecycle(&cfg, r)
+    } else {
+        Ok(())
+    };
     match &out.log {
         Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
         Some((path, Err(e))) => eprintln!("warning: flight log {} incomplete: {e}", path.display()),
@@ -266,7 +310,7 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         write_json(path, &out.summary)?;
         say!("  summary written to {}", path.display());
     }
-    Ok(())
+    lifecycle
 }
 
 /// `runs/<config name>-<UTC time>.mcap`.
@@ -442,8 +486,9 @@ fn fly(config: &Path, log: Option<Option<PathBuf>>) -> Result<()> {
             Err(e) => say!("  log          {} FAILED: {e}", path.display()),
         }
     }
+    print_lifecycle(&cfg, r)?;
     if !r.completed {
-        bail!("the flight did not complete within mission.max_time_s");
+        return Err(Unclean("the mission did not complete: not every drone arrived (see above)".into()).into());
     }
     Ok(())
 }

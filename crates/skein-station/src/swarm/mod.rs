@@ -341,7 +341,7 @@ impl Swarm {
             && let Some(t_up) = taken_off
         {
             let busy = states.iter().any(|s| matches!(s, DroneState::Armed | DroneState::TakingOff));
-            let flying = states.iter().any(|s| *s == DroneState::Flying);
+            let flying = states.contains(&DroneState::Flying);
             if settled && flying && !busy {
                 report.completed = true;
                 report.mission_end_ns = Some(t_ns);

@@ -96,9 +96,7 @@ impl Swarm {
             out.push(PreflightFailure { drone: self.drones[i].name.clone(), check, detail });
         };
         let fly = &self.cfg.fly;
-        for i in 0..self.drones.len() {
-            let d = &self.drones[i];
-            let c = &self.cfg.drones[i];
+        for (i, (d, c)) in self.drones.iter().zip(&self.cfg.drones).enumerate() {
             if let Some(why) = d.link.failure() {
                 fail(&mut out, i, "link", why);
             } else if !d.ever_heard() {
