@@ -136,6 +136,9 @@ pub struct Estimate {
     pub age_s: f64,
     /// True once unseen for `stale_s`.
     pub stale: bool,
+    /// Measurements rejected in a row since the last accepted one (jumps, merges, attitude):
+    /// a run means the estimate and the measurements disagree.
+    pub rejected_in_row: u32,
 }
 
 #[derive(Debug, Clone)]
@@ -145,6 +148,7 @@ struct Track {
     stale: bool,
     candidate: Option<(Vec3, u64, u32)>,
     counters: BodyCounters,
+    rejected_in_row: u32,
 }
 
 /// The tracker of every body of a swarm.
@@ -167,6 +171,7 @@ impl Tracker {
             stale: false,
             candidate: None,
             counters: BodyCounters::default(),
+            rejected_in_row: 0,
         };
         Self { cfg, tracks: vec![track; bodies] }
     }
@@ -187,7 +192,14 @@ impl Tracker {
         let state = tr.filter.predict(t_ns)?;
         let age_s = tr.filter.last_t_ns().map_or(0.0, |t| t_ns.saturating_sub(t) as f64 * 1e-9);
         let sigma_m = self.cfg.noise_m + 0.5 * self.cfg.accel_max_mps2 * age_s * age_s;
-        Some(Estimate { state, quat_world_body: tr.quat, sigma_m, age_s, stale: tr.stale })
+        Some(Estimate {
+            state,
+            quat_world_body: tr.quat,
+            sigma_m,
+            age_s,
+            stale: tr.stale,
+            rejected_in_row: tr.rejected_in_row,
+        })
     }
 
     /// The gate of body `i` at `t_ns` (m).
@@ -248,6 +260,7 @@ impl Tracker {
                 Some((pj, _)) if self.fits(j, t_ns, &pj) => {
                     m[i] = None;
                     self.tracks[i].counters.rejected += 1;
+                    self.tracks[i].rejected_in_row += 1;
                     events.push(TrackEvent::Merged { body: i, onto: j });
                 }
                 // The neighbour is unseen or elsewhere: an ordinary jump, gated below.
@@ -268,6 +281,7 @@ impl Tracker {
             if tr.filter.update(t_ns, p).is_ok() {
                 tr.quat = q;
                 tr.counters.accepted += 1;
+                tr.rejected_in_row = 0;
             }
             return;
         };
@@ -280,10 +294,12 @@ impl Tracker {
                 tr.quat = q;
                 tr.candidate = None;
                 tr.counters.accepted += 1;
+                tr.rejected_in_row = 0;
             }
             return;
         }
         tr.counters.rejected += 1;
+        tr.rejected_in_row += 1;
         events.push(if spun {
             TrackEvent::AttitudeJump { body: i, angle_rad: turn }
         } else {
@@ -300,6 +316,7 @@ impl Tracker {
                 tr.filter = filter;
                 tr.quat = q;
                 tr.candidate = None;
+                tr.rejected_in_row = 0;
                 events.push(TrackEvent::Reacquired { body: i, frames: k + 1 });
             }
         }

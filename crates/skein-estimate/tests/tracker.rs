@@ -76,10 +76,12 @@ fn a_twenty_centimetre_jump_is_rejected() {
             jumps += 1;
         }
         assert!((pos(&tr, 0, k) - a).norm() < 0.01);
+        assert_eq!(tr.estimate(0, k * DT_NS).unwrap().rejected_in_row as u64, k - 99, "a run of disagreement");
     }
     assert_eq!(jumps, 3);
     assert!(tr.update(103 * DT_NS, &[Some((truth(103)[0], q())), Some((truth(103)[1], q()))]).is_empty());
     assert_eq!(tr.counters(0).unwrap().rejected, 3);
+    assert_eq!(tr.estimate(0, 103 * DT_NS).unwrap().rejected_in_row, 0, "an accepted measurement ends it");
 }
 
 #[test]

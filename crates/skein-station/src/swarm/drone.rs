@@ -37,6 +37,8 @@ const CRAZYFLIE_STOPS: u32 = 3;
 const MAVLINK_STOP_PERIOD_NS: u64 = 500_000_000;
 /// An emergency stop goes out this many times.
 const EMERGENCY_STOPS: u32 = 3;
+/// Measurements rejected in a row after which the estimate is not trusted.
+const INCONSISTENT_REJECTS: u32 = 3;
 /// Shortest landing (s).
 const MIN_LANDING_S: f64 = 0.5;
 
@@ -165,7 +167,7 @@ impl Drone {
     pub fn observe(&self, t_ns: u64, est: Option<&Estimate>) -> Observation {
         Observation {
             mocap_age_s: est.map(|e| e.age_s),
-            estimate_ok: est.is_some_and(|e| e.state.is_finite()),
+            estimate_ok: est.is_some_and(|e| e.state.is_finite() && e.rejected_in_row < INCONSISTENT_REJECTS),
             pos_world: est.map(|e| e.state.pos_world),
             vel_world: est.map_or(Vec3::zeros(), |e| e.state.vel_world),
             link_silent_s: self.silent_s(t_ns),
