@@ -108,6 +108,7 @@ fn engage_autopilot(
     let sp = Setpoint::hover(Vec3::new(0.0, 0.0, 1.0)).unwrap();
     let mut t = 0;
     let mut telemetry = Vec::new();
+    link.send(t, &LinkCommand::Arm).unwrap();
     while (t as f64) < seconds * 1e9 {
         link.poll(t, &mut telemetry).unwrap();
         if link.ready() {

@@ -434,6 +434,7 @@ mod tests {
         let (me, gcs) = (Endpoint::autopilot(1), Endpoint::GCS);
         let mut model = Px4Model::new(autopilot, me);
         let mut seq = OffboardSequencer::new(me);
+        seq.engage(0);
         let (mut up, mut down) = (MavCodec::new(gcs, Some([3; 32])), MavCodec::new(me, Some([3; 32])));
         let mut state = State::at_rest(Vec3::zeros());
         for step in 0..200u64 {

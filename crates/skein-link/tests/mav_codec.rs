@@ -5,12 +5,14 @@
 use mavlink::{MAVLinkV1MessageRaw, MavHeader as RawHeader};
 use proptest::prelude::*;
 use skein_link::mav::{
-    Endpoint, MavCmd, MavCodec, MavError, MavHeader, MavMessage, command_long, heartbeat_gcs, odometry,
-    setpoint_local_ned, signing_timestamp, sys_status, vision_position_estimate,
+    Endpoint, LandedState, MavCmd, MavCodec, MavError, MavHeader, MavMessage, command_long, extended_sys_state,
+    heartbeat_gcs, odometry, setpoint_local_ned, signing_timestamp, sys_status, vision_position_estimate,
 };
 use skein_types::{Setpoint, UnitQuaternion, Vec3};
 
 const KEY: [u8; 32] = [7; 32];
+const LANDED: [LandedState; 5] =
+    [LandedState::Undefined, LandedState::OnGround, LandedState::InAir, LandedState::Takeoff, LandedState::Landing];
 const T0: u64 = 1_750_000_000_000_000_000; // 2025, Unix ns
 
 fn vehicle() -> Endpoint {
@@ -220,12 +222,13 @@ fn arb_message() -> impl Strategy<Value = MavMessage> {
     (arb_vec(), arb_vec(), arb_vec(), -3.2f64..3.2, any::<u32>(), any::<u8>(), (-3.0f64..3.0, -1.5f64..1.5)).prop_map(
         |(p, v, a, yaw, t, pick, (r, pt))| {
             let q = UnitQuaternion::from_euler_angles(r, pt, yaw);
-            match pick % 6 {
+            match pick % 7 {
                 0 => setpoint_local_ned(&Setpoint::new(p, v, a, yaw).unwrap(), vehicle(), t),
                 1 => odometry(p, q, if t.is_multiple_of(2) { Some(v) } else { None }, u64::from(t)),
                 2 => vision_position_estimate(p, q, u64::from(t)),
                 3 => command_long(vehicle(), MavCmd::MAV_CMD_DO_SET_MODE, [p.x as f32; 7], pick),
                 4 => sys_status(a.x.abs(), Some(pick)),
+                5 => extended_sys_state(LANDED[usize::from(pick) % LANDED.len()]),
                 _ => heartbeat_gcs(),
             }
         },

@@ -7,9 +7,10 @@ use std::f64::consts::FRAC_PI_2;
 use proptest::prelude::*;
 use skein_link::mav::common::{MavFrame, MavModeFlag, PositionTargetTypemask as M};
 use skein_link::mav::{
-    Autopilot, Endpoint, MavCmd, MavError, MavMessage, MavResult, SETPOINT_TYPE_MASK, VehicleReport, command_ack,
-    heartbeat_gcs, heartbeat_vehicle, local_position_ned, odometry, px4_custom_mode, setpoint_from_message,
-    setpoint_local_ned, sys_status, vehicle_report, vision_position_estimate, wrap_angle,
+    Autopilot, Endpoint, LandedState, MavCmd, MavCodec, MavError, MavMessage, MavResult, SETPOINT_TYPE_MASK,
+    VehicleReport, command_ack, extended_sys_state, heartbeat_gcs, heartbeat_vehicle, local_position_ned, odometry,
+    px4_custom_mode, setpoint_from_message, setpoint_local_ned, sys_status, vehicle_report, vision_position_estimate,
+    wrap_angle,
 };
 use skein_types::{Setpoint, State, UnitQuaternion, Vec3};
 
@@ -162,6 +163,46 @@ fn ack_and_battery_reports() {
         Some(VehicleReport::Battery { volts: 11.1, remaining_pct: None })
     );
     assert_eq!(vehicle_report(&sys_status(f64::NAN, Some(5))), None);
+    let MavMessage::SYS_STATUS(unknown) = sys_status(15.2, None) else { panic!() };
+    assert_eq!((unknown.voltage_battery, unknown.battery_remaining), (15_200, -1), "-1: remaining unknown");
+    assert_eq!(
+        vehicle_report(&sys_status(15.2, Some(64))),
+        Some(VehicleReport::Battery { volts: 15.2, remaining_pct: Some(64) })
+    );
+}
+
+const LANDED: [LandedState; 5] =
+    [LandedState::Undefined, LandedState::OnGround, LandedState::InAir, LandedState::Takeoff, LandedState::Landing];
+
+#[test]
+fn extended_sys_state_reports_the_landed_state() {
+    let on_ground: Vec<Option<bool>> = LANDED.iter().map(|l| l.on_ground()).collect();
+    assert_eq!(on_ground, vec![None, Some(true), Some(false), Some(false), Some(false)]);
+    for (value, landed) in LANDED.into_iter().enumerate() {
+        let MavMessage::EXTENDED_SYS_STATE(e) = extended_sys_state(landed) else { panic!() };
+        assert_eq!(e.landed_state as usize, value, "MAV_LANDED_STATE numbering");
+        assert_eq!(e.vtol_state as u8, 0, "MAV_VTOL_STATE_UNDEFINED");
+        assert_eq!(vehicle_report(&extended_sys_state(landed)), Some(VehicleReport::ExtendedSysState { landed }));
+    }
+    assert!(LandedState::Landing.airborne() && !LandedState::Undefined.airborne());
+}
+
+#[test]
+fn an_unknown_landed_state_on_the_wire_is_a_typed_error() {
+    // EXTENDED_SYS_STATE (245) with landed_state 7: the codec refuses it, nothing panics.
+    let mut tx = MavCodec::new(Endpoint::autopilot(1), None);
+    let mut frame = tx.encode(&extended_sys_state(LandedState::InAir), 0).unwrap();
+    assert_eq!(frame[10 + 1], 2, "landed_state is the payload's second byte");
+    frame[11] = 7;
+    let n = frame.len();
+    let crc = {
+        use skein_link::mav::Message;
+        skein_link::mav::mavlink::calculate_crc(&frame[1..n - 2], MavMessage::extra_crc(245))
+    };
+    frame[n - 2..].copy_from_slice(&crc.to_le_bytes());
+    let mut rx = MavCodec::new(Endpoint::GCS, None);
+    let decoded = rx.decode_datagram(&frame);
+    assert!(matches!(decoded[..], [Err(MavError::Malformed { msg_id: 245, .. })]), "{decoded:?}");
 }
 
 fn arb_vec(r: f64) -> impl Strategy<Value = Vec3> {
@@ -197,6 +238,33 @@ proptest! {
     fn battery_round_trip(mv in 0u16..65535, pct in proptest::option::of(0u8..=100)) {
         let volts = f64::from(mv) / 1000.0;
         prop_assert_eq!(vehicle_report(&sys_status(volts, pct)), Some(VehicleReport::Battery { volts, remaining_pct: pct }));
+    }
+
+    #[test]
+    fn extended_sys_state_round_trip_through_the_wire(pick in 0usize..5, vtol in 0u8..5, seq in any::<u8>()) {
+        use skein_link::mav::common::{EXTENDED_SYS_STATE_DATA, MavVtolState};
+        let landed = LANDED[pick];
+        let vtol_state = [
+            MavVtolState::MAV_VTOL_STATE_UNDEFINED, MavVtolState::MAV_VTOL_STATE_TRANSITION_TO_FW,
+            MavVtolState::MAV_VTOL_STATE_TRANSITION_TO_MC, MavVtolState::MAV_VTOL_STATE_MC, MavVtolState::MAV_VTOL_STATE_FW,
+        ][usize::from(vtol)];
+        let msg = MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA { vtol_state, landed_state: landed.to_mav() });
+        let mut tx = MavCodec::new(Endpoint::autopilot(seq.max(1)), None);
+        let mut rx = MavCodec::new(Endpoint::GCS, None);
+        let frames = rx.decode_datagram(&tx.encode(&msg, 0).unwrap());
+        let [Ok((_, back))] = &frames[..] else { return Err(TestCaseError::fail(format!("{frames:?}"))) };
+        prop_assert_eq!(vehicle_report(back), Some(VehicleReport::ExtendedSysState { landed }));
+        prop_assert_eq!(LandedState::from_mav(landed.to_mav()), landed);
+    }
+
+    #[test]
+    fn battery_round_trip_through_the_wire(mv in 0u16..65535, pct in proptest::option::of(0u8..=100)) {
+        let volts = f64::from(mv) / 1000.0;
+        let mut tx = MavCodec::new(Endpoint::autopilot(1), None);
+        let mut rx = MavCodec::new(Endpoint::GCS, None);
+        let frames = rx.decode_datagram(&tx.encode(&sys_status(volts, pct), 0).unwrap());
+        let [Ok((_, back))] = &frames[..] else { return Err(TestCaseError::fail(format!("{frames:?}"))) };
+        prop_assert_eq!(vehicle_report(back), Some(VehicleReport::Battery { volts, remaining_pct: pct }));
     }
 
     #[test]

@@ -1,5 +1,6 @@
-//! OffboardSequencer transitions: happy paths (PX4, ArduCopter), NACK and retry exhaustion,
-//! stream stopped before engage, heartbeat loss, leaving the mode.
+//! OffboardSequencer transitions once the station has engaged it: happy paths (PX4, ArduCopter),
+//! NACK and retry exhaustion, stream stopped before engage, heartbeat loss, leaving the mode.
+//! (Standby before `engage`, disarming and the end of a flight: `mav_lifecycle.rs`.)
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -29,8 +30,11 @@ struct Sim {
 }
 
 impl Sim {
+    /// Engaged by the station at t = 0 (before the first heartbeat).
     fn new() -> Self {
-        Sim { seq: OffboardSequencer::new(Endpoint::autopilot(1)), t: 0, stream: true, sent: Vec::new() }
+        let mut seq = OffboardSequencer::new(Endpoint::autopilot(1));
+        seq.engage(0);
+        Sim { seq, t: 0, stream: true, sent: Vec::new() }
     }
 
     fn run_until(
@@ -161,6 +165,7 @@ fn stream_stopped_before_engage() {
 fn warmup_restarts_after_a_gap() {
     let mut seq = OffboardSequencer::new(Endpoint::autopilot(1));
     seq.on_report(0, &hb(Autopilot::Px4, false, false));
+    seq.engage(0);
     for t in (0..=800).step_by(100) {
         seq.on_setpoint_sent(t * MS);
         assert!(seq.poll(t * MS).is_none());
@@ -244,7 +249,7 @@ fn ardupilot_guided_arm_takeoff() {
     );
     assert_eq!(sim.seq.state(), OffboardState::Engaged);
     assert!(sim.seq.wants_setpoints());
-    // No warm-up for ArduPilot: the mode is requested at the first heartbeat.
+    // No warm-up for ArduPilot: engaged before it, the mode is requested at the first heartbeat.
     assert_eq!(sim.sent[0].0, 0);
 }
 

@@ -279,6 +279,12 @@ impl Swarm {
         let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
         let mut scratch = FlightReport::default();
         let mut t = start;
+        // Allow the motors to spin: a MAVLink vehicle switches mode and arms only after this.
+        for d in &mut self.drones {
+            if let Err(e) = d.link.send(t, &Command::Arm) {
+                tracing::warn!(drone = %d.name, error = %e, "arm request not sent");
+            }
+        }
         loop {
             self.poll_links(t, &mut scratch, obs);
             let waiting: Vec<String> = self

@@ -1,6 +1,12 @@
 //! One PX4 or ArduPilot vehicle on a [`MavHub`]: setpoints out as SET_POSITION_TARGET_LOCAL_NED,
-//! mocap out as ODOMETRY, a GCS heartbeat at 1 Hz, the offboard/GUIDED engagement sequence, and
-//! HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK and SYS_STATUS in.
+//! mocap out as ODOMETRY, a GCS heartbeat at 1 Hz, the offboard/GUIDED engagement sequence (only
+//! after `Command::Arm`), the disarm (`Command::StopMotors`) and the forced disarm
+//! (`Command::EmergencyStop`), and HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS and
+//! EXTENDED_SYS_STATE in.
+//!
+//! Every frame from the vehicle's system id and autopilot component counts in
+//! `LinkStats::received`, whether or not we read its message (PX4 and ArduPilot stream
+//! attitude, position and status at tens of hertz), so a live vehicle's count keeps growing.
 
 use std::time::Instant;
 
@@ -26,6 +32,12 @@ pub struct MavVehicleLink {
     /// Command sent and awaiting its COMMAND_ACK, with the wall time it left.
     pending_ack: Option<(mav::MavCmd, Instant)>,
     last_mode: Option<String>,
+    /// Armed flag of the last HEARTBEAT.
+    armed: Option<bool>,
+    /// On the ground, from the last EXTENDED_SYS_STATE.
+    landed: Option<bool>,
+    /// The last `(armed, landed)` reported as `Telemetry::Status`.
+    last_status: Option<(Option<bool>, Option<bool>)>,
 }
 
 impl MavVehicleLink {
@@ -39,6 +51,9 @@ impl MavVehicleLink {
             t0_ns: None,
             pending_ack: None,
             last_mode: None,
+            armed: None,
+            landed: None,
+            last_status: None,
         }
     }
 
@@ -64,7 +79,7 @@ impl MavVehicleLink {
             self.next_heartbeat_ns = t_ns + HEARTBEAT_PERIOD_NS;
             self.send_message(&mav::heartbeat_gcs())?;
         }
-        if let Some(msg) = self.sequencer.poll(t_ns) {
+        while let Some(msg) = self.sequencer.poll(t_ns) {
             if let MavMessage::COMMAND_LONG(c) = &msg {
                 self.pending_ack = Some((c.command, Instant::now()));
             }
@@ -103,13 +118,36 @@ impl MavVehicleLink {
                     out.push(Telemetry::Mode { t_ns, mode: mode.clone() });
                     self.last_mode = Some(mode);
                 }
+                self.armed = Some(*armed);
+                self.report_status(t_ns, out);
             }
+            VehicleReport::ExtendedSysState { landed } => {
+                self.landed = landed.on_ground();
+                self.report_status(t_ns, out);
+            }
+        }
+    }
+
+    /// `Telemetry::Status` when the armed flag or the landed state changed.
+    fn report_status(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) {
+        let now = (self.armed, self.landed);
+        if self.last_status != Some(now) {
+            out.push(Telemetry::Status { t_ns, armed: now.0, landed: now.1 });
+            self.last_status = Some(now);
         }
     }
 }
 
 impl Link for MavVehicleLink {
     fn send(&mut self, t_ns: u64, cmd: &Command) -> Result<(), LinkError> {
+        // The sequencer owns arming and disarming: it sends (and resends) the commands.
+        match cmd {
+            Command::Arm => self.sequencer.engage(t_ns),
+            Command::StopMotors => self.sequencer.disarm(t_ns),
+            // Flight termination: MAV_CMD_COMPONENT_ARM_DISARM with the force magic 21196.
+            Command::EmergencyStop => self.sequencer.emergency_stop(t_ns),
+            _ => {}
+        }
         self.housekeeping(t_ns)?;
         let time_ms = self.time_ms(t_ns);
         let msg = match cmd {
@@ -125,24 +163,11 @@ impl Link for MavVehicleLink {
             // PX4/ArduPilot have no "hand back to the onboard planner" message: stop streaming
             // and the vehicle's offboard-loss failsafe (COM_OF_LOSS_T) takes over.
             Command::NotifyStop => return Ok(()),
-            // The engagement sequence starts on its own today (see OffboardSequencer).
-            Command::Arm => return Ok(()),
-            Command::StopMotors => mav::command_long(
-                self.target,
-                mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                0,
-            ),
+            // Sent by the sequencer in `housekeeping` above.
+            Command::Arm | Command::StopMotors | Command::EmergencyStop => return Ok(()),
             Command::Takeoff { .. } | Command::Land { .. } => {
                 return Err(LinkError::Unsupported("on-board take-off and landing: stream setpoints"));
             }
-            // Flight termination: MAV_CMD_COMPONENT_ARM_DISARM with the force magic 21196.
-            Command::EmergencyStop => mav::command_long(
-                self.target,
-                mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                [0.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                0,
-            ),
         };
         self.send_message(&msg)
     }

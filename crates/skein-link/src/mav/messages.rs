@@ -3,15 +3,15 @@
 //! and SI units; the NED/FRD conversion happens here and only here.
 
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
-    MavEstimatorType, MavFrame, MavModeFlag, MavResult, MavState, MavSysStatusSensor, MavSysStatusSensorExtended,
-    MavType, ODOMETRY_DATA, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, SYS_STATUS_DATA,
-    VISION_POSITION_ESTIMATE_DATA,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+    MavAutopilot, MavCmd, MavEstimatorType, MavFrame, MavModeFlag, MavResult, MavState, MavSysStatusSensor,
+    MavSysStatusSensorExtended, MavType, MavVtolState, ODOMETRY_DATA, PositionTargetTypemask,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, SYS_STATUS_DATA, VISION_POSITION_ESTIMATE_DATA,
 };
 use skein_types::{Setpoint, State, UnitQuaternion, Vec3};
 
 use super::frames::{enu_to_ned, enu_yaw_to_ned, ned_to_enu, ned_yaw_to_enu, quat_enu_flu_to_ned_frd, quat_to_wxyz};
-use super::telemetry::Autopilot;
+use super::telemetry::{Autopilot, LandedState};
 use super::{Endpoint, MavError, MavMessage};
 
 /// Type mask of our setpoints: position, velocity, acceleration and yaw used; yaw rate ignored
@@ -246,5 +246,14 @@ pub fn sys_status(volts: f64, remaining_pct: Option<u8>) -> MavMessage {
         onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
         onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
         ..Default::default()
+    })
+}
+
+/// EXTENDED_SYS_STATE (245) of a vehicle (for peers and the SITL): `landed`, VTOL state
+/// undefined (not a VTOL).
+pub fn extended_sys_state(landed: LandedState) -> MavMessage {
+    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: landed.to_mav(),
     })
 }

@@ -23,14 +23,14 @@ pub use frames::{
     quat_ned_frd_to_enu_flu, quat_to_wxyz, wrap_angle,
 };
 pub use messages::{
-    SETPOINT_TYPE_MASK, command_ack, command_long, heartbeat_gcs, heartbeat_vehicle, local_position_ned, odometry,
-    setpoint_from_message, setpoint_local_ned, sys_status, vision_position_estimate,
+    SETPOINT_TYPE_MASK, command_ack, command_long, extended_sys_state, heartbeat_gcs, heartbeat_vehicle,
+    local_position_ned, odometry, setpoint_from_message, setpoint_local_ned, sys_status, vision_position_estimate,
 };
 pub use offboard::{OffboardConfig, OffboardFailure, OffboardSequencer, OffboardState};
 pub use telemetry::{
     ARDUCOPTER_MODE_GUIDED, ARDUCOPTER_MODE_LAND, ARDUCOPTER_MODE_LOITER, ARDUCOPTER_MODE_STABILIZE, Autopilot,
-    PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD, PX4_MAIN_MODE_POSCTL, VehicleReport, px4_custom_mode, px4_main_mode,
-    vehicle_report,
+    LandedState, PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD, PX4_MAIN_MODE_POSCTL, VehicleReport, px4_custom_mode,
+    px4_main_mode, vehicle_report,
 };
 
 /// The `mavlink` crate itself (0.21, common dialect), for code without a direct dependency.

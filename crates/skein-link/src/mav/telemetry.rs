@@ -1,6 +1,6 @@
 //! Telemetry in: the vehicle messages we read, decoded into ENU/SI [`VehicleReport`]s.
 
-use mavlink::dialects::common::{MavAutopilot, MavCmd, MavModeFlag, MavResult, MavType};
+use mavlink::dialects::common::{MavAutopilot, MavCmd, MavLandedState, MavModeFlag, MavResult, MavType};
 use skein_types::{State, Vec3};
 
 use super::MavMessage;
@@ -42,6 +42,61 @@ pub enum Autopilot {
     Other,
 }
 
+/// Where a vehicle says it is (EXTENDED_SYS_STATE `landed_state`, `MAV_LANDED_STATE`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LandedState {
+    /// `MAV_LANDED_STATE_UNDEFINED` (0): the vehicle does not know.
+    Undefined,
+    /// `MAV_LANDED_STATE_ON_GROUND` (1): landed (PX4: its land detector's `landed`; ArduCopter:
+    /// `land_complete`).
+    OnGround,
+    /// `MAV_LANDED_STATE_IN_AIR` (2).
+    InAir,
+    /// `MAV_LANDED_STATE_TAKEOFF` (3): taking off in an automatic mode.
+    Takeoff,
+    /// `MAV_LANDED_STATE_LANDING` (4): landing in an automatic mode.
+    Landing,
+}
+
+impl LandedState {
+    /// On the ground (`Some(true)`), off it (`Some(false)`: in the air, taking off or landing),
+    /// or unknown (`None`).
+    pub fn on_ground(self) -> Option<bool> {
+        match self {
+            LandedState::Undefined => None,
+            LandedState::OnGround => Some(true),
+            LandedState::InAir | LandedState::Takeoff | LandedState::Landing => Some(false),
+        }
+    }
+
+    /// Off the ground: in the air, taking off or landing.
+    pub fn airborne(self) -> bool {
+        self.on_ground() == Some(false)
+    }
+
+    /// The wire value.
+    pub fn to_mav(self) -> MavLandedState {
+        match self {
+            LandedState::Undefined => MavLandedState::MAV_LANDED_STATE_UNDEFINED,
+            LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+            LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+            LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
+        }
+    }
+
+    /// From the wire value.
+    pub fn from_mav(state: MavLandedState) -> Self {
+        match state {
+            MavLandedState::MAV_LANDED_STATE_UNDEFINED => LandedState::Undefined,
+            MavLandedState::MAV_LANDED_STATE_ON_GROUND => LandedState::OnGround,
+            MavLandedState::MAV_LANDED_STATE_IN_AIR => LandedState::InAir,
+            MavLandedState::MAV_LANDED_STATE_TAKEOFF => LandedState::Takeoff,
+            MavLandedState::MAV_LANDED_STATE_LANDING => LandedState::Landing,
+        }
+    }
+}
+
 /// Telemetry from a vehicle, decoded (ENU world, SI units).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum VehicleReport {
@@ -77,9 +132,15 @@ pub enum VehicleReport {
         /// Remaining charge (%), when the vehicle knows it.
         remaining_pct: Option<u8>,
     },
+    /// EXTENDED_SYS_STATE: whether the vehicle is on the ground (its VTOL state is not read).
+    ExtendedSysState {
+        /// The landed state.
+        landed: LandedState,
+    },
 }
 
-/// Decodes the vehicle messages we use; `None` for anything else, for a ground station's
+/// Decodes the vehicle messages we use (HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS,
+/// EXTENDED_SYS_STATE); `None` for anything else, for a ground station's
 /// HEARTBEAT, for non-finite positions and for an unknown battery voltage.
 pub fn vehicle_report(msg: &MavMessage) -> Option<VehicleReport> {
     match msg {
@@ -115,6 +176,9 @@ pub fn vehicle_report(msg: &MavMessage) -> Option<VehicleReport> {
             volts: f64::from(s.voltage_battery) / 1000.0,
             remaining_pct: u8::try_from(s.battery_remaining).ok().map(|p| p.min(100)),
         }),
+        MavMessage::EXTENDED_SYS_STATE(e) => {
+            Some(VehicleReport::ExtendedSysState { landed: LandedState::from_mav(e.landed_state) })
+        }
         _ => None,
     }
 }
