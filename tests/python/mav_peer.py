@@ -1,7 +1,9 @@
-"""pymavlink peer of crates/skein-link/tests/mav_pymavlink.rs (run with MAVLINK20=1).
+"""pymavlink peer of crates/skein-link/tests/mav_pymavlink.rs and
+crates/skein-transport/tests/mav_px4_peer.rs (run with MAVLINK20=1).
 
 usage: mav_peer.py plain PORT
        mav_peer.py signed PORT KEY_HEX
+       mav_peer.py px4 PORT DISARM_LAND_S     (a PX4 vehicle; see px4() below)
 
 Connects with `udpout:127.0.0.1:PORT` (dialect common) as system 1, component 1, and:
 1. sends, as a PX4 vehicle: HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS (signed with
@@ -82,5 +84,140 @@ def main():
     )
 
 
+class Px4:
+    """A PX4 multicopter after the rules the station relies on (docs/mavlink.md):
+
+    - DO_SET_MODE OFFBOARD only under a setpoint stream (gaps < 0.5 s) at least 1 s old (as
+      read by its 25 ms loop), else TEMPORARILY_REJECTED; arming always accepted;
+    - a disarm (400, param1 = 0) only when landed, unless forced with param2 = 21196
+      (Commander::disarm), else TEMPORARILY_REJECTED; every command gets its COMMAND_ACK;
+    - climbs towards the setpoint's height at 1 m/s when armed in offboard; the land detector
+      says IN_AIR above 0.15 m and ON_GROUND after 0.5 s below 0.05 m with a setpoint at the
+      ground; with DISARM_LAND_S > 0 it disarms by itself that long after landing from a flight
+      (COM_DISARM_LAND);
+    - sends HEARTBEAT and EXTENDED_SYS_STATE every 0.25 s (PX4: 1 Hz; faster keeps the test
+      short), SYS_STATUS (15.2 V, 64 %) every 0.5 s, LOCAL_POSITION_NED and ATTITUDE (which the
+      station does not read) every 50 ms.
+    """
+
+    def __init__(self, conn, disarm_land_s):
+        self.conn, self.mav, self.c = conn, conn.mav, mavutil.mavlink
+        self.disarm_land_s = disarm_land_s
+        self.armed = self.offboard = self.flown = False
+        self.landed = True
+        self.z = self.sp_z = 0.0
+        self.stream_start = self.last_sp = self.low_since = self.landed_at = None
+        self.events, self.commands, self.sent, self.streams = [], [], {}, []
+        self.bad = 0
+
+    def event(self, kind):
+        if not self.events or self.events[-1] != kind:
+            self.events.append(kind)
+
+    def send(self, name, *args):
+        getattr(self.mav, name.lower() + "_send")(*args)
+        self.sent[name] = self.sent.get(name, 0) + 1
+
+    def on_command(self, m, now):
+        c = self.c
+        cmd, p1, p2 = m.command, m.param1, m.param2
+        if cmd == c.MAV_CMD_DO_SET_MODE:
+            # 1 s, less the read loop's 25 ms granularity on both ends of the stream.
+            warm = self.stream_start is not None and now - self.stream_start >= 0.95 and now - self.last_sp < 0.5
+            ok = warm and int(p1) & 1 and int(p2) == 6
+            self.offboard = self.offboard or bool(ok)
+            result = c.MAV_RESULT_ACCEPTED if ok else c.MAV_RESULT_TEMPORARILY_REJECTED
+        elif cmd == c.MAV_CMD_COMPONENT_ARM_DISARM and round(p1) == 1:
+            self.armed, result = True, c.MAV_RESULT_ACCEPTED
+        elif cmd == c.MAV_CMD_COMPONENT_ARM_DISARM and round(p1) == 0:
+            if self.landed or round(p2) == 21196:
+                self.armed, result = False, c.MAV_RESULT_ACCEPTED
+            else:
+                result = c.MAV_RESULT_TEMPORARILY_REJECTED
+        else:
+            result = c.MAV_RESULT_UNSUPPORTED
+        self.commands.append({"command": cmd, "param1": p1, "param2": p2, "confirmation": m.confirmation,
+                              "t": now, "result": result})
+        self.send("COMMAND_ACK", cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+
+    def receive(self, now):
+        while True:
+            m = self.conn.recv_match(blocking=False)
+            if m is None:
+                return
+            t = m.get_type()
+            if t == "BAD_DATA":
+                self.bad += 1
+                continue
+            if t == "COMMAND_LONG":
+                self.event("COMMAND_LONG")
+                self.on_command(m, now)
+            elif t == "SET_POSITION_TARGET_LOCAL_NED":
+                self.event(t)
+                if self.last_sp is None or now - self.last_sp >= 0.5:
+                    self.stream_start = now
+                    self.streams.append(now)
+                self.last_sp, self.sp_z = now, -m.z
+            elif t == "ODOMETRY":
+                self.event(t)
+
+    def physics(self, now, dt):
+        if self.armed and self.offboard and self.last_sp is not None and now - self.last_sp < 0.5:
+            step = max(-dt, min(dt, self.sp_z - self.z))
+            self.z = max(0.0, self.z + step)
+        if self.z > 0.15:
+            self.landed, self.flown, self.low_since = False, True, None
+        elif not self.landed and self.z < 0.05 and self.sp_z <= 0.05:
+            self.low_since = now if self.low_since is None else self.low_since
+            if now - self.low_since >= 0.5:
+                self.landed, self.landed_at = True, now
+        if self.armed and self.flown and self.landed and 0 < self.disarm_land_s <= now - self.landed_at:
+            self.armed = False
+
+    def telemetry(self, tick):
+        c = self.c
+        if tick % 5 == 0:
+            base = c.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (c.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
+            mode = (6 if self.offboard else 3) << 16
+            state = c.MAV_STATE_ACTIVE if self.armed else c.MAV_STATE_STANDBY
+            self.send("HEARTBEAT", c.MAV_TYPE_QUADROTOR, c.MAV_AUTOPILOT_PX4, base, mode, state)
+            landed = c.MAV_LANDED_STATE_ON_GROUND if self.landed else c.MAV_LANDED_STATE_IN_AIR
+            self.send("EXTENDED_SYS_STATE", c.MAV_VTOL_STATE_UNDEFINED, landed)
+        if tick % 10 == 0:
+            self.send("SYS_STATUS", 0, 0, 0, 0, 15200, -1, 64, 0, 0, 0, 0, 0, 0)
+        if tick % 2 == 0:
+            ms = tick * 25
+            self.send("LOCAL_POSITION_NED", ms, 0.0, 0.0, -self.z, 0.0, 0.0, 0.0)
+            self.send("ATTITUDE", ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def px4(port, disarm_land_s):
+    """Fly as a PX4 vehicle until 1 s after it disarmed from armed, or 25 s; print JSON."""
+    conn = mavutil.mavlink_connection(
+        "udpout:127.0.0.1:%d" % port, dialect="common", source_system=1, source_component=1
+    )
+    v = Px4(conn, disarm_land_s)
+    start = time.monotonic()
+    tick, armed_ever, disarmed_at = 0, False, None
+    while True:
+        now = time.monotonic() - start
+        v.receive(now)
+        v.physics(now, 0.025)
+        v.telemetry(tick)
+        armed_ever |= v.armed
+        if armed_ever and not v.armed and disarmed_at is None:
+            disarmed_at = now
+        if (disarmed_at is not None and now - disarmed_at >= 1.0) or now >= 25.0:
+            break
+        tick += 1
+        time.sleep(max(0.0, start + tick * 0.025 - time.monotonic()))
+    print(json.dumps({"events": v.events, "commands": v.commands, "sent": v.sent, "bad_data": v.bad,
+                      "stream_starts": v.streams,
+                      "final": {"armed": v.armed, "landed": v.landed, "offboard": v.offboard, "z": v.z}}))
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1] == "px4":
+        px4(int(sys.argv[2]), float(sys.argv[3]))
+    else:
+        main()

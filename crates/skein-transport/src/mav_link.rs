@@ -62,15 +62,16 @@ impl MavVehicleLink {
         self.sequencer.state()
     }
 
-    /// Send one message to the vehicle; counts it.
-    fn send_message(&mut self, msg: &MavMessage) -> Result<(), LinkError> {
+    /// Send one message to the vehicle; counts it. `Ok(false)`: not sent (the vehicle's address
+    /// is not known yet, or the socket is full).
+    fn send_message(&mut self, msg: &MavMessage) -> Result<bool, LinkError> {
         let sent = self.hub.lock().send(self.target.sysid, msg).map_err(|e| LinkError::Transport(e.to_string()))?;
         if sent {
             self.stats.sent += 1;
         } else {
             self.stats.lost += 1;
         }
-        Ok(())
+        Ok(sent)
     }
 
     /// The heartbeat and whatever the engagement sequence wants to send now.
@@ -154,8 +155,11 @@ impl Link for MavVehicleLink {
             // ArduCopter must not see targets before its takeoff is done: hold them back.
             Command::Setpoint(_) if !self.sequencer.wants_setpoints() => return Ok(()),
             Command::Setpoint(sp) => {
-                self.sequencer.on_setpoint_sent(t_ns);
-                mav::setpoint_local_ned(sp, self.target, time_ms)
+                // Only setpoints on the wire count towards PX4's warm-up stream.
+                if self.send_message(&mav::setpoint_local_ned(sp, self.target, time_ms))? {
+                    self.sequencer.on_setpoint_sent(t_ns);
+                }
+                return Ok(());
             }
             Command::ExternalPose { pos_world, quat_world_body } => {
                 mav::odometry(*pos_world, *quat_world_body, None, t_ns / 1_000)
@@ -169,7 +173,7 @@ impl Link for MavVehicleLink {
                 return Err(LinkError::Unsupported("on-board take-off and landing: stream setpoints"));
             }
         };
-        self.send_message(&msg)
+        self.send_message(&msg).map(drop)
     }
 
     fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
@@ -203,5 +207,72 @@ impl Link for MavVehicleLink {
             OffboardState::Failed(why) => Some(why.to_string()),
             _ => None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::net::UdpSocket;
+
+    use skein_link::mav::{Autopilot, MavCodec, px4_custom_mode};
+    use skein_types::{Setpoint, Vec3};
+
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    /// A vehicle socket talking to a link listening on loopback.
+    fn rig() -> (MavVehicleLink, UdpSocket, MavCodec) {
+        let hub = MavHub::udp(([127, 0, 0, 1], 0).into(), false, None).unwrap();
+        let link = hub.vehicle(1, 1).unwrap();
+        let vehicle = UdpSocket::bind("127.0.0.1:0").unwrap();
+        vehicle.connect(hub.local_addr().unwrap()).unwrap();
+        vehicle.set_read_timeout(Some(std::time::Duration::from_millis(200))).unwrap();
+        (link, vehicle, MavCodec::new(Endpoint::autopilot(1), None))
+    }
+
+    /// Commands the vehicle has received so far (waits briefly for the first datagram).
+    fn commands(vehicle: &UdpSocket, codec: &mut MavCodec) -> Vec<mav::MavCmd> {
+        let mut buf = [0u8; 512];
+        let mut out = Vec::new();
+        while let Ok(n) = vehicle.recv(&mut buf) {
+            for (_, m) in codec.decode_datagram(&buf[..n]).into_iter().flatten() {
+                if let MavMessage::COMMAND_LONG(c) = m {
+                    out.push(c.command);
+                }
+            }
+            vehicle.set_read_timeout(Some(std::time::Duration::from_millis(5))).unwrap();
+        }
+        out
+    }
+
+    #[test]
+    fn only_setpoints_that_reached_the_vehicle_count_towards_the_warm_up() {
+        let (mut link, vehicle, mut codec) = rig();
+        let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.0, 0.0, 0.0)).unwrap());
+        link.send(0, &Command::Arm).unwrap();
+        // 2 s of setpoints before the vehicle's first frame: nowhere to send them.
+        for t in (0..2000).step_by(20) {
+            link.poll(t * MS, &mut Vec::new()).unwrap();
+            link.send(t * MS, &sp).unwrap();
+        }
+        assert_eq!(link.stats().sent, 0);
+        assert!(link.stats().lost > 0);
+        let hb = mav::heartbeat_vehicle(Autopilot::Px4, false, px4_custom_mode(3, 0));
+        vehicle.send(&codec.encode(&hb, 1).unwrap()).unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let mut heard = Vec::new();
+        for t in (2000..=2900).step_by(20) {
+            link.poll(t * MS, &mut heard).unwrap();
+            link.send(t * MS, &sp).unwrap();
+        }
+        assert!(heard.iter().any(|t| matches!(t, Telemetry::Status { armed: Some(false), landed: None, .. })));
+        assert_eq!(link.offboard_state(), OffboardState::WarmingUp);
+        assert!(commands(&vehicle, &mut codec).is_empty(), "offboard asked before 1 s of delivered setpoints");
+        for t in (2920..=3100).step_by(20) {
+            link.poll(t * MS, &mut Vec::new()).unwrap();
+            link.send(t * MS, &sp).unwrap();
+        }
+        assert_eq!(commands(&vehicle, &mut codec), vec![mav::MavCmd::MAV_CMD_DO_SET_MODE]);
     }
 }
