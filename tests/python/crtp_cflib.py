@@ -138,6 +138,12 @@ def packets():
     p["legacy_emergency_stop_watchdog"] = capture(v11, lambda cf: cf.supervisor.send_emergency_stop_watchdog())
     p["legacy_localization_emergency_stop"] = capture(v11, lambda cf: Localization(cf).send_emergency_stop())
     p["legacy_arm"] = capture(v11, lambda cf: cf.supervisor.send_arming_request(True))
+    p["legacy_disarm"] = capture(v11, lambda cf: cf.supervisor.send_arming_request(False))
+    # What the station's lifecycle commands should be (crates/skein-transport/tests/crtp_link_cflib.rs):
+    # every group, current yaw; notify-setpoint-stop with the link's 100 ms.
+    p["station_takeoff"] = capture(v12, lambda cf: hlc(cf).takeoff(0.5, 2.0, yaw=None))
+    p["station_land"] = capture(v12, lambda cf: hlc(cf).land(0.0, 3.0, yaw=None))
+    p["station_notify_stop"] = capture(v12, lambda cf: Commander(cf).send_notify_setpoint_stop(100))
     return p
 
 

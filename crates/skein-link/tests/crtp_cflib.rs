@@ -171,6 +171,18 @@ fn our_commands(peer: &Peer) -> Vec<(&'static str, CrtpMessage, u32)> {
         ("legacy_emergency_stop_watchdog", CrtpMessage::EmergencyStopWatchdog, 11),
         ("legacy_localization_emergency_stop", CrtpMessage::EmergencyStop, 11),
         ("legacy_arm", CrtpMessage::Arm(true), 11),
+        ("legacy_disarm", CrtpMessage::Arm(false), 11),
+        (
+            "station_takeoff",
+            CrtpMessage::Takeoff { group_mask: 0, height_m: 0.5, yaw_rad: 0.0, use_current_yaw: true, duration_s: 2.0 },
+            12,
+        ),
+        (
+            "station_land",
+            CrtpMessage::Land { group_mask: 0, height_m: 0.0, yaw_rad: 0.0, use_current_yaw: true, duration_s: 3.0 },
+            12,
+        ),
+        ("station_notify_stop", CrtpMessage::NotifySetpointsStop { remain_valid_ms: 100 }, 12),
     ]
 }
 

@@ -1,5 +1,9 @@
 //! One Crazyflie as raw CRTP datagrams over UDP: one datagram is one packet (header byte and
 //! up to 30 bytes of payload, no checksum), as cflib's `udp://` driver and CrazySim speak it.
+//!
+//! Liveness: when nothing has been sent for [`KEEPALIVE_NS`], `poll` sends a null packet
+//! (`[0xFF]`, cflib's scan probe), which a Crazyflie (or the SITL) answers, so `received` keeps
+//! growing on the ground too; a link whose `received` is still 0 has no drone answering.
 
 use std::{
     io::ErrorKind,
@@ -12,12 +16,21 @@ use skein_link::{Command, Link, LinkError, LinkStats, Telemetry, crtp};
 /// onboard high-level commander takes over.
 const NOTIFY_STOP_VALID_MS: u32 = 100;
 
+/// With nothing sent for this long (ns), `poll` sends a null packet to be answered.
+pub const KEEPALIVE_NS: u64 = 100_000_000;
+
+/// The CRTP protocol version whose forms [`command_packets`] adds for older firmware: the
+/// platform port's arming request and the localization port's emergency stop.
+const LEGACY_PROTOCOL: u32 = crtp::SUPERVISOR_PROTOCOL_VERSION - 1;
+
 /// A Crazyflie (or a simulator) at a UDP address.
 #[derive(Debug)]
 pub struct CrtpUdpLink {
     socket: UdpSocket,
     stats: LinkStats,
     buf: Vec<u8>,
+    /// When the last packet left (station time, ns).
+    last_sent_ns: Option<u64>,
 }
 
 impl CrtpUdpLink {
@@ -28,7 +41,7 @@ impl CrtpUdpLink {
         let socket = UdpSocket::bind(local)?;
         socket.connect(addr)?;
         socket.set_nonblocking(true)?;
-        Ok(Self { socket, stats: LinkStats::default(), buf: vec![0; 64] })
+        Ok(Self { socket, stats: LinkStats::default(), buf: vec![0; 64], last_sent_ns: None })
     }
 
     /// The socket's local address.
@@ -36,13 +49,14 @@ impl CrtpUdpLink {
         self.socket.local_addr()
     }
 
-    /// Encode `msg` and send it as one datagram.
-    pub fn send_message(&mut self, msg: &crtp::CrtpMessage) -> Result<(), LinkError> {
-        let packet = crtp::encode(msg).map_err(|e| LinkError::Transport(format!("CRTP encode: {e}")))?;
-        self.send_bytes(&packet)
+    /// Encode `msg` and send it as one datagram at station time `t_ns`.
+    pub fn send_message(&mut self, t_ns: u64, msg: &crtp::CrtpMessage) -> Result<(), LinkError> {
+        let packet = crtp::encode(msg).map_err(encode_error)?;
+        self.send_bytes(t_ns, &packet)
     }
 
-    fn send_bytes(&mut self, packet: &[u8]) -> Result<(), LinkError> {
+    fn send_bytes(&mut self, t_ns: u64, packet: &[u8]) -> Result<(), LinkError> {
+        self.last_sent_ns = Some(t_ns);
         match self.socket.send(packet) {
             Ok(_) => {
                 self.stats.sent += 1;
@@ -61,7 +75,45 @@ impl CrtpUdpLink {
     }
 }
 
-/// The CRTP message that carries a station command.
+fn encode_error(e: crtp::CrtpError) -> LinkError {
+    LinkError::Transport(format!("CRTP encode: {e}"))
+}
+
+/// The packets (header byte and payload) that carry `cmd` to a Crazyflie, in order. The firmware
+/// version is unknown here, so where cflib 0.1.34 picks a form by CRTP protocol version, both go:
+/// - `Arm`: the platform port's arming request (13/0, firmware before protocol 12; later
+///   firmware still obeys it, deprecated), then the supervisor's (9/1). Arming twice is harmless
+///   (`supervisorRequestArming` returns at once when the state is already the one asked for).
+/// - `StopMotors`: the stop setpoint (motors off), then the disarm request in both forms, so a
+///   Crazyflie with an idle thrust (the brushless one spins its motors at idle while armed)
+///   stops them at once rather than when its supervisor's landed timeout disarms it.
+/// - `EmergencyStop`: the localization port's form (6/1, before protocol 12), then the
+///   supervisor's.
+/// - `Land`: notify-setpoint-stop first (`commanderRelaxPriority`), so the high-level commander's
+///   landing overrides the streamed setpoints at once, then `land_2`.
+///
+/// # Errors
+/// A value that does not fit its wire type (non-finite, out of range).
+pub fn command_packets(cmd: &Command) -> Result<Vec<Vec<u8>>, crtp::CrtpError> {
+    use crtp::{CrtpMessage as M, encode, encode_for_protocol as legacy};
+    Ok(match cmd {
+        Command::Arm => vec![legacy(&M::Arm(true), LEGACY_PROTOCOL)?, encode(&M::Arm(true))?],
+        Command::StopMotors => {
+            vec![encode(&M::Stop)?, legacy(&M::Arm(false), LEGACY_PROTOCOL)?, encode(&M::Arm(false))?]
+        }
+        Command::EmergencyStop => vec![legacy(&M::EmergencyStop, LEGACY_PROTOCOL)?, encode(&M::EmergencyStop)?],
+        Command::Land { .. } => {
+            vec![
+                encode(&M::NotifySetpointsStop { remain_valid_ms: NOTIFY_STOP_VALID_MS })?,
+                encode(&crtp_message(cmd))?,
+            ]
+        }
+        _ => vec![encode(&crtp_message(cmd))?],
+    })
+}
+
+/// The main CRTP message that carries a station command (see [`command_packets`] for the ones
+/// sent with it).
 pub fn crtp_message(cmd: &Command) -> crtp::CrtpMessage {
     match cmd {
         Command::Setpoint(sp) => crtp::full_state(sp),
@@ -91,21 +143,21 @@ pub fn crtp_message(cmd: &Command) -> crtp::CrtpMessage {
 }
 
 impl Link for CrtpUdpLink {
-    fn send(&mut self, _t_ns: u64, cmd: &Command) -> Result<(), LinkError> {
-        if matches!(cmd, Command::EmergencyStop) {
-            // Firmware before CRTP protocol 12 stops only on the localization port's form, later
-            // firmware on the supervisor's; the version is unknown here, so send both.
-            let legacy = crtp::encode_for_protocol(&crtp::CrtpMessage::EmergencyStop, 11)
-                .map_err(|e| LinkError::Transport(format!("CRTP encode: {e}")))?;
-            self.send_bytes(&legacy)?;
+    fn send(&mut self, t_ns: u64, cmd: &Command) -> Result<(), LinkError> {
+        for packet in command_packets(cmd).map_err(encode_error)? {
+            self.send_bytes(t_ns, &packet)?;
         }
-        self.send_message(&crtp_message(cmd))
+        Ok(())
     }
 
-    /// Drain the socket. The Crazyflie's downlink (console, log blocks) is counted, not decoded:
-    /// the station's state comes from mocap. Packets on ports we speak that fail to decode are
+    /// Send a null packet if nothing went out for [`KEEPALIVE_NS`], then drain the socket. The
+    /// Crazyflie's downlink (null answers, console, log blocks) is counted, not decoded: the
+    /// station's state comes from mocap. Packets on ports we speak that fail to decode are
     /// counted as rejected.
-    fn poll(&mut self, _t_ns: u64, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+    fn poll(&mut self, t_ns: u64, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+        if self.last_sent_ns.is_none_or(|l| t_ns.saturating_sub(l) >= KEEPALIVE_NS) {
+            self.send_bytes(t_ns, &crtp::NULL_PACKET)?;
+        }
         loop {
             match self.socket.recv(&mut self.buf) {
                 Ok(n) => {
@@ -129,5 +181,118 @@ impl Link for CrtpUdpLink {
 
     fn stats(&self) -> LinkStats {
         self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use skein_link::crtp::{CrtpMessage, PORT_LOCALIZATION, PORT_PLATFORM, PORT_SUPERVISOR, decode, port_of};
+    use skein_types::{Setpoint, UnitQuaternion, Vec3};
+
+    use super::*;
+
+    fn decoded(cmd: &Command) -> Vec<CrtpMessage> {
+        command_packets(cmd).unwrap().iter().map(|p| decode(p).unwrap()).collect()
+    }
+
+    fn ports(cmd: &Command) -> Vec<u8> {
+        command_packets(cmd).unwrap().iter().map(|p| port_of(p[0])).collect()
+    }
+
+    #[test]
+    fn commands_and_their_packets() {
+        let sp = Setpoint::hover(Vec3::new(0.5, -1.0, 1.2)).unwrap();
+        assert_eq!(
+            command_packets(&Command::Setpoint(sp)).unwrap(),
+            vec![crtp::encode(&crtp::full_state(&sp)).unwrap()]
+        );
+        let pose =
+            Command::ExternalPose { pos_world: Vec3::new(1.0, 2.0, 0.3), quat_world_body: UnitQuaternion::identity() };
+        assert!(matches!(decoded(&pose)[..], [CrtpMessage::ExtPose { .. }]));
+        assert_eq!(decoded(&Command::NotifyStop), vec![CrtpMessage::NotifySetpointsStop { remain_valid_ms: 100 }]);
+        assert_eq!(decoded(&Command::Arm), vec![CrtpMessage::Arm(true); 2]);
+        assert_eq!(ports(&Command::Arm), vec![PORT_PLATFORM, PORT_SUPERVISOR], "legacy form first");
+        assert_eq!(
+            decoded(&Command::StopMotors),
+            vec![CrtpMessage::Stop, CrtpMessage::Arm(false), CrtpMessage::Arm(false)]
+        );
+        assert_eq!(ports(&Command::StopMotors)[1..], [PORT_PLATFORM, PORT_SUPERVISOR]);
+        assert_eq!(decoded(&Command::EmergencyStop), vec![CrtpMessage::EmergencyStop; 2]);
+        assert_eq!(ports(&Command::EmergencyStop), vec![PORT_LOCALIZATION, PORT_SUPERVISOR]);
+        let takeoff = Command::Takeoff { height_m: 0.5, duration_s: 2.0 };
+        let want =
+            CrtpMessage::Takeoff { group_mask: 0, height_m: 0.5, yaw_rad: 0.0, use_current_yaw: true, duration_s: 2.0 };
+        assert_eq!(decoded(&takeoff), vec![want]);
+        let land = Command::Land { height_m: 0.0, duration_s: 3.0 };
+        let want =
+            CrtpMessage::Land { group_mask: 0, height_m: 0.0, yaw_rad: 0.0, use_current_yaw: true, duration_s: 3.0 };
+        assert_eq!(decoded(&land), vec![CrtpMessage::NotifySetpointsStop { remain_valid_ms: 100 }, want]);
+    }
+
+    #[test]
+    fn unencodable_commands_are_errors_not_panics() {
+        let far =
+            Command::ExternalPose { pos_world: Vec3::new(f64::NAN, 0.0, 0.0), quat_world_body: Default::default() };
+        assert!(command_packets(&far).is_err());
+        assert!(command_packets(&Command::Land { height_m: f64::INFINITY, duration_s: 1.0 }).is_err());
+        assert!(command_packets(&Command::Takeoff { height_m: 0.5, duration_s: 1e300 }).is_err());
+    }
+
+    /// A link and the socket it talks to.
+    fn pair() -> (CrtpUdpLink, UdpSocket) {
+        let drone = UdpSocket::bind("127.0.0.1:0").unwrap();
+        drone.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+        (CrtpUdpLink::connect(drone.local_addr().unwrap()).unwrap(), drone)
+    }
+
+    fn recv(drone: &UdpSocket) -> Option<Vec<u8>> {
+        let mut buf = [0u8; 64];
+        drone.recv_from(&mut buf).ok().map(|(n, _)| buf[..n].to_vec())
+    }
+
+    #[test]
+    fn an_idle_link_sends_null_packets_and_counts_the_answers() {
+        const MS: u64 = 1_000_000;
+        let (mut link, drone) = pair();
+        link.poll(0, &mut Vec::new()).unwrap();
+        assert_eq!(recv(&drone), Some(crtp::NULL_PACKET.to_vec()), "the first poll probes at once");
+        drone.set_read_timeout(Some(Duration::from_millis(20))).unwrap();
+        link.poll(50 * MS, &mut Vec::new()).unwrap();
+        assert_eq!(recv(&drone), None, "50 ms after the last packet: nothing");
+        let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.0, 0.0, 1.0)).unwrap());
+        link.send(120 * MS, &sp).unwrap();
+        assert!(recv(&drone).is_some_and(|p| port_of(p[0]) == crtp::PORT_COMMANDER_GENERIC));
+        link.poll(210 * MS, &mut Vec::new()).unwrap();
+        assert_eq!(recv(&drone), None, "a setpoint 90 ms ago keeps the link busy enough");
+        // The drone answers the next probe, as a Crazyflie (or the SITL) does.
+        link.poll(220 * MS, &mut Vec::new()).unwrap();
+        let (probe, from) = {
+            let mut buf = [0u8; 64];
+            let (n, from) = drone.recv_from(&mut buf).unwrap();
+            (buf[..n].to_vec(), from)
+        };
+        assert!(crtp::is_null(&probe));
+        drone.send_to(&[0xF3], from).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        link.poll(230 * MS, &mut Vec::new()).unwrap();
+        let s = link.stats();
+        assert_eq!((s.sent, s.received, s.rejected, s.lost), (3, 1, 0, 0));
+    }
+
+    #[test]
+    fn no_answer_means_nothing_received() {
+        let (mut link, drone) = pair();
+        for t in 0..10 {
+            link.poll(t * KEEPALIVE_NS, &mut Vec::new()).unwrap();
+        }
+        let mut probes = 0;
+        drone.set_read_timeout(Some(Duration::from_millis(20))).unwrap();
+        while recv(&drone).is_some() {
+            probes += 1;
+        }
+        assert_eq!(probes, 10);
+        assert_eq!(link.stats().received, 0);
     }
 }

@@ -6,14 +6,17 @@
 //! channels (`try_send`/`try_recv`), so the station never waits on the radio. All drones on
 //! one dongle share it through one `LinkContext`, as crazyflie-link intends.
 //!
-//! Commands map to CRTP exactly as over UDP ([`crate::CrtpUdpLink`]), with one exception:
+//! Commands map to CRTP exactly as over UDP ([`crate::crtp_udp::command_packets`]), with one
+//! exception:
 //! when two or more drones share a dongle and a channel, mocap poses go out as packed
 //! `EXT_POSE_PACKED` broadcasts (address `FFE7E7E7E7`, no ack), two drones per packet, each body
 //! tagged with the last byte of its drone's address. crazyradio's `SharedCrazyradio` sends
 //! without ack (`send_packet_no_ack_async`) on the same dongle the connections use.
 //!
 //! This file holds the pure parts (compiled and tested without the feature, so CI runs them):
-//! command mapping, the echo probe that measures the round trip, and the errors. The batching
+//! which commands must arrive and the backlog that holds them while the uplink queue is full,
+//! the echo probe that measures the round trip (and, sent every 100 ms, keeps `received`
+//! growing: crazyflie-link does not hand over the Crazyflie's empty acks), and the errors. The batching
 //! of one mocap frame is in `radio/batch.rs`; the thread, the connections and the broadcaster
 //! in `radio/hub.rs` and `radio/link.rs` (feature `radio` only).
 #![cfg_attr(not(feature = "radio"), allow(dead_code))]
@@ -107,16 +110,89 @@ pub(crate) fn check_rate(uri: &LinkUri) -> Result<(), RadioError> {
     }
 }
 
-/// The packets (header byte and payload) that carry `cmd` over one drone's own connection, in
-/// order: the CRTP message the UDP link sends ([`crate::crtp_udp::crtp_message`]), preceded for
-/// an emergency stop by the localization-port form that firmware before protocol 12 obeys.
-pub(crate) fn unicast_packets(cmd: &Command) -> Result<Vec<Vec<u8>>, CrtpError> {
-    let mut packets = Vec::with_capacity(2);
-    if matches!(cmd, Command::EmergencyStop) {
-        packets.push(crtp::encode_for_protocol(&CrtpMessage::EmergencyStop, 11)?);
+/// Whether `cmd` must reach the drone even when the uplink queue is full. Setpoints and poses
+/// are superseded by the next one within a tick; every other command (arming, take-off, landing,
+/// stopping the motors, hand-over, emergency stop) may be the last thing a drone hears.
+pub(crate) fn must_arrive(cmd: &Command) -> bool {
+    !matches!(cmd, Command::Setpoint(_) | Command::ExternalPose { .. })
+}
+
+/// What the uplink did with a packet offered to it.
+#[derive(Debug, PartialEq, Eq)]
+pub(crate) enum Offer {
+    /// Queued to the radio thread.
+    Queued,
+    /// The queue is full: the packet comes back.
+    Full(Vec<u8>),
+    /// The radio thread's end is gone.
+    Closed,
+}
+
+/// What one [`Backlog::flush`] did.
+#[derive(Debug, Default, PartialEq, Eq)]
+pub(crate) struct Flushed {
+    /// Packets queued to the radio thread.
+    pub queued: u64,
+    /// Packets dropped because the uplink is closed.
+    pub dropped: u64,
+    /// The uplink is closed.
+    pub closed: bool,
+}
+
+/// Packets of commands that [`must_arrive`], waiting (in order) for room in a full uplink queue.
+/// They go out first at the next send or poll; while any wait, setpoints and poses are dropped
+/// (counted lost) rather than overtaking them.
+#[derive(Debug, Default)]
+pub(crate) struct Backlog {
+    waiting: std::collections::VecDeque<Vec<u8>>,
+}
+
+impl Backlog {
+    /// Packets kept at most; beyond, the oldest is dropped (the newest commands say what the
+    /// station wants now).
+    pub(crate) const MAX: usize = 64;
+
+    /// Nothing waits.
+    pub(crate) fn is_empty(&self) -> bool {
+        self.waiting.is_empty()
     }
-    packets.push(crtp::encode(&crate::crtp_udp::crtp_message(cmd))?);
-    Ok(packets)
+
+    /// Packets waiting.
+    #[cfg(test)]
+    pub(crate) fn len(&self) -> usize {
+        self.waiting.len()
+    }
+
+    /// Queue `packet` behind the waiting ones; returns true if the oldest had to be dropped.
+    pub(crate) fn push(&mut self, packet: Vec<u8>) -> bool {
+        self.waiting.push_back(packet);
+        let over = self.waiting.len() > Self::MAX;
+        if over {
+            self.waiting.pop_front();
+        }
+        over
+    }
+
+    /// Offer the waiting packets to `offer` in order until one is refused (it stays first in
+    /// line) or the uplink is closed (everything waiting is dropped).
+    pub(crate) fn flush(&mut self, mut offer: impl FnMut(Vec<u8>) -> Offer) -> Flushed {
+        let mut done = Flushed::default();
+        while let Some(packet) = self.waiting.pop_front() {
+            match offer(packet) {
+                Offer::Queued => done.queued += 1,
+                Offer::Full(packet) => {
+                    self.waiting.push_front(packet);
+                    break;
+                }
+                Offer::Closed => {
+                    done.dropped = 1 + self.waiting.len() as u64;
+                    done.closed = true;
+                    self.waiting.clear();
+                }
+            }
+        }
+        done
+    }
 }
 
 /// The body of a packed broadcast for the drone whose address ends in `id`, checked to encode
@@ -173,36 +249,59 @@ mod tests {
     }
 
     #[test]
-    fn commands_map_as_over_udp() {
-        let sp = Setpoint::hover(Vec3::new(0.5, -1.0, 1.2)).unwrap();
+    fn only_setpoints_and_poses_may_be_dropped() {
+        let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.5, -1.0, 1.2)).unwrap());
+        let pose = Command::ExternalPose { pos_world: Vec3::zeros(), quat_world_body: UnitQuaternion::identity() };
+        assert!(!must_arrive(&sp) && !must_arrive(&pose));
         for cmd in [
-            Command::Setpoint(sp),
+            Command::Arm,
+            Command::StopMotors,
+            Command::EmergencyStop,
             Command::NotifyStop,
-            Command::ExternalPose { pos_world: Vec3::new(1.0, 2.0, 0.3), quat_world_body: UnitQuaternion::identity() },
+            Command::Takeoff { height_m: 0.5, duration_s: 2.0 },
+            Command::Land { height_m: 0.0, duration_s: 2.0 },
         ] {
-            let packets = unicast_packets(&cmd).unwrap();
-            assert_eq!(packets, vec![crtp::encode(&crate::crtp_udp::crtp_message(&cmd)).unwrap()]);
-        }
-        let sp_packet = &unicast_packets(&Command::Setpoint(sp)).unwrap()[0];
-        assert!(matches!(crtp::decode(sp_packet), Ok(CrtpMessage::FullState { .. })));
-    }
-
-    #[test]
-    fn emergency_stop_sends_the_legacy_form_first() {
-        let packets = unicast_packets(&Command::EmergencyStop).unwrap();
-        assert_eq!(packets.len(), 2);
-        assert_eq!(crtp::port_of(packets[0][0]), crtp::PORT_LOCALIZATION);
-        assert_eq!(crtp::port_of(packets[1][0]), crtp::PORT_SUPERVISOR);
-        for p in &packets {
-            assert_eq!(crtp::decode(p), Ok(CrtpMessage::EmergencyStop));
+            assert!(must_arrive(&cmd), "{cmd:?}");
         }
     }
 
     #[test]
-    fn unencodable_commands_are_errors_not_panics() {
-        let far =
-            Command::ExternalPose { pos_world: Vec3::new(f64::NAN, 0.0, 0.0), quat_world_body: Default::default() };
-        assert!(unicast_packets(&far).is_err());
+    fn the_backlog_keeps_order_through_a_full_queue() {
+        let mut backlog = Backlog::default();
+        for i in 0..3u8 {
+            assert!(!backlog.push(vec![i]));
+        }
+        let room = std::cell::Cell::new(1);
+        let mut got = Vec::new();
+        let mut offer = |p: Vec<u8>| {
+            if room.get() == 0 {
+                return Offer::Full(p);
+            }
+            room.set(room.get() - 1);
+            got.push(p);
+            Offer::Queued
+        };
+        assert_eq!(backlog.flush(&mut offer), Flushed { queued: 1, dropped: 0, closed: false });
+        assert_eq!(backlog.len(), 2);
+        room.set(5);
+        assert_eq!(backlog.flush(&mut offer), Flushed { queued: 2, dropped: 0, closed: false });
+        assert!(backlog.is_empty());
+        assert_eq!(got, vec![vec![0], vec![1], vec![2]]);
+    }
+
+    #[test]
+    fn the_backlog_is_bounded_and_dropped_when_the_uplink_closes() {
+        let mut backlog = Backlog::default();
+        let dropped: usize = (0..Backlog::MAX + 3).map(|i| usize::from(backlog.push(vec![i as u8]))).sum();
+        assert_eq!((dropped, backlog.len()), (3, Backlog::MAX));
+        let mut first = None;
+        let done = backlog.flush(|p| {
+            first.get_or_insert(p);
+            Offer::Closed
+        });
+        assert_eq!(first, Some(vec![3]), "the oldest three went");
+        assert_eq!(done, Flushed { queued: 0, dropped: Backlog::MAX as u64, closed: true });
+        assert!(backlog.is_empty());
     }
 
     #[test]

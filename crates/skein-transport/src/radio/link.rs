@@ -14,15 +14,19 @@ use skein_link::{Command, Link, LinkError, LinkStats, Telemetry, crtp};
 use tokio::sync::mpsc::{self, error::TrySendError};
 
 use super::{
-    MIN_BROADCAST_DRONES, echo_request, echo_rtt_us, hub::KeepAlive, is_rejected, packed_pose, unicast_packets,
+    Backlog, MIN_BROADCAST_DRONES, Offer, echo_request, echo_rtt_us, hub::KeepAlive, is_rejected, must_arrive,
+    packed_pose,
 };
+use crate::crtp_udp::command_packets;
 
 /// Packets queued from the station to one connection (a few ticks' worth).
 pub(crate) const UPLINK_QUEUE: usize = 32;
 /// Packets queued from one connection to the station between two polls.
 pub(crate) const DOWNLINK_QUEUE: usize = 256;
-/// How often a link-echo probe measures the round trip.
-const ECHO_PERIOD: Duration = Duration::from_secs(1);
+/// How often a link-echo probe measures the round trip. Its replies also keep `received`
+/// growing (crazyflie-link does not hand over the Crazyflie's empty acks), so the station sees
+/// the link alive within its 300 ms window on the ground, when it sends nothing.
+const ECHO_PERIOD: Duration = Duration::from_millis(100);
 /// `rtt_us` before the first echo reply.
 const NO_RTT: u32 = u32::MAX;
 
@@ -99,11 +103,16 @@ pub(crate) struct Uplinks {
 /// A Crazyflie reached through a Crazyradio with crazyflie-link. Never blocks: commands are
 /// queued to the radio thread (a full queue counts the packet lost), received packets drained.
 ///
+/// Commands that [`must_arrive`] (all but setpoints and poses) wait in a backlog when the queue
+/// is full and go out, in order, at the next send or poll; meanwhile setpoints and poses are
+/// dropped rather than overtaking them.
+///
 /// Counters: `sent`, packets queued to the radio thread; `acked`, packets crazyflie-link took
 /// on a live connection (it retransmits each until the Crazyflie acks it, and closes the
-/// connection after 1 s without acks: it does not report per-packet acks); `lost`, queue full,
-/// connection closed, or a broadcast that could not be sent; `received`, packets from the
-/// drone; `rtt_us`, the last link-echo round trip (port 15, once a second).
+/// connection after 1 s without acks: it does not report per-packet acks); `lost`, queue full
+/// (setpoints and poses), connection closed, backlog overflow, or a broadcast that could not be
+/// sent; `received`, packets from the drone (echo replies included); `rtt_us`, the last
+/// link-echo round trip (port 15, every 100 ms).
 pub struct RadioLink {
     uplinks: Uplinks,
     downlink: mpsc::Receiver<Vec<u8>>,
@@ -112,6 +121,7 @@ pub struct RadioLink {
     sent: u64,
     lost: u64,
     rejected: u64,
+    backlog: Backlog,
     _keep: Arc<KeepAlive>,
 }
 
@@ -129,7 +139,7 @@ impl RadioLink {
         id: u8,
         keep: Arc<KeepAlive>,
     ) -> Self {
-        Self { uplinks, downlink, shared, id, sent: 0, lost: 0, rejected: 0, _keep: keep }
+        Self { uplinks, downlink, shared, id, sent: 0, lost: 0, rejected: 0, backlog: Backlog::default(), _keep: keep }
     }
 
     /// The drone's id in packed mocap broadcasts: the last byte of its radio address.
@@ -143,8 +153,27 @@ impl RadioLink {
             Err(TrySendError::Full(_)) => self.lost += 1,
             Err(TrySendError::Closed(_)) => {
                 self.lost += 1;
-                self.shared.fail("the radio thread's task for this link stopped".into());
+                self.uplink_closed();
             }
+        }
+    }
+
+    fn uplink_closed(&self) {
+        self.shared.fail("the radio thread's task for this link stopped".into());
+    }
+
+    /// Queue what waits in the backlog, in order, as far as there is room.
+    fn flush_backlog(&mut self) {
+        let own = &self.uplinks.own;
+        let done = self.backlog.flush(|packet| match own.try_send(packet) {
+            Ok(()) => Offer::Queued,
+            Err(TrySendError::Full(packet)) => Offer::Full(packet),
+            Err(TrySendError::Closed(_)) => Offer::Closed,
+        });
+        self.sent += done.queued;
+        self.lost += done.dropped;
+        if done.closed {
+            self.uplink_closed();
         }
     }
 }
@@ -161,16 +190,29 @@ impl Link for RadioLink {
             self.count(queued);
             return Ok(());
         }
-        for packet in unicast_packets(cmd).map_err(encode)? {
-            let queued = self.uplinks.own.try_send(packet);
-            self.count(queued);
+        let reliable = must_arrive(cmd);
+        for packet in command_packets(cmd).map_err(encode)? {
+            if reliable {
+                if self.backlog.push(packet) {
+                    self.lost += 1;
+                }
+            } else if self.backlog.is_empty() {
+                let queued = self.uplinks.own.try_send(packet);
+                self.count(queued);
+            } else {
+                // Superseded by the next one anyway; it must not overtake a waiting command.
+                self.lost += 1;
+            }
         }
+        self.flush_backlog();
         Ok(())
     }
 
-    /// Drain what the drone sent. As over UDP, the downlink (console, log blocks) is counted,
-    /// not decoded; packets on ports we speak that fail to decode count as rejected.
+    /// Queue waiting commands, then drain what the drone sent. As over UDP, the downlink
+    /// (console, log blocks) is counted, not decoded; packets on ports we speak that fail to
+    /// decode count as rejected.
     fn poll(&mut self, _t_ns: u64, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+        self.flush_backlog();
         while let Ok(packet) = self.downlink.try_recv() {
             if is_rejected(&packet) {
                 self.rejected += 1;
@@ -338,6 +380,32 @@ mod tests {
         }
         assert_eq!((r.link.stats().sent, r.link.stats().lost), (2, 3));
         assert!(r.link.ready());
+    }
+
+    #[test]
+    fn stop_and_land_wait_for_room_and_go_out_in_order() {
+        let mut r = rig(1);
+        let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.0, 0.0, 0.3)).unwrap());
+        r.link.send(0, &sp).unwrap();
+        r.link.send(1, &sp).unwrap(); // the queue (2) is full now
+        r.link.send(2, &Command::Land { height_m: 0.0, duration_s: 2.0 }).unwrap();
+        r.link.send(3, &Command::StopMotors).unwrap();
+        r.link.send(4, &sp).unwrap();
+        assert_eq!((r.link.stats().sent, r.link.stats().lost), (2, 1), "only the late setpoint is lost");
+        let mut got = Vec::new();
+        for t in 5..20 {
+            while let Ok(p) = r.own.try_recv() {
+                got.push(p);
+            }
+            r.link.poll(t, &mut Vec::new()).unwrap();
+        }
+        let mut want = Vec::new();
+        for cmd in [&sp, &sp, &Command::Land { height_m: 0.0, duration_s: 2.0 }, &Command::StopMotors] {
+            want.extend(command_packets(cmd).unwrap());
+        }
+        assert_eq!(got, want);
+        assert_eq!(r.link.stats().sent, 7);
+        assert_eq!(crtp::decode(&got[6]), Ok(crtp::CrtpMessage::Arm(false)), "stop ends with the disarm");
     }
 
     #[test]
