@@ -22,11 +22,13 @@ pub enum Command {
     NotifyStop,
     /// Cut the motors now, wherever the drone is (the drone falls; Crazyflie: locked until reboot).
     EmergencyStop,
-    /// Allow the motors to spin, before take-off: the Crazyflie supervisor's arm request; a
-    /// MAVLink vehicle starts its engagement sequence (offboard or GUIDED mode, then arm).
+    /// Allow the motors to spin, before take-off: the Crazyflie supervisor's arm request (and
+    /// the platform port's, for older firmware); a MAVLink vehicle starts its engagement
+    /// sequence (offboard or GUIDED mode, then arm), and nothing before it.
     Arm,
-    /// Stop the motors of a drone that is down: the Crazyflie's stop setpoint; MAVLink disarm
-    /// (COMMAND_LONG 400, param1 = 0). Not for the air: that is [`Command::EmergencyStop`].
+    /// Stop the motors of a drone that is down: the Crazyflie's stop setpoint, then its disarm
+    /// request; MAVLink disarm (COMMAND_LONG 400, param1 = 0), resent until the vehicle's
+    /// HEARTBEAT shows it disarmed. Not for the air: that is [`Command::EmergencyStop`].
     StopMotors,
     /// Take off on board (Crazyflie high-level commander, every group): rise vertically to
     /// `height_m` over `duration_s`.
@@ -36,8 +38,9 @@ pub enum Command {
         /// Time to get there (s).
         duration_s: f64,
     },
-    /// Land on board (Crazyflie high-level commander, every group): descend vertically to
-    /// `height_m` over `duration_s`; the motors keep idling until [`Command::StopMotors`].
+    /// Land on board (Crazyflie high-level commander, every group, after a notify-setpoint-stop
+    /// so that it overrides the streamed setpoints): descend vertically to `height_m` over
+    /// `duration_s`; the motors keep idling until [`Command::StopMotors`].
     Land {
         /// Absolute target height (m, world frame).
         height_m: f64,
@@ -99,7 +102,9 @@ pub struct LinkStats {
     pub acked: u64,
     /// Packets known lost.
     pub lost: u64,
-    /// Packets received from the drone.
+    /// Packets received from the drone. Grows while the drone is there even when the station
+    /// sends nothing: CRTP links probe with null packets, the radio with echo requests, and
+    /// MAVLink vehicles stream telemetry (every frame counts, read or not).
     pub received: u64,
     /// Received packets that did not decode (bad CRC, unknown message, refused signature).
     pub rejected: u64,
@@ -129,8 +134,9 @@ pub trait Link: Send {
     fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError>;
     /// Counters so far.
     fn stats(&self) -> LinkStats;
-    /// True once the drone follows streamed setpoints (a PX4 in offboard mode and armed; a
-    /// Crazyflie at once). The station streams hold setpoints until every link is ready.
+    /// True once the drone follows streamed setpoints (a PX4 in offboard mode and armed, after
+    /// [`Command::Arm`]; a Crazyflie at once). The station streams hold setpoints until every
+    /// link is ready. False again once a MAVLink vehicle is disarmed.
     fn ready(&self) -> bool {
         true
     }
