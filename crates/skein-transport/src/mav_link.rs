@@ -1,6 +1,12 @@
 //! One PX4 or ArduPilot vehicle on a [`MavHub`]: setpoints out as SET_POSITION_TARGET_LOCAL_NED,
-//! mocap out as ODOMETRY, a GCS heartbeat at 1 Hz, the offboard/GUIDED engagement sequence, and
-//! HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK and SYS_STATUS in.
+//! mocap out as ODOMETRY, a GCS heartbeat at 1 Hz, the offboard/GUIDED engagement sequence (only
+//! after `Command::Arm`), the disarm (`Command::StopMotors`) and the forced disarm
+//! (`Command::EmergencyStop`), and HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS and
+//! EXTENDED_SYS_STATE in.
+//!
+//! Every frame from the vehicle's system id and autopilot component counts in
+//! `LinkStats::received`, whether or not we read its message (PX4 and ArduPilot stream
+//! attitude, position and status at tens of hertz), so a live vehicle's count keeps growing.
 
 use std::time::Instant;
 
@@ -26,6 +32,12 @@ pub struct MavVehicleLink {
     /// Command sent and awaiting its COMMAND_ACK, with the wall time it left.
     pending_ack: Option<(mav::MavCmd, Instant)>,
     last_mode: Option<String>,
+    /// Armed flag of the last HEARTBEAT.
+    armed: Option<bool>,
+    /// On the ground, from the last EXTENDED_SYS_STATE.
+    landed: Option<bool>,
+    /// The last `(armed, landed)` reported as `Telemetry::Status`.
+    last_status: Option<(Option<bool>, Option<bool>)>,
 }
 
 impl MavVehicleLink {
@@ -39,6 +51,9 @@ impl MavVehicleLink {
             t0_ns: None,
             pending_ack: None,
             last_mode: None,
+            armed: None,
+            landed: None,
+            last_status: None,
         }
     }
 
@@ -47,15 +62,16 @@ impl MavVehicleLink {
         self.sequencer.state()
     }
 
-    /// Send one message to the vehicle; counts it.
-    fn send_message(&mut self, msg: &MavMessage) -> Result<(), LinkError> {
+    /// Send one message to the vehicle; counts it. `Ok(false)`: not sent (the vehicle's address
+    /// is not known yet, or the socket is full).
+    fn send_message(&mut self, msg: &MavMessage) -> Result<bool, LinkError> {
         let sent = self.hub.lock().send(self.target.sysid, msg).map_err(|e| LinkError::Transport(e.to_string()))?;
         if sent {
             self.stats.sent += 1;
         } else {
             self.stats.lost += 1;
         }
-        Ok(())
+        Ok(sent)
     }
 
     /// The heartbeat and whatever the engagement sequence wants to send now.
@@ -64,7 +80,7 @@ impl MavVehicleLink {
             self.next_heartbeat_ns = t_ns + HEARTBEAT_PERIOD_NS;
             self.send_message(&mav::heartbeat_gcs())?;
         }
-        if let Some(msg) = self.sequencer.poll(t_ns) {
+        while let Some(msg) = self.sequencer.poll(t_ns) {
             if let MavMessage::COMMAND_LONG(c) = &msg {
                 self.pending_ack = Some((c.command, Instant::now()));
             }
@@ -103,21 +119,47 @@ impl MavVehicleLink {
                     out.push(Telemetry::Mode { t_ns, mode: mode.clone() });
                     self.last_mode = Some(mode);
                 }
+                self.armed = Some(*armed);
+                self.report_status(t_ns, out);
             }
+            VehicleReport::ExtendedSysState { landed } => {
+                self.landed = landed.on_ground();
+                self.report_status(t_ns, out);
+            }
+        }
+    }
+
+    /// `Telemetry::Status` when the armed flag or the landed state changed.
+    fn report_status(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) {
+        let now = (self.armed, self.landed);
+        if self.last_status != Some(now) {
+            out.push(Telemetry::Status { t_ns, armed: now.0, landed: now.1 });
+            self.last_status = Some(now);
         }
     }
 }
 
 impl Link for MavVehicleLink {
     fn send(&mut self, t_ns: u64, cmd: &Command) -> Result<(), LinkError> {
+        // The sequencer owns arming and disarming: it sends (and resends) the commands.
+        match cmd {
+            Command::Arm => self.sequencer.engage(t_ns),
+            Command::StopMotors => self.sequencer.disarm(t_ns),
+            // Flight termination: MAV_CMD_COMPONENT_ARM_DISARM with the force magic 21196.
+            Command::EmergencyStop => self.sequencer.emergency_stop(t_ns),
+            _ => {}
+        }
         self.housekeeping(t_ns)?;
         let time_ms = self.time_ms(t_ns);
         let msg = match cmd {
             // ArduCopter must not see targets before its takeoff is done: hold them back.
             Command::Setpoint(_) if !self.sequencer.wants_setpoints() => return Ok(()),
             Command::Setpoint(sp) => {
-                self.sequencer.on_setpoint_sent(t_ns);
-                mav::setpoint_local_ned(sp, self.target, time_ms)
+                // Only setpoints on the wire count towards PX4's warm-up stream.
+                if self.send_message(&mav::setpoint_local_ned(sp, self.target, time_ms))? {
+                    self.sequencer.on_setpoint_sent(t_ns);
+                }
+                return Ok(());
             }
             Command::ExternalPose { pos_world, quat_world_body } => {
                 mav::odometry(*pos_world, *quat_world_body, None, t_ns / 1_000)
@@ -125,26 +167,13 @@ impl Link for MavVehicleLink {
             // PX4/ArduPilot have no "hand back to the onboard planner" message: stop streaming
             // and the vehicle's offboard-loss failsafe (COM_OF_LOSS_T) takes over.
             Command::NotifyStop => return Ok(()),
-            // The engagement sequence starts on its own today (see OffboardSequencer).
-            Command::Arm => return Ok(()),
-            Command::StopMotors => mav::command_long(
-                self.target,
-                mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                0,
-            ),
+            // Sent by the sequencer in `housekeeping` above.
+            Command::Arm | Command::StopMotors | Command::EmergencyStop => return Ok(()),
             Command::Takeoff { .. } | Command::Land { .. } => {
                 return Err(LinkError::Unsupported("on-board take-off and landing: stream setpoints"));
             }
-            // Flight termination: MAV_CMD_COMPONENT_ARM_DISARM with the force magic 21196.
-            Command::EmergencyStop => mav::command_long(
-                self.target,
-                mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                [0.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                0,
-            ),
         };
-        self.send_message(&msg)
+        self.send_message(&msg).map(drop)
     }
 
     fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
@@ -178,5 +207,72 @@ impl Link for MavVehicleLink {
             OffboardState::Failed(why) => Some(why.to_string()),
             _ => None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::net::UdpSocket;
+
+    use skein_link::mav::{Autopilot, MavCodec, px4_custom_mode};
+    use skein_types::{Setpoint, Vec3};
+
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    /// A vehicle socket talking to a link listening on loopback.
+    fn rig() -> (MavVehicleLink, UdpSocket, MavCodec) {
+        let hub = MavHub::udp(([127, 0, 0, 1], 0).into(), false, None).unwrap();
+        let link = hub.vehicle(1, 1).unwrap();
+        let vehicle = UdpSocket::bind("127.0.0.1:0").unwrap();
+        vehicle.connect(hub.local_addr().unwrap()).unwrap();
+        vehicle.set_read_timeout(Some(std::time::Duration::from_millis(200))).unwrap();
+        (link, vehicle, MavCodec::new(Endpoint::autopilot(1), None))
+    }
+
+    /// Commands the vehicle has received so far (waits briefly for the first datagram).
+    fn commands(vehicle: &UdpSocket, codec: &mut MavCodec) -> Vec<mav::MavCmd> {
+        let mut buf = [0u8; 512];
+        let mut out = Vec::new();
+        while let Ok(n) = vehicle.recv(&mut buf) {
+            for (_, m) in codec.decode_datagram(&buf[..n]).into_iter().flatten() {
+                if let MavMessage::COMMAND_LONG(c) = m {
+                    out.push(c.command);
+                }
+            }
+            vehicle.set_read_timeout(Some(std::time::Duration::from_millis(5))).unwrap();
+        }
+        out
+    }
+
+    #[test]
+    fn only_setpoints_that_reached_the_vehicle_count_towards_the_warm_up() {
+        let (mut link, vehicle, mut codec) = rig();
+        let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.0, 0.0, 0.0)).unwrap());
+        link.send(0, &Command::Arm).unwrap();
+        // 2 s of setpoints before the vehicle's first frame: nowhere to send them.
+        for t in (0..2000).step_by(20) {
+            link.poll(t * MS, &mut Vec::new()).unwrap();
+            link.send(t * MS, &sp).unwrap();
+        }
+        assert_eq!(link.stats().sent, 0);
+        assert!(link.stats().lost > 0);
+        let hb = mav::heartbeat_vehicle(Autopilot::Px4, false, px4_custom_mode(3, 0));
+        vehicle.send(&codec.encode(&hb, 1).unwrap()).unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let mut heard = Vec::new();
+        for t in (2000..=2900).step_by(20) {
+            link.poll(t * MS, &mut heard).unwrap();
+            link.send(t * MS, &sp).unwrap();
+        }
+        assert!(heard.iter().any(|t| matches!(t, Telemetry::Status { armed: Some(false), landed: None, .. })));
+        assert_eq!(link.offboard_state(), OffboardState::WarmingUp);
+        assert!(commands(&vehicle, &mut codec).is_empty(), "offboard asked before 1 s of delivered setpoints");
+        for t in (2920..=3100).step_by(20) {
+            link.poll(t * MS, &mut Vec::new()).unwrap();
+            link.send(t * MS, &sp).unwrap();
+        }
+        assert_eq!(commands(&vehicle, &mut codec), vec![mav::MavCmd::MAV_CMD_DO_SET_MODE]);
     }
 }
