@@ -13,7 +13,7 @@ use std::{
 use skein_e2e::{python, root};
 use skein_link::{Command as LinkCommand, LinkUri, mav};
 use skein_sitl::{
-    MocapSim, Sitl, SitlConfig, SitlWorld,
+    MocapSim, Sitl, SitlConfig, SitlWorld, Spawn,
     net::{NetSitl, Vehicle},
 };
 use skein_station::{FlightConfig, SimOptions, SimTransport, run_sim_with};
@@ -64,7 +64,7 @@ fn the_default_scenario_over_mavlink_engages_offboard_and_arrives() {
 fn one_drone() -> Sitl {
     let cfg = SitlConfig::default();
     let mocap = MocapSim { rate_hz: 100.0, noise_m: 0.0 };
-    Sitl::new(SitlWorld::new(cfg, mocap, &[(Arc::from("cf1"), Vec3::new(0.0, 0.0, 1.0))], 1).unwrap())
+    Sitl::new(SitlWorld::new(cfg, mocap, &[(Arc::from("cf1"), Vec3::new(0.0, 0.0, 1.0))], 1, Spawn::Hovering).unwrap())
 }
 
 /// Stream hover setpoints to a PX4 vehicle for `seconds` of simulated time; true once ready.
@@ -102,6 +102,7 @@ fn engage_autopilot(
         MocapSim { rate_hz: 100.0, noise_m: 0.0 },
         &[(Arc::from("a"), Vec3::new(0.0, 0.0, 1.0)), (Arc::from("b"), Vec3::new(1.0, 0.0, 1.0))],
         1,
+        Spawn::Hovering,
     )
     .unwrap();
     let mut host = NetSitl::bind(Sitl::new(world), &vehicles, vehicle_key).unwrap();

@@ -77,3 +77,32 @@ impl MocapFault {
         Ok(())
     }
 }
+
+/// A scheduled loss of the link to one drone (`[[sitl.link_faults]]`): nothing passes between
+/// the station and it, either way, from `at_s` for `duration_s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkFault {
+    /// Rigid-body name of the drone.
+    pub body: String,
+    /// Start (s of simulated time).
+    pub at_s: f64,
+    /// Length (s).
+    pub duration_s: f64,
+}
+
+impl LinkFault {
+    /// Whether the link is down at `t_s`.
+    pub fn active(&self, t_s: f64) -> bool {
+        t_s >= self.at_s && t_s < self.at_s + self.duration_s
+    }
+
+    /// Check the times; the error says what is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        let (at_s, duration_s) = (self.at_s, self.duration_s);
+        if !(at_s.is_finite() && at_s >= 0.0 && duration_s.is_finite() && duration_s > 0.0) {
+            return Err(format!("at_s must be >= 0 and duration_s > 0, got {at_s} and {duration_s}"));
+        }
+        Ok(())
+    }
+}

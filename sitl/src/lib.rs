@@ -6,7 +6,9 @@
 //! [`skein_types::Clock`] whose `sleep_until` advances the physics (at `physics_hz`, 500 Hz by
 //! default), so a flight runs as fast as the computer allows and is deterministic for a seed.
 
-mod crazyflie;
+pub mod battery;
+mod crash;
+pub mod crazyflie;
 mod faults;
 pub mod natnet_server;
 pub mod net;
@@ -14,10 +16,12 @@ pub mod px4;
 mod seams;
 mod world;
 
-pub use crazyflie::{CrazyflieSim, OnboardGains};
-pub use faults::MocapFault;
+pub use battery::BatterySim;
+pub use crash::{CRASH_HEIGHT_M, CRASH_IMPACT_MPS, Crash, CrashCause};
+pub use crazyflie::{CrazyflieSim, Drive, HlError, OnboardGains, PlannerState, Spawn};
+pub use faults::{LinkFault, MocapFault};
 pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
-pub use world::{SitlWorld, TruthSample};
+pub use world::{SitlError, SitlWorld, TruthSample};
 
 use serde::{Deserialize, Serialize};
 
@@ -52,6 +56,10 @@ pub struct SitlConfig {
     pub mocap_dropout_prob: f64,
     /// Scheduled mocap faults (dropouts, swaps, jumps), by rigid-body name.
     pub mocap_faults: Vec<MocapFault>,
+    /// The drones' batteries.
+    pub battery: BatterySim,
+    /// Scheduled losses of the link to single drones, by rigid-body name.
+    pub link_faults: Vec<LinkFault>,
 }
 
 impl Default for SitlConfig {
@@ -65,6 +73,8 @@ impl Default for SitlConfig {
             mocap_latency_s: 0.0,
             mocap_dropout_prob: 0.0,
             mocap_faults: Vec::new(),
+            battery: BatterySim::default(),
+            link_faults: Vec::new(),
         }
     }
 }
@@ -85,6 +95,24 @@ impl SitlConfig {
         for f in &self.mocap_faults {
             f.validate().map_err(|why| ("mocap_faults", why))?;
         }
+        for f in &self.link_faults {
+            f.validate().map_err(|why| ("link_faults", why))?;
+        }
+        self.battery.validate().map_err(|(key, why)| ("battery", format!("{key}: {why}")))?;
         Ok(())
+    }
+
+    /// Every rigid-body name the settings refer to, with its key (`mocap_faults[0]`,
+    /// `link_faults[1]`, `battery.start_v_by_body`): each must be a drone's.
+    pub fn named_bodies(&self) -> Vec<(String, &str)> {
+        let mut out = Vec::new();
+        for (k, f) in self.mocap_faults.iter().enumerate() {
+            out.extend(f.bodies().into_iter().map(|b| (format!("mocap_faults[{k}]"), b)));
+        }
+        for (k, f) in self.link_faults.iter().enumerate() {
+            out.push((format!("link_faults[{k}]"), f.body.as_str()));
+        }
+        out.extend(self.battery.start_v_by_body.keys().map(|b| ("battery.start_v_by_body".to_string(), b.as_str())));
+        out
     }
 }

@@ -9,7 +9,23 @@ use skein_metrics::FlightMetrics;
 use skein_mocap::{BodyPose, MocapFrame};
 use skein_types::{NS_PER_S, NonFinite, UnitQuaternion, Vec3};
 
-use crate::{CrazyflieSim, MocapFault, MocapSim, SitlConfig};
+use crate::{Crash, CrazyflieSim, Drive, MocapFault, MocapSim, SitlConfig, Spawn};
+
+/// Why a world cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SitlError {
+    /// A start position or floor height is not finite.
+    #[error(transparent)]
+    NonFinite(#[from] NonFinite),
+    /// A fault or battery override names a rigid body no drone has.
+    #[error("sitl.{key}: no drone has rigid body `{body}`")]
+    UnknownBody {
+        /// The config key (e.g. `link_faults[0]`).
+        key: String,
+        /// The name.
+        body: String,
+    },
+}
 
 /// All simulated drones on one clock.
 #[derive(Debug)]
@@ -20,6 +36,10 @@ pub struct SitlWorld {
     dt_ns: u64,
     drones: Vec<CrazyflieSim>,
     names: Vec<Arc<str>>,
+    spawn: Spawn,
+    /// Per drone: the windows (ns) in which its link is down.
+    link_down_ns: Vec<Vec<(u64, u64)>>,
+    crashes: Vec<Crash>,
     gusts: Vec<Vec3>,
     mocap_period_ns: u64,
     next_mocap_ns: u64,
@@ -46,18 +66,44 @@ pub struct TruthSample {
 }
 
 impl SitlWorld {
-    /// A world at time 0 with drones `(rigid-body name, hover position)`, noise seeded by `seed`.
-    pub fn new(cfg: SitlConfig, mocap: MocapSim, drones: &[(Arc<str>, Vec3)], seed: u64) -> Result<Self, NonFinite> {
+    /// A world at time 0 with drones `(rigid-body name, start position)` spawned as `spawn`
+    /// (on the ground: at rest under their start, on the floor), noise seeded by `seed`.
+    pub fn new(
+        cfg: SitlConfig,
+        mocap: MocapSim,
+        drones: &[(Arc<str>, Vec3)],
+        seed: u64,
+        spawn: Spawn,
+    ) -> Result<Self, SitlError> {
+        for (key, body) in cfg.named_bodies() {
+            if !drones.iter().any(|(n, _)| n.as_ref() == body) {
+                return Err(SitlError::UnknownBody { key, body: body.to_string() });
+            }
+        }
         let dt_ns = (NS_PER_S as f64 / cfg.physics_hz).round() as u64;
         let mocap_period_ns = (NS_PER_S as f64 / mocap.rate_hz).round().max(1.0) as u64;
         let sims = drones
             .iter()
-            .map(|(_, p)| CrazyflieSim::hovering(*p, 0, cfg.tilt_max_deg))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|(name, p)| {
+                let cf = CrazyflieSim::new(*p, spawn, 0, cfg.tilt_max_deg)?;
+                Ok(cf.with_battery(cfg.battery.battery(name)))
+            })
+            .collect::<Result<Vec<_>, NonFinite>>()?;
+        let to_ns = |s: f64| (s * NS_PER_S as f64).round() as u64;
+        let link_down_ns = drones
+            .iter()
+            .map(|(name, _)| {
+                let faults = cfg.link_faults.iter().filter(|f| f.body == name.as_ref());
+                faults.map(|f| (to_ns(f.at_s), to_ns(f.at_s + f.duration_s))).collect()
+            })
+            .collect();
         Ok(Self {
             t_ns: 0,
             dt_ns,
             names: drones.iter().map(|(n, _)| n.clone()).collect(),
+            spawn,
+            link_down_ns,
+            crashes: Vec::new(),
             gusts: vec![Vec3::zeros(); sims.len()],
             drones: sims,
             mocap_period_ns,
@@ -74,6 +120,26 @@ impl SitlWorld {
             mocap,
             cfg,
         })
+    }
+
+    /// How the drones were spawned.
+    pub fn spawn(&self) -> Spawn {
+        self.spawn
+    }
+
+    /// Every crash so far, in the order they happened.
+    pub fn crashes(&self) -> &[Crash] {
+        &self.crashes
+    }
+
+    /// Battery cell voltage of drone `i` (V).
+    pub fn battery_v(&self, i: usize) -> Option<f64> {
+        self.drones.get(i).map(CrazyflieSim::battery_v)
+    }
+
+    /// Whether the link to drone `i` is up now (outside its `link_faults` windows).
+    pub fn link_up(&self, i: usize) -> bool {
+        self.link_down_ns.get(i).is_none_or(|w| !w.iter().any(|(a, b)| (*a..*b).contains(&self.t_ns)))
     }
 
     /// Simulated time (ns).
@@ -112,18 +178,44 @@ impl SitlWorld {
     pub fn command(&mut self, i: usize, cmd: &Command) {
         let t = self.t_ns;
         let Some(cf) = self.drones.get_mut(i) else { return };
-        match cmd {
-            Command::Setpoint(sp) => cf.set_setpoint(t, *sp),
-            Command::NotifyStop => {
-                // Hand-over to the onboard high-level commander: hold the current position.
-                if let Ok(sp) = skein_types::Setpoint::hover(cf.state.pos_world) {
-                    cf.set_setpoint(t, sp);
-                }
+        let refused = match cmd {
+            Command::Setpoint(sp) => {
+                cf.set_setpoint(t, *sp);
+                None
             }
-            Command::EmergencyStop => cf.lock(),
-            // Arming, on-board take-off and landing, and motor stop are not modelled yet.
-            Command::Arm | Command::StopMotors | Command::Takeoff { .. } | Command::Land { .. } => {}
-            Command::ExternalPose { .. } => cf.external_pose(),
+            Command::NotifyStop => {
+                cf.notify_setpoints_stop();
+                None
+            }
+            Command::EmergencyStop => {
+                cf.emergency_stop();
+                None
+            }
+            Command::Arm => (!cf.request_arming(true)).then_some("arming"),
+            Command::StopMotors => {
+                cf.stop_setpoint(t);
+                None
+            }
+            Command::Takeoff { height_m, duration_s } => {
+                cf.hl_takeoff(t, *height_m, None, *duration_s).err().map(|_| "take-off")
+            }
+            Command::Land { height_m, duration_s } => {
+                cf.hl_land(t, *height_m, None, *duration_s).err().map(|_| "landing")
+            }
+            Command::ExternalPose { .. } => {
+                cf.external_pose();
+                None
+            }
+        };
+        if let Some(what) = refused {
+            tracing::debug!(drone = i, state = ?cf.supervisor_state(), "SITL Crazyflie refused {what}");
+        }
+    }
+
+    /// Drive drone `i`'s motors from an autopilot modelled elsewhere (a MAVLink vehicle).
+    pub fn drive(&mut self, i: usize, drive: Drive) {
+        if let Some(cf) = self.drones.get_mut(i) {
+            cf.drive(drive);
         }
     }
 
@@ -149,10 +241,13 @@ impl SitlWorld {
         self.t_ns += self.dt_ns;
         let dt_s = self.dt_ns as f64 * 1e-9;
         let (decay, drive) = (1.0 - dt_s / self.cfg.gust_tau_s, (2.0 * dt_s / self.cfg.gust_tau_s).sqrt());
-        for (cf, gust) in self.drones.iter_mut().zip(&mut self.gusts) {
+        for (i, (cf, gust)) in self.drones.iter_mut().zip(&mut self.gusts).enumerate() {
             let kick = gaussian3(&mut self.rng);
             *gust = *gust * decay + kick * (self.cfg.gust_n * drive);
-            cf.step(self.t_ns, dt_s, gust);
+            if let Some(c) = cf.step(self.t_ns, dt_s, gust) {
+                tracing::warn!(drone = i, t_ns = c.t_ns, impact_mps = c.impact_mps, cause = ?c.cause, "SITL crash");
+                self.crashes.push(Crash { drone: i, t_ns: c.t_ns, impact_mps: c.impact_mps, cause: c.cause });
+            }
         }
         self.steps += 1;
         if (self.metrics.is_none() && self.truth.is_none()) || !self.steps.is_multiple_of(self.truth_every) {

@@ -6,7 +6,7 @@ use skein_link::{Link, LinkUri};
 use skein_metrics::{FlightMetrics, MetricsConfig, Summary};
 use skein_mocap::MocapSource;
 use skein_sitl::{
-    MocapSim, Sitl, SitlWorld,
+    MocapSim, Sitl, SitlWorld, Spawn,
     net::{NetSitl, Vehicle},
 };
 use skein_sitl::{
@@ -174,8 +174,8 @@ impl SitlRig {
         }
         let bodies: Vec<_> = cfg.drones.iter().map(|d| (d.rigid_body.clone(), d.start_world)).collect();
         let mocap = MocapSim { rate_hz: cfg.mocap.rate_hz, noise_m: cfg.mocap.noise_m };
-        let mut world =
-            SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed).map_err(|e| SimError::Setup(e.to_string()))?;
+        let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed, Spawn::Hovering)
+            .map_err(|e| SimError::Setup(e.to_string()))?;
         world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
         let sitl = Sitl::new(world);
         let n = cfg.drones.len();
