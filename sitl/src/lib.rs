@@ -116,3 +116,27 @@ impl SitlConfig {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn link_faults_and_batteries_are_validated_with_their_key() {
+        let bad = SitlConfig {
+            link_faults: vec![LinkFault { body: "cf2".into(), at_s: 1.0, duration_s: 0.0 }],
+            ..SitlConfig::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().0, "link_faults");
+        let bad = SitlConfig { battery: BatterySim { min_v: 5.0, ..BatterySim::default() }, ..SitlConfig::default() };
+        let (key, why) = bad.validate().unwrap_err();
+        assert!(key == "battery" && why.starts_with("min_v:"), "{key}: {why}");
+        let ok = SitlConfig {
+            link_faults: vec![LinkFault { body: "cf2".into(), at_s: 1.0, duration_s: 2.0 }],
+            ..SitlConfig::default()
+        };
+        assert!(ok.validate().is_ok());
+        assert_eq!(ok.named_bodies(), [("link_faults[0]".to_string(), "cf2")]);
+        assert!(!ok.link_faults[0].active(0.99) && ok.link_faults[0].active(1.0) && !ok.link_faults[0].active(3.0));
+    }
+}

@@ -326,3 +326,79 @@ fn gaussian3(rng: &mut Xoshiro256PlusPlus) -> Vec3 {
     let mut g = || -> f64 { StandardNormal.sample(rng) };
     Vec3::new(g(), g(), g())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{BatterySim, CrashCause, LinkFault};
+
+    const S: u64 = NS_PER_S;
+
+    fn bodies() -> Vec<(Arc<str>, Vec3)> {
+        vec![(Arc::from("cf1"), Vec3::new(0.0, 0.0, 1.0)), (Arc::from("cf2"), Vec3::new(1.0, 0.5, 1.0))]
+    }
+
+    fn ground_world(cfg: SitlConfig) -> SitlWorld {
+        let mocap = MocapSim { rate_hz: 100.0, noise_m: 0.0 };
+        SitlWorld::new(cfg, mocap, &bodies(), 1, Spawn::OnGround { floor_z_m: 0.1 }).unwrap()
+    }
+
+    #[test]
+    fn ground_spawned_drones_sit_on_the_floor_and_the_lifecycle_commands_fly_them() {
+        let mut w = ground_world(SitlConfig { gust_n: 0.0, ..SitlConfig::default() });
+        assert_eq!(w.spawn(), Spawn::OnGround { floor_z_m: 0.1 });
+        w.advance_to(S);
+        let d = &w.drones()[1];
+        assert_eq!((d.state.pos_world, d.is_armed(), d.motors_on()), (Vec3::new(1.0, 0.5, 0.1), false, false));
+        w.command(1, &Command::Takeoff { height_m: 1.0, duration_s: 2.0 });
+        w.advance_to(2 * S);
+        assert_eq!(w.drones()[1].state.pos_world.z, 0.1, "take-off refused before arming");
+        w.command(1, &Command::Arm);
+        w.advance_to(2 * S + 10_000_000);
+        w.command(1, &Command::Takeoff { height_m: 1.0, duration_s: 2.0 });
+        w.advance_to(6 * S);
+        assert!((w.drones()[1].state.pos_world.z - 1.0).abs() < 0.01);
+        w.command(1, &Command::Land { height_m: 0.1, duration_s: 2.0 });
+        w.advance_to(9 * S);
+        let d = &w.drones()[1];
+        assert!(d.on_floor() && !d.motors_on());
+        w.command(1, &Command::StopMotors);
+        w.advance_to(10 * S);
+        assert!(w.crashes().is_empty(), "{:?}", w.crashes());
+        assert_eq!(w.drones()[0].state.pos_world, Vec3::new(0.0, 0.0, 0.1), "the other one never moved");
+    }
+
+    #[test]
+    fn an_emergency_stop_in_flight_is_recorded_as_a_crash_of_that_drone() {
+        let mocap = MocapSim { rate_hz: 100.0, noise_m: 0.0 };
+        let mut w = SitlWorld::new(SitlConfig::default(), mocap, &bodies(), 1, Spawn::Hovering).unwrap();
+        w.advance_to(S / 10);
+        w.command(1, &Command::EmergencyStop);
+        w.advance_to(S);
+        let [c] = w.crashes() else { panic!("{:?}", w.crashes()) };
+        assert_eq!((c.drone, c.cause), (1, CrashCause::EmergencyStop));
+        assert!(c.impact_mps > 3.0 && c.t_ns > S / 10 && c.t_ns < S);
+    }
+
+    #[test]
+    fn batteries_start_per_body_and_drain_only_in_flight() {
+        let battery = BatterySim { start_v_by_body: [("cf2".to_string(), 3.45)].into(), ..BatterySim::default() };
+        let mut w = ground_world(SitlConfig { battery, ..SitlConfig::default() });
+        w.advance_to(S);
+        assert_eq!((w.battery_v(0), w.battery_v(1), w.battery_v(2)), (Some(4.15), Some(3.45), None));
+    }
+
+    #[test]
+    fn faults_and_overrides_must_name_a_drone() {
+        let mocap = MocapSim { rate_hz: 100.0, noise_m: 0.0 };
+        let cfg = SitlConfig {
+            link_faults: vec![LinkFault { body: "cf9".into(), at_s: 1.0, duration_s: 1.0 }],
+            ..SitlConfig::default()
+        };
+        let err = SitlWorld::new(cfg, mocap, &bodies(), 1, Spawn::Hovering).unwrap_err();
+        assert_eq!(err, SitlError::UnknownBody { key: "link_faults[0]".into(), body: "cf9".into() });
+        assert_eq!(err.to_string(), "sitl.link_faults[0]: no drone has rigid body `cf9`");
+        let nan = SitlWorld::new(SitlConfig::default(), mocap, &bodies(), 1, Spawn::OnGround { floor_z_m: f64::NAN });
+        assert!(matches!(nan, Err(SitlError::NonFinite(_))));
+    }
+}
