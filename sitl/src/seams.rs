@@ -141,7 +141,7 @@ mod tests {
         let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.0, 0.0, 1.0)).unwrap());
         for k in 0..150u64 {
             let t = k * 20_000_000;
-            let _ = clock.sleep_until(t);
+            drop(clock.sleep_until(t));
             link.send(t, &sp).unwrap();
             link.poll(t, &mut telemetry).unwrap();
         }
@@ -165,7 +165,7 @@ mod tests {
         let mut telemetry = Vec::new();
         for k in 0..250u64 {
             let t = k * 20_000_000;
-            let _ = clock.sleep_until(t);
+            drop(clock.sleep_until(t));
             assert_eq!(sitl.world().link_up(1), !(50..200).contains(&k));
             for (link, x) in [(&mut a, 0.0), (&mut b, 1.0)] {
                 link.send(t, &Command::Setpoint(Setpoint::hover(Vec3::new(x, 0.0, 1.0)).unwrap())).unwrap();
@@ -176,7 +176,7 @@ mod tests {
         let s = b.stats();
         assert_eq!((s.sent, s.acked, s.lost, s.received), (250, 100, 150, 100));
         assert!(sitl.world().link_up(1), "up again after 4 s");
-        let _ = clock.sleep_until(5 * S);
+        drop(clock.sleep_until(5 * S));
         let w = sitl.world();
         assert!(w.drones()[1].is_locked(), "2 s without setpoints");
         assert_eq!(
