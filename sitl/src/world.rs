@@ -152,6 +152,11 @@ impl SitlWorld {
         &self.drones
     }
 
+    /// Drone `i`, to deliver what a transport decoded (at [`Self::t_ns`]).
+    pub fn drone_mut(&mut self, i: usize) -> Option<&mut CrazyflieSim> {
+        self.drones.get_mut(i)
+    }
+
     /// Feed ground truth into `metrics` at `truth_hz` from now on.
     pub fn attach_metrics(&mut self, metrics: FlightMetrics) {
         self.metrics = Some(metrics);

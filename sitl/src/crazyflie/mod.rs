@@ -5,7 +5,7 @@
 //! - `supervisor.c`, `supervisor_state_machine.c` ([`supervisor`]): arming (a drone spawned on
 //!   the ground is disarmed; setpoints are not flown, and counted, until the arm request),
 //!   the setpoint watchdog (500 ms level out, 2 s motors off and locked, only while flying),
-//!   the emergency stop (locked until reboot), landed -> reset -> disarmed 3 s after thrust
+//!   the emergency stop (locked until reboot) and its 1 s keep-alive watchdog, landed -> reset -> disarmed 3 s after thrust
 //!   went idle, the 30 s pre-flight timeout, and the info bitfield.
 //! - `stabilizer.c`: each step the high-level commander proposes a setpoint when the drone may
 //!   fly; setpoints are zeroed while it may not; the supervisor overrides them (level out,
@@ -54,6 +54,8 @@ const PRIORITY_HIGHLEVEL: u8 = 1;
 const PRIORITY_CRTP: u8 = 2;
 /// `EBUSY`: the answer of a high-level command while the drone may not fly.
 const EBUSY: u8 = 16;
+/// `DEFAULT_EMERGENCY_STOP_WATCHDOG_TIMEOUT` (ns).
+const ESTOP_WATCHDOG_NS: u64 = 1_000_000_000;
 
 /// How a simulated drone starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,6 +155,7 @@ pub struct CrazyflieSim {
     t_ns: u64,
     on_floor: bool,
     pending_crash: Option<CrashCause>,
+    estop_watchdog_ns: Option<u64>,
     ignored_setpoints: u64,
     ext_poses: u64,
     battery: Battery,
@@ -213,6 +216,7 @@ impl CrazyflieSim {
             t_ns,
             on_floor: pos_world.z <= floor_z_m,
             pending_crash: None,
+            estop_watchdog_ns: None,
             ignored_setpoints: 0,
             ext_poses: 0,
             battery: Battery::default(),
@@ -269,6 +273,12 @@ impl CrazyflieSim {
     /// Emergency stop: motors off, locked until reboot.
     pub fn emergency_stop(&mut self) {
         self.sup.emergency_stop = true;
+    }
+
+    /// The emergency-stop watchdog's keep-alive: once sent, a gap of 1 s stops the drone as an
+    /// emergency stop does (`checkEmergencyStopWatchdog`, `supervisor.c`).
+    pub fn emergency_stop_watchdog(&mut self, t_ns: u64) {
+        self.estop_watchdog_ns = Some(t_ns);
     }
 
     fn estimate(&self) -> HlEval {
@@ -458,6 +468,9 @@ impl CrazyflieSim {
 
     /// The stabilizer's step of the firmware: what the motors are asked for.
     fn firmware_demand(&mut self, t_ns: u64) -> Demand {
+        if self.estop_watchdog_ns.is_some_and(|l| t_ns >= l + ESTOP_WATCHDOG_NS) {
+            self.sup.emergency_stop = true;
+        }
         let can_fly = self.sup.state.can_fly();
         if can_fly && let Some(sp) = self.hl_tick(t_ns) {
             self.commander_set(t_ns, sp, PRIORITY_HIGHLEVEL, Source::HighLevel);

@@ -340,3 +340,16 @@ fn an_external_autopilot_drives_the_motors_directly() {
     b.fly(1.0, None);
     assert_eq!(b.crashes.iter().map(|c| c.cause).collect::<Vec<_>>(), [CrashCause::Disarmed]);
 }
+
+#[test]
+fn the_emergency_stop_watchdog_stops_the_drone_a_second_after_its_last_keep_alive() {
+    let mut b = Bench::hovering(1.0);
+    b.fly(0.1, Some(hover(1.0)));
+    b.cf.emergency_stop_watchdog(b.t);
+    b.fly(0.9, Some(hover(1.0)));
+    b.cf.emergency_stop_watchdog(b.t);
+    b.fly(0.99, Some(hover(1.0)));
+    assert!(!b.cf.is_locked());
+    b.fly(0.02, Some(hover(1.0)));
+    assert!(b.cf.is_locked());
+}

@@ -1,27 +1,41 @@
 //! A simulated Crazyflie behind a UDP socket speaking raw CRTP, as CrazySim does: cflib's
-//! `udp://` driver, and the station's `CrtpUdpLink`, can both fly it.
+//! `udp://` driver (its `Crazyflie` class included), and the station's `CrtpUdpLink`, can both
+//! fly it.
+//!
+//! Every packet received is answered, as the Crazyradio's ack channel would carry the drone's
+//! answer or an empty ack: with the firmware's reply where it has one (supervisor arming and
+//! info, high-level commander results, the services of [`super::crtp_services`]), else with a
+//! null packet `[0xFF]`. Inside the drone's `link_faults` windows datagrams are dropped both
+//! ways, unanswered.
 
 use std::{
     io::ErrorKind,
     net::{SocketAddr, UdpSocket},
 };
 
-use skein_link::{Command, crtp, crtp::CrtpMessage};
-use skein_types::Setpoint;
+use skein_link::{crtp, crtp::CrtpMessage};
+use skein_types::{Setpoint, Vec3};
 
-use crate::SitlWorld;
+use super::crtp_services::{self, packet};
+use crate::{CrazyflieSim, HlError, SitlWorld};
 
 /// Counters of one simulated Crazyflie's socket.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CrtpPortStats {
-    /// Datagrams received.
+    /// Datagrams received (outside link faults).
     pub received: u64,
     /// Datagrams that did not decode.
     pub rejected: u64,
-    /// Setpoints applied.
+    /// Setpoints applied (streamed, stop and legacy zero-thrust).
     pub setpoints: u64,
-    /// Decoded commands the simulation does not act on (high-level commander, arming).
+    /// High-level commander commands applied (accepted or refused by the planner).
+    pub high_level: u64,
+    /// Decoded packets the simulation does not act on (velocity setpoints, packed poses).
     pub ignored: u64,
+    /// Answers sent: null-packet acks and firmware replies.
+    pub answered: u64,
+    /// Datagrams dropped by a link fault.
+    pub dropped: u64,
 }
 
 /// Drone `index` of the world, listening on one UDP socket.
@@ -33,6 +47,13 @@ pub struct CrtpPort {
     buf: [u8; 64],
     stats: CrtpPortStats,
 }
+
+/// The supervisor port and its channels (`crtp_supervisor.h`); answers set bit 7 of the command.
+const PORT_SUPERVISOR: u8 = 9;
+const CMD_RESPONSE: u8 = 0x80;
+const CMD_GET_STATE_BITFIELD: u8 = 0x0C;
+/// Legacy RPYT setpoints (`crtp_commander_rpyt.c`): 3 f32 angles and a u16 thrust.
+const PORT_RPYT: u8 = 3;
 
 impl CrtpPort {
     /// Bind drone `index` to `addr` (port 0 picks a free one).
@@ -64,50 +85,140 @@ impl CrtpPort {
                     return;
                 }
             };
-            self.stats.received += 1;
-            self.peer = Some(from);
-            let packet = &self.buf[..n];
-            if crtp::is_null(packet) {
-                // cflib's scan probes with a null packet and waits for any answer.
-                let _ = self.socket.send_to(&[0xff], from);
+            if !world.link_up(self.index) {
+                self.stats.dropped += 1;
                 continue;
             }
-            match crtp::decode(packet) {
-                Ok(msg) => self.apply(world, &msg),
-                Err(_) => self.stats.rejected += 1,
+            self.stats.received += 1;
+            self.peer = Some(from);
+            let request = self.buf[..n].to_vec();
+            let answer = self.answer(world, &request).unwrap_or_else(|| crtp::NULL_PACKET.to_vec());
+            if self.socket.send_to(&answer, from).is_ok() {
+                self.stats.answered += 1;
             }
         }
     }
 
-    fn apply(&mut self, world: &mut SitlWorld, msg: &CrtpMessage) {
-        let cmd = match msg {
+    /// Apply one packet; the firmware's reply, if it sends one.
+    fn answer(&mut self, world: &mut SitlWorld, request: &[u8]) -> Option<Vec<u8>> {
+        if crtp::is_null(request) {
+            return None;
+        }
+        if let Some(reply) = crtp_services::reply(request) {
+            return Some(reply);
+        }
+        let t = world.t_ns();
+        let cf = world.drone_mut(self.index)?;
+        if let Some(reply) = supervisor_info(cf, request) {
+            return Some(reply);
+        }
+        if crtp::port_of(request[0]) == PORT_RPYT && request.len() == 15 {
+            // cflib's close_link sends a zero RPYT setpoint: motors off, as the stop setpoint.
+            if request[13..15] == [0, 0] {
+                self.stats.setpoints += 1;
+                cf.stop_setpoint(t);
+            } else {
+                self.stats.ignored += 1;
+            }
+            return None;
+        }
+        match crtp::decode(request) {
+            Ok(msg) => self.apply(cf, t, request, &msg),
+            Err(_) => {
+                self.stats.rejected += 1;
+                None
+            }
+        }
+    }
+
+    fn apply(&mut self, cf: &mut CrazyflieSim, t: u64, request: &[u8], msg: &CrtpMessage) -> Option<Vec<u8>> {
+        let setpoint = |pos: &Vec3, vel: &Vec3, acc: &Vec3, yaw: f64| Setpoint::new(*pos, *vel, *acc, yaw).ok();
+        let z = Vec3::zeros();
+        match msg {
             CrtpMessage::FullState { pos_world, vel_world, acc_world, quat, .. } => {
-                let yaw = quat.euler_angles().2;
-                Setpoint::new(*pos_world, *vel_world, *acc_world, yaw).ok().map(Command::Setpoint)
+                self.streamed(cf, t, setpoint(pos_world, vel_world, acc_world, quat.euler_angles().2))
             }
             CrtpMessage::Position { pos_world, yaw_deg } => {
-                let z = skein_types::Vec3::zeros();
-                Setpoint::new(*pos_world, z, z, yaw_deg.to_radians()).ok().map(Command::Setpoint)
+                self.streamed(cf, t, setpoint(pos_world, &z, &z, yaw_deg.to_radians()))
             }
-            CrtpMessage::NotifySetpointsStop { .. } => Some(Command::NotifyStop),
-            // The firmware's stop setpoint turns the motors off; mid-air that is an emergency stop.
-            CrtpMessage::Stop | CrtpMessage::EmergencyStop => Some(Command::EmergencyStop),
-            CrtpMessage::ExtPose { pos_world, quat } => {
-                Some(Command::ExternalPose { pos_world: *pos_world, quat_world_body: *quat })
+            CrtpMessage::Stop => {
+                self.stats.setpoints += 1;
+                cf.stop_setpoint(t);
             }
-            CrtpMessage::ExtPosition { pos_world } => {
-                Some(Command::ExternalPose { pos_world: *pos_world, quat_world_body: Default::default() })
+            CrtpMessage::NotifySetpointsStop { .. } => cf.notify_setpoints_stop(),
+            CrtpMessage::EmergencyStop => cf.emergency_stop(),
+            CrtpMessage::EmergencyStopWatchdog => cf.emergency_stop_watchdog(t),
+            CrtpMessage::ExtPose { .. } | CrtpMessage::ExtPosition { .. } => cf.external_pose(),
+            CrtpMessage::Arm(do_arm) => {
+                let ok = cf.request_arming(*do_arm);
+                // Supervisor form (9/1) answers [0x81, ok, armed]; legacy platform form (13/0) [1, ok, armed].
+                let cmd = if crtp::port_of(request[0]) == PORT_SUPERVISOR { CMD_RESPONSE | 1 } else { 1 };
+                let (port, ch) = (crtp::port_of(request[0]), crtp::channel_of(request[0]));
+                return Some(packet(port, ch, &[cmd, u8::from(ok), u8::from(cf.is_armed())]));
             }
-            _ => None,
-        };
-        match cmd {
-            Some(cmd) => {
-                if matches!(cmd, Command::Setpoint(_)) {
-                    self.stats.setpoints += 1;
-                }
-                world.command(self.index, &cmd);
+            CrtpMessage::Takeoff { .. }
+            | CrtpMessage::Land { .. }
+            | CrtpMessage::GoTo { .. }
+            | CrtpMessage::HighLevelStop { .. } => return self.high_level(cf, t, request, msg),
+            CrtpMessage::VelocityWorld { .. } | CrtpMessage::ExtPosePacked(_) | CrtpMessage::ExtPositionPacked(_) => {
+                self.stats.ignored += 1
             }
-            None => self.stats.ignored += 1,
         }
+        None
+    }
+
+    fn streamed(&mut self, cf: &mut CrazyflieSim, t: u64, sp: Option<Setpoint>) {
+        match sp {
+            Some(sp) => {
+                self.stats.setpoints += 1;
+                cf.set_setpoint(t, sp);
+            }
+            None => self.stats.rejected += 1,
+        }
+    }
+
+    /// A high-level command, for every drone (group mask 0) or none (we are in no group, as the
+    /// firmware's default `group_mask` 0); answered `[command, data[1], data[2], result]`.
+    fn high_level(&mut self, cf: &mut CrazyflieSim, t: u64, request: &[u8], msg: &CrtpMessage) -> Option<Vec<u8>> {
+        self.stats.high_level += 1;
+        let yaw_of = |yaw: f64, current: bool| if current { None } else { Some(yaw) };
+        let result = match *msg {
+            CrtpMessage::Takeoff { group_mask: 0, height_m, yaw_rad, use_current_yaw, duration_s } => {
+                cf.hl_takeoff(t, height_m, yaw_of(yaw_rad, use_current_yaw), duration_s)
+            }
+            CrtpMessage::Land { group_mask: 0, height_m, yaw_rad, use_current_yaw, duration_s } => {
+                cf.hl_land(t, height_m, yaw_of(yaw_rad, use_current_yaw), duration_s)
+            }
+            CrtpMessage::GoTo { group_mask: 0, relative, linear, pos, yaw_rad, duration_s } => {
+                cf.hl_go_to(t, pos, yaw_rad, duration_s, relative, linear)
+            }
+            CrtpMessage::HighLevelStop { group_mask: 0 } => {
+                cf.hl_stop();
+                Ok(())
+            }
+            _ => Ok(()),
+        };
+        let mut answer = request.get(..4).map(<[u8]>::to_vec).unwrap_or_else(|| request.to_vec());
+        answer.resize(4, 0);
+        answer[3] = result.err().map_or(0, HlError::code);
+        Some(answer)
+    }
+}
+
+/// The supervisor's info channel (9/0): the state bitfield (`0x0C`) or one bit (`0x01..=0x0B`).
+fn supervisor_info(cf: &CrazyflieSim, request: &[u8]) -> Option<Vec<u8>> {
+    let (&hdr, data) = request.split_first()?;
+    if crtp::port_of(hdr) != PORT_SUPERVISOR || crtp::channel_of(hdr) != 0 {
+        return None;
+    }
+    let cmd = *data.first()?;
+    let bits = cf.info_bitfield();
+    match cmd {
+        CMD_GET_STATE_BITFIELD => {
+            let [lo, hi] = bits.to_le_bytes();
+            Some(packet(PORT_SUPERVISOR, 0, &[CMD_RESPONSE | cmd, lo, hi]))
+        }
+        1..=0x0B => Some(packet(PORT_SUPERVISOR, 0, &[CMD_RESPONSE | cmd, u8::from(bits >> (cmd - 1) & 1 == 1)])),
+        _ => None,
     }
 }

@@ -9,6 +9,7 @@
 //! flight is as reproducible as in-process; on wall time (`skein sitl`) it runs live.
 
 mod crtp_port;
+pub mod crtp_services;
 mod mav_port;
 
 pub use crtp_port::{CrtpPort, CrtpPortStats};
