@@ -79,8 +79,12 @@ impl NetSitl {
             ports.push(match *v {
                 Vehicle::Crazyflie { bind } => Port::Crtp(CrtpPort::bind(i, bind)?),
                 Vehicle::Mavlink { station, sysid, autopilot } => {
-                    let start = sitl.world().drones()[i].state.pos_world;
-                    Port::Mav(Box::new(MavPort::bind(i, station, sysid, autopilot, start, signing_key)?))
+                    let (start, held) = {
+                        let world = sitl.world();
+                        let start = world.drones().get(i).map_or_else(Default::default, |d| d.state.pos_world);
+                        (start, world.spawn() == crate::Spawn::Hovering)
+                    };
+                    Port::Mav(Box::new(MavPort::bind(i, station, sysid, autopilot, start, held, signing_key)?))
                 }
             });
         }

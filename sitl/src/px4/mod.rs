@@ -15,13 +15,35 @@
 //!   the takeoff (the vehicle stays on the ground). Once airborne (0.2 m above home) targets are
 //!   tracked; after `GUID_TIMEOUT` = 3 s without one, the velocity and acceleration feed-forward
 //!   are zeroed and the last position is held. No stream failsafe.
-//! - `None` from [`Px4Model::active_setpoint`] means hold: stay where you are (on the ground when
-//!   disarmed or landed). Not modelled: PX4 takeoff/land modes, auto-disarm, RC, GCS link loss,
-//!   pre-arm checks, partial type masks (ignored fields read as 0).
+//! - `None` from [`Px4Model::active_setpoint`] means hold: stay where you are (motors off when
+//!   disarmed).
+//!
+//! On the ground (PX4 `land_detector/MulticopterLandDetector.cpp`, `land_detector_params_mc`,
+//! `commander/Commander.cpp`; ArduCopter `land_detector.cpp`, `mode_land.cpp`,
+//! `AP_Arming_Copter.cpp`):
+//! - land detector: disarmed is landed; armed, landed once resting on the floor for
+//!   `LNDMC_TRIG_TIME` = 1 s (PX4: three stages of a third each; ArduCopter
+//!   `LAND_DETECTOR_TRIGGER_SEC` = 1 s), in the air as soon as it leaves the floor. Its thrust
+//!   and rotation criteria are not modelled: floor contact stands for them.
+//! - PX4 auto-disarm (`handleAutoDisarm`): landed for `COM_DISARM_LAND` = 2 s after having
+//!   taken off since arming, or `COM_DISARM_PRFLT` = 10 s after arming without taking off.
+//! - a normal disarm (COMPONENT_ARM_DISARM param1 = 0) only when landed or on the floor (PX4
+//!   `landed || maybe_landed`, else TEMPORARILY_REJECTED; ArduCopter `land_complete`, else
+//!   FAILED); param2 = 21196 forces it anywhere: motors off, the vehicle falls.
+//! - MAV_CMD_NAV_LAND (21), or DO_SET_MODE to ArduCopter LAND (9): land where you are, PX4
+//!   AUTO_LAND descending at `MPC_LAND_SPEED` = 0.7 m/s then auto-disarming, ArduCopter LAND
+//!   at `LAND_SPEED` = 0.5 m/s disarming as soon as landed.
+//! - EXTENDED_SYS_STATE: ON_GROUND when landed, LANDING in a land mode, TAKEOFF during
+//!   ArduCopter's NAV_TAKEOFF, else IN_AIR.
+//!
+//! Not modelled: RC, GCS link loss, pre-arm checks, ArduCopter's `DISARM_DELAY`, partial type
+//! masks (ignored fields read as 0).
 
 use skein_link::mav::{
-    self, ARDUCOPTER_MODE_GUIDED, ARDUCOPTER_MODE_LOITER, ARDUCOPTER_MODE_STABILIZE, Autopilot, Endpoint, MavCmd,
-    MavHeader, MavMessage, MavResult, Message, PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD, PX4_MAIN_MODE_POSCTL,
+    self, ARDUCOPTER_MODE_GUIDED, ARDUCOPTER_MODE_LAND, ARDUCOPTER_MODE_LOITER, ARDUCOPTER_MODE_STABILIZE, Autopilot,
+    Endpoint, MavCmd, MavHeader, MavMessage, MavResult, Message, PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD,
+    PX4_MAIN_MODE_POSCTL,
+    common::{EXTENDED_SYS_STATE_DATA, MavLandedState, MavVtolState},
 };
 use skein_types::{Setpoint, State, Vec3};
 
@@ -35,6 +57,24 @@ pub const OFFBOARD_MAX_GAP_NS: u64 = 500_000_000;
 pub const GUID_TIMEOUT_NS: u64 = 3_000_000_000;
 /// ArduCopter counts as airborne this high above home (m).
 pub const AIRBORNE_M: f64 = 0.2;
+/// Resting on the floor this long is landed (PX4 `LNDMC_TRIG_TIME`; ArduCopter
+/// `LAND_DETECTOR_TRIGGER_SEC`) (ns).
+pub const LAND_TRIGGER_NS: u64 = 1_000_000_000;
+/// PX4 `COM_DISARM_LAND`: landed this long after a flight disarms (ns).
+pub const COM_DISARM_LAND_NS: u64 = 2_000_000_000;
+/// PX4 `COM_DISARM_PRFLT`: armed this long without taking off disarms (ns).
+pub const COM_DISARM_PRFLT_NS: u64 = 10_000_000_000;
+/// PX4 `MPC_LAND_SPEED` (m/s).
+pub const PX4_LAND_SPEED_MPS: f64 = 0.7;
+/// ArduCopter `LAND_SPEED` (m/s).
+pub const ARDUCOPTER_LAND_SPEED_MPS: f64 = 0.5;
+/// The magic param2 of COMPONENT_ARM_DISARM that forces a disarm in the air.
+pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
+/// Cells of a simulated MAVLink vehicle's pack (4S).
+pub const PACK_CELLS: f64 = 4.0;
+/// PX4 main mode AUTO and its sub mode LAND (`px4_custom_mode.h`).
+const PX4_MAIN_MODE_AUTO: u8 = 4;
+const PX4_SUB_MODE_AUTO_LAND: u8 = 6;
 
 /// The vehicle's flight mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,6 +87,8 @@ pub enum FlightMode {
     Offboard,
     /// ArduCopter GUIDED.
     Guided,
+    /// Landing where it is: PX4 AUTO_LAND / ArduCopter LAND.
+    Land,
 }
 
 /// The MAVLink face of one simulated PX4 or ArduCopter vehicle.
@@ -65,6 +107,20 @@ pub struct Px4Model {
     home_z: Option<f64>,
     takeoff: Option<Setpoint>,
     airborne: bool,
+    ground: Ground,
+    land_from: Option<(u64, Vec3)>,
+}
+
+/// The land detector and auto-disarm's memory.
+#[derive(Debug, Clone, Copy, Default)]
+struct Ground {
+    on_floor: bool,
+    floor_since_ns: Option<u64>,
+    landed: bool,
+    landed_since_ns: Option<u64>,
+    armed_at_ns: u64,
+    taken_off: bool,
+    auto_disarms: u32,
 }
 
 impl Px4Model {
@@ -86,7 +142,24 @@ impl Px4Model {
             home_z: None,
             takeoff: None,
             airborne: false,
+            ground: Ground { landed: true, ..Ground::default() },
+            land_from: None,
         }
+    }
+
+    /// The land detector's verdict: on the ground (always when disarmed).
+    pub fn landed(&self) -> bool {
+        self.ground.landed
+    }
+
+    /// Auto-disarms so far (PX4 `COM_DISARM_LAND` / `COM_DISARM_PRFLT`, ArduCopter LAND).
+    pub fn auto_disarms(&self) -> u32 {
+        self.ground.auto_disarms
+    }
+
+    /// Whether the plant rests on the floor now (call every step, before [`Self::tick`]).
+    pub fn set_on_floor(&mut self, on_floor: bool) {
+        self.ground.on_floor = on_floor;
     }
 
     /// Flavour: `Px4` or `ArduPilot`.
@@ -184,6 +257,10 @@ impl Px4Model {
                     (Autopilot::ArduPilot, ARDUCOPTER_MODE_STABILIZE) => FlightMode::Manual,
                     (Autopilot::ArduPilot, ARDUCOPTER_MODE_LOITER) => FlightMode::Hold,
                     (Autopilot::ArduPilot, ARDUCOPTER_MODE_GUIDED) => FlightMode::Guided,
+                    (Autopilot::ArduPilot, ARDUCOPTER_MODE_LAND) => {
+                        self.enter_land(t_ns);
+                        return MavResult::MAV_RESULT_ACCEPTED;
+                    }
                     (Autopilot::ArduPilot, _) => return MavResult::MAV_RESULT_UNSUPPORTED,
                     (_, m) if m == u32::from(PX4_MAIN_MODE_MANUAL) => FlightMode::Manual,
                     (_, m) if m == u32::from(PX4_MAIN_MODE_POSCTL) => FlightMode::Hold,
@@ -207,19 +284,43 @@ impl Px4Model {
                     self.home_z = self.state.map(|s| s.pos_world.z);
                     self.takeoff = None;
                     self.airborne = false;
+                    self.ground.armed_at_ns = t_ns;
+                    self.ground.taken_off = false;
                 }
                 MavResult::MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if p[0] == 0.0 => {
-                self.armed = false;
-                self.takeoff = None;
-                self.airborne = false;
-                self.setpoint = None;
+                let forced = p[1].round() == FORCE_DISARM_MAGIC;
+                if !forced && self.armed && !(self.ground.landed || self.ground.on_floor) {
+                    return match self.autopilot {
+                        Autopilot::ArduPilot => MavResult::MAV_RESULT_FAILED,
+                        _ => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                    };
+                }
+                self.disarm();
+                MavResult::MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_NAV_LAND => {
+                self.enter_land(t_ns);
                 MavResult::MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_NAV_TAKEOFF if self.autopilot == Autopilot::ArduPilot => self.on_takeoff(p[6]),
             _ => MavResult::MAV_RESULT_UNSUPPORTED,
         }
+    }
+
+    fn disarm(&mut self) {
+        self.armed = false;
+        self.takeoff = None;
+        self.airborne = false;
+        self.setpoint = None;
+        self.land_from = None;
+        self.ground.landed = true;
+    }
+
+    fn enter_land(&mut self, t_ns: u64) {
+        self.mode = FlightMode::Land;
+        self.land_from = self.state.map(|s| (t_ns, s.pos_world));
     }
 
     fn on_takeoff(&mut self, alt_m: f32) -> MavResult {
@@ -240,13 +341,68 @@ impl Px4Model {
         }
     }
 
-    /// Time passes: PX4's offboard-loss failsafe (`COM_OF_LOSS_T`).
+    /// Time passes: PX4's offboard-loss failsafe (`COM_OF_LOSS_T`), the land detector and
+    /// auto-disarm.
     pub fn tick(&mut self, t_ns: u64) {
         let lost = self.last_setpoint_ns.is_none_or(|l| t_ns.saturating_sub(l) >= COM_OF_LOSS_T_NS);
         if self.mode == FlightMode::Offboard && lost {
             self.mode = FlightMode::Hold;
             self.offboard_losses += 1;
         }
+        self.detect_land(t_ns);
+        if self.armed && self.auto_disarm_due(t_ns) {
+            self.disarm();
+            self.ground.auto_disarms += 1;
+        }
+    }
+
+    fn detect_land(&mut self, t_ns: u64) {
+        let g = &mut self.ground;
+        g.floor_since_ns = if g.on_floor { Some(g.floor_since_ns.unwrap_or(t_ns)) } else { None };
+        let was = g.landed;
+        g.landed = !self.armed
+            || (g.on_floor && (was || g.floor_since_ns.is_some_and(|s| t_ns.saturating_sub(s) >= LAND_TRIGGER_NS)));
+        if !g.landed {
+            g.taken_off = true;
+        }
+        if g.landed != was || g.landed_since_ns.is_none() {
+            g.landed_since_ns = Some(t_ns);
+        }
+    }
+
+    fn auto_disarm_due(&self, t_ns: u64) -> bool {
+        let g = &self.ground;
+        let landed_for = g.landed_since_ns.filter(|_| g.landed).map_or(0, |s| t_ns.saturating_sub(s));
+        match self.autopilot {
+            Autopilot::ArduPilot => self.mode == FlightMode::Land && g.landed,
+            _ if g.taken_off => g.landed && landed_for >= COM_DISARM_LAND_NS,
+            _ => t_ns.saturating_sub(g.armed_at_ns) >= COM_DISARM_PRFLT_NS,
+        }
+    }
+
+    /// The land mode's descent: straight down from where it started, at the land speed.
+    fn land_setpoint(&self, t_ns: u64) -> Option<Setpoint> {
+        let (t0, from) = self.land_from?;
+        let speed = if self.autopilot == Autopilot::ArduPilot { ARDUCOPTER_LAND_SPEED_MPS } else { PX4_LAND_SPEED_MPS };
+        let z = from.z - speed * t_ns.saturating_sub(t0) as f64 * 1e-9;
+        Setpoint::new(Vec3::new(from.x, from.y, z), Vec3::new(0.0, 0.0, -speed), Vec3::zeros(), 0.0).ok()
+    }
+
+    /// EXTENDED_SYS_STATE (send at a few Hz): the landed state; not a VTOL.
+    pub fn extended_sys_state(&self) -> MavMessage {
+        let landed_state = if self.ground.landed {
+            MavLandedState::MAV_LANDED_STATE_ON_GROUND
+        } else if self.mode == FlightMode::Land {
+            MavLandedState::MAV_LANDED_STATE_LANDING
+        } else if self.takeoff.is_some() {
+            MavLandedState::MAV_LANDED_STATE_TAKEOFF
+        } else {
+            MavLandedState::MAV_LANDED_STATE_IN_AIR
+        };
+        MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state,
+        })
     }
 
     /// What the vehicle tracks at `t_ns`; `None` means hold where it is (or stay on the ground).
@@ -256,6 +412,7 @@ impl Px4Model {
         }
         let age = self.last_setpoint_ns.map_or(u64::MAX, |l| t_ns.saturating_sub(l));
         match (self.autopilot, self.mode) {
+            (_, FlightMode::Land) => self.land_setpoint(t_ns),
             (Autopilot::ArduPilot, FlightMode::Guided) => {
                 if let Some(sp) = self.takeoff {
                     return Some(sp);
@@ -278,7 +435,9 @@ impl Px4Model {
         match (self.autopilot, self.mode) {
             (Autopilot::ArduPilot, FlightMode::Manual) => ARDUCOPTER_MODE_STABILIZE,
             (Autopilot::ArduPilot, FlightMode::Hold) => ARDUCOPTER_MODE_LOITER,
+            (Autopilot::ArduPilot, FlightMode::Land) => ARDUCOPTER_MODE_LAND,
             (Autopilot::ArduPilot, _) => ARDUCOPTER_MODE_GUIDED,
+            (_, FlightMode::Land) => mav::px4_custom_mode(PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_LAND),
             (_, FlightMode::Manual) => mav::px4_custom_mode(PX4_MAIN_MODE_MANUAL, 0),
             (_, FlightMode::Offboard) => mav::px4_custom_mode(PX4_MAIN_MODE_OFFBOARD, 0),
             (_, _) => mav::px4_custom_mode(PX4_MAIN_MODE_POSCTL, 0),
@@ -295,196 +454,13 @@ impl Px4Model {
         mav::local_position_ned(state, time_boot_ms)
     }
 
-    /// SYS_STATUS with the battery voltage (V); remaining charge unknown.
-    pub fn sys_status(&self, volts: f64) -> MavMessage {
-        mav::sys_status(volts, None)
+    /// SYS_STATUS of a 4S pack of cells at `cell_v` (V): pack voltage and remaining charge
+    /// (PX4's linear estimate, [`crate::battery::remaining_pct`]).
+    pub fn sys_status(&self, cell_v: f64) -> MavMessage {
+        let pct = crate::battery::remaining_pct(cell_v).round() as u8;
+        mav::sys_status(PACK_CELLS * cell_v, Some(pct))
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use skein_link::mav::{MavCodec, OffboardSequencer, OffboardState, VehicleReport, vehicle_report};
-
-    const MS: u64 = 1_000_000;
-    const GCS: MavHeader = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
-
-    fn sp(z: f64) -> Setpoint {
-        Setpoint::new(Vec3::new(1.0, 2.0, z), Vec3::new(0.5, 0.0, 0.0), Vec3::zeros(), std::f64::consts::FRAC_PI_2)
-            .unwrap()
-    }
-
-    fn send_sp(m: &mut Px4Model, t: u64, z: f64) {
-        let msg = mav::setpoint_local_ned(&sp(z), Endpoint::autopilot(1), 0);
-        assert!(m.on_message(t, &GCS, &msg).is_empty());
-    }
-
-    fn command(m: &mut Px4Model, t: u64, cmd: MavCmd, p: [f32; 7]) -> MavResult {
-        let replies = m.on_message(t, &GCS, &mav::command_long(Endpoint::autopilot(1), cmd, p, 0));
-        match replies.as_slice() {
-            [MavMessage::COMMAND_ACK(a)] => {
-                assert_eq!((a.command, a.target_system, a.target_component), (cmd, 255, 190));
-                a.result
-            }
-            other => panic!("{other:?}"),
-        }
-    }
-
-    const OFFBOARD: [f32; 7] = [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-    const ARM: [f32; 7] = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-
-    #[test]
-    fn px4_offboard_needs_a_warm_stream() {
-        let mut m = Px4Model::new(Autopilot::Px4, Endpoint::autopilot(1));
-        assert_eq!(
-            command(&mut m, 0, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
-        );
-        for t in (0..=900).step_by(100) {
-            send_sp(&mut m, t * MS, 1.0);
-        }
-        assert_eq!(
-            command(&mut m, 900 * MS, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD),
-            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
-        );
-        send_sp(&mut m, 1000 * MS, 1.0);
-        assert_eq!(command(&mut m, 1000 * MS, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD), MavResult::MAV_RESULT_ACCEPTED);
-        assert_eq!(m.mode(), FlightMode::Offboard);
-        assert_eq!(m.active_setpoint(1000 * MS), None, "disarmed");
-        assert_eq!(
-            command(&mut m, 1000 * MS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        assert_eq!(m.active_setpoint(1000 * MS), Some(sp(1.0)));
-        let MavMessage::HEARTBEAT(h) = m.heartbeat() else { panic!() };
-        assert_eq!((h.custom_mode >> 16) & 0xff, 6);
-        assert!(h.base_mode.bits() & 0x80 != 0, "armed flag");
-    }
-
-    #[test]
-    fn px4_offboard_loss_falls_back_to_hold() {
-        let mut m = Px4Model::new(Autopilot::Px4, Endpoint::autopilot(1));
-        for t in (0..=1000).step_by(100) {
-            send_sp(&mut m, t * MS, 1.0);
-        }
-        command(&mut m, 1000 * MS, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD);
-        command(&mut m, 1000 * MS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
-        m.tick(1900 * MS);
-        assert_eq!(m.mode(), FlightMode::Offboard);
-        assert!(m.active_setpoint(1900 * MS).is_some());
-        m.tick(2000 * MS);
-        assert_eq!((m.mode(), m.offboard_losses()), (FlightMode::Hold, 1));
-        assert_eq!(m.active_setpoint(2000 * MS), None);
-        assert!(m.armed());
-        let MavMessage::HEARTBEAT(h) = m.heartbeat() else { panic!() };
-        assert_eq!((h.custom_mode >> 16) & 0xff, 3, "POSCTL");
-    }
-
-    #[test]
-    fn commands_for_others_and_bad_params_are_handled() {
-        let mut m = Px4Model::new(Autopilot::Px4, Endpoint::autopilot(1));
-        let other = mav::command_long(Endpoint::autopilot(2), MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM, 0);
-        assert!(m.on_message(0, &GCS, &other).is_empty());
-        assert!(!m.armed());
-        let nan = [f32::NAN; 7];
-        assert_eq!(command(&mut m, 0, MavCmd::MAV_CMD_DO_SET_MODE, nan), MavResult::MAV_RESULT_DENIED);
-        assert_eq!(command(&mut m, 0, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, nan), MavResult::MAV_RESULT_UNSUPPORTED);
-        assert_eq!(command(&mut m, 0, MavCmd::MAV_CMD_NAV_TAKEOFF, nan), MavResult::MAV_RESULT_UNSUPPORTED);
-        assert!(m.on_message(0, &GCS, &mav::heartbeat_gcs()).is_empty());
-    }
-
-    fn ardu_ready(m: &mut Px4Model) {
-        m.set_state(&State::at_rest(Vec3::new(1.0, 2.0, 0.0)));
-        assert_eq!(
-            command(m, 0, MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-            MavResult::MAV_RESULT_ACCEPTED
-        );
-        assert_eq!(command(m, 0, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM), MavResult::MAV_RESULT_ACCEPTED);
-        assert_eq!(m.custom_mode(), 4);
-    }
-
-    #[test]
-    fn ardupilot_takeoff_then_targets_then_guid_timeout() {
-        let mut m = Px4Model::new(Autopilot::ArduPilot, Endpoint::autopilot(1));
-        ardu_ready(&mut m);
-        assert_eq!(m.active_setpoint(0), None, "landed: hold on the ground");
-        let takeoff = [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, 1.5];
-        assert_eq!(command(&mut m, 0, MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff), MavResult::MAV_RESULT_ACCEPTED);
-        let target = m.active_setpoint(0).unwrap();
-        assert_eq!(target.pos_world(), Vec3::new(1.0, 2.0, 1.5));
-        m.set_state(&State::at_rest(Vec3::new(1.0, 2.0, 0.5)));
-        send_sp(&mut m, 100 * MS, 2.0);
-        assert_eq!(m.active_setpoint(100 * MS), Some(sp(2.0)));
-        let held = m.active_setpoint(3100 * MS).unwrap();
-        assert_eq!((held.pos_world(), held.vel_world()), (sp(2.0).pos_world(), Vec3::zeros()));
-        assert_eq!(command(&mut m, 0, MavCmd::MAV_CMD_NAV_TAKEOFF, takeoff), MavResult::MAV_RESULT_FAILED);
-    }
-
-    #[test]
-    fn ardupilot_target_on_the_ground_cancels_takeoff() {
-        let mut m = Px4Model::new(Autopilot::ArduPilot, Endpoint::autopilot(1));
-        ardu_ready(&mut m);
-        command(&mut m, 0, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
-        send_sp(&mut m, 50 * MS, 1.0);
-        assert_eq!(m.active_setpoint(50 * MS), None);
-    }
-
-    /// The station's sequencer against this model, through real frames.
-    fn fly(autopilot: Autopilot) -> (OffboardState, Px4Model) {
-        let (me, gcs) = (Endpoint::autopilot(1), Endpoint::GCS);
-        let mut model = Px4Model::new(autopilot, me);
-        let mut seq = OffboardSequencer::new(me);
-        let (mut up, mut down) = (MavCodec::new(gcs, Some([3; 32])), MavCodec::new(me, Some([3; 32])));
-        let mut state = State::at_rest(Vec3::zeros());
-        for step in 0..200u64 {
-            let t = step * 50 * MS;
-            let mut to_vehicle = Vec::new();
-            if seq.wants_setpoints() {
-                to_vehicle.push(mav::setpoint_local_ned(&sp(1.0), me, 0));
-                seq.on_setpoint_sent(t);
-            }
-            while let Some(m) = seq.poll(t) {
-                to_vehicle.push(m);
-            }
-            let mut to_gcs = Vec::new();
-            for m in &to_vehicle {
-                for (h, m) in down.decode(&up.encode(m, t).unwrap()).into_iter().map(Result::unwrap) {
-                    to_gcs.extend(model.on_message(t, &h, &m));
-                }
-            }
-            model.tick(t);
-            if let Some(target) = model.active_setpoint(t) {
-                state.pos_world += (target.pos_world() - state.pos_world) * 0.2; // a crude plant
-            }
-            model.set_state(&state);
-            if step.is_multiple_of(10) {
-                to_gcs.push(model.heartbeat());
-            }
-            to_gcs.push(model.local_position(&state, 0));
-            for m in &to_gcs {
-                for (_, m) in up.decode(&down.encode(m, t).unwrap()).into_iter().map(Result::unwrap) {
-                    if let Some(r) = vehicle_report(&m) {
-                        seq.on_report(t, &r);
-                    }
-                }
-            }
-        }
-        (seq.state(), model)
-    }
-
-    #[test]
-    fn sequencer_engages_the_px4_model() {
-        let (state, model) = fly(Autopilot::Px4);
-        assert_eq!(state, OffboardState::Engaged);
-        assert_eq!((model.mode(), model.armed()), (FlightMode::Offboard, true));
-    }
-
-    #[test]
-    fn sequencer_engages_the_ardupilot_model() {
-        let (state, model) = fly(Autopilot::ArduPilot);
-        assert_eq!(state, OffboardState::Engaged);
-        assert_eq!((model.mode(), model.armed()), (FlightMode::Guided, true));
-        assert!(model.active_setpoint(9_950 * MS).is_some());
-        let _ = VehicleReport::Battery { volts: 0.0, remaining_pct: None };
-    }
-}
+mod tests;
