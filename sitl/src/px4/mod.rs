@@ -36,6 +36,15 @@
 //! - EXTENDED_SYS_STATE: ON_GROUND when landed, LANDING in a land mode, TAKEOFF during
 //!   ArduCopter's NAV_TAKEOFF, else IN_AIR.
 //!
+//! Read in the sources: PX4's land detector stages and `LNDMC_*` defaults, `Commander::disarm`
+//! (landed or maybe landed unless forced) and the ARM_DISARM handler (21196, denial answered
+//! TEMPORARILY_REJECTED), `handleAutoDisarm`, `BAT1_V_EMPTY` 3.5 V; ArduCopter's
+//! `AP_Arming_Copter::disarm` (GCS disarm needs `land_complete` unless forced) and
+//! `ModeLand::gps_run` (disarm once landed). From memory, not re-read: ArduCopter's
+//! `LAND_SPEED` default (50 cm/s), `LAND_DETECTOR_TRIGGER_SEC` (1 s), its FAILED answer to a
+//! refused disarm, PX4's `BAT1_V_CHARGED` default (4.05 V) and its AUTO/LAND custom mode
+//! numbers (main 4, sub 6).
+//!
 //! Not modelled: RC, GCS link loss, pre-arm checks, ArduCopter's `DISARM_DELAY`, partial type
 //! masks (ignored fields read as 0).
 
