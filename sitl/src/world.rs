@@ -197,9 +197,11 @@ impl SitlWorld {
                 None
             }
             Command::Arm => (!cf.request_arming(true)).then_some("arming"),
+            // As the CRTP links send it: the stop setpoint, notify-setpoint-stop, disarm.
             Command::StopMotors => {
                 cf.stop_setpoint(t);
-                None
+                cf.notify_setpoints_stop();
+                (!cf.request_arming(false)).then_some("disarming")
             }
             Command::Takeoff { height_m, duration_s } => {
                 cf.hl_takeoff(t, *height_m, None, *duration_s).err().map(|_| "take-off")

@@ -99,6 +99,14 @@ pub enum SimError {
     Transport(#[from] skein_transport::TransportError),
 }
 
+/// How the SITL spawns the drones of `cfg`: on the floor, or hovering at their starts.
+pub(crate) fn spawn(cfg: &FlightConfig) -> Spawn {
+    match cfg.fly.start {
+        StartOn::Ground => Spawn::OnGround { floor_z_m: cfg.fly.floor_z_m },
+        StartOn::Air => Spawn::Hovering,
+    }
+}
+
 /// Metrics configuration of a flight.
 pub fn metrics_config(cfg: &FlightConfig) -> MetricsConfig {
     MetricsConfig {
@@ -177,7 +185,7 @@ impl SitlRig {
         }
         let bodies: Vec<_> = cfg.drones.iter().map(|d| (d.rigid_body.clone(), d.start_world)).collect();
         let mocap = MocapSim { rate_hz: cfg.mocap.rate_hz, noise_m: cfg.mocap.noise_m };
-        let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed, Spawn::Hovering)
+        let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed, spawn(cfg))
             .map_err(|e| SimError::Setup(e.to_string()))?;
         world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
         let sitl = Sitl::new(world);

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use skein_link::LinkUri;
 use skein_metrics::FlightMetrics;
 use skein_sitl::{
-    MocapSim, Sitl, SitlWorld, Spawn,
+    MocapSim, Sitl, SitlWorld,
     net::{NetSitl, Vehicle},
 };
 use skein_types::Vec3;
@@ -65,7 +65,7 @@ pub fn serve(
     let vehicles = cfg.drones.iter().map(|d| vehicle(&d.name, &d.uri)).collect::<Result<Vec<_>, _>>()?;
     let bodies: Vec<_> = cfg.drones.iter().map(|d| (d.rigid_body.clone(), d.start_world)).collect();
     let mocap = MocapSim { rate_hz: cfg.mocap.rate_hz, noise_m: cfg.mocap.noise_m };
-    let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed, Spawn::Hovering)
+    let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed, crate::sim::spawn(cfg))
         .map_err(|e| SitlHostError::Setup(e.to_string()))?;
     world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
     let sitl = Sitl::new(world);

@@ -98,9 +98,15 @@ pub fn command_packets(cmd: &Command) -> Result<Vec<Vec<u8>>, crtp::CrtpError> {
     use crtp::{CrtpMessage as M, encode, encode_for_protocol as legacy};
     Ok(match cmd {
         Command::Arm => vec![legacy(&M::Arm(true), LEGACY_PROTOCOL)?, encode(&M::Arm(true))?],
-        Command::StopMotors => {
-            vec![encode(&M::Stop)?, legacy(&M::Arm(false), LEGACY_PROTOCOL)?, encode(&M::Arm(false))?]
-        }
+        // cflib's idiom: the stop setpoint, then notify-setpoint-stop so the idle high-level
+        // commander keeps the motors off (a lone stop setpoint ages into the setpoint watchdog,
+        // which locks a Crazyflie still counted as flying); then disarm.
+        Command::StopMotors => vec![
+            encode(&M::Stop)?,
+            encode(&M::NotifySetpointsStop { remain_valid_ms: NOTIFY_STOP_VALID_MS })?,
+            legacy(&M::Arm(false), LEGACY_PROTOCOL)?,
+            encode(&M::Arm(false))?,
+        ],
         Command::EmergencyStop => vec![legacy(&M::EmergencyStop, LEGACY_PROTOCOL)?, encode(&M::EmergencyStop)?],
         Command::Land { .. } => {
             vec![
@@ -216,9 +222,14 @@ mod tests {
         assert_eq!(ports(&Command::Arm), vec![PORT_PLATFORM, PORT_SUPERVISOR], "legacy form first");
         assert_eq!(
             decoded(&Command::StopMotors),
-            vec![CrtpMessage::Stop, CrtpMessage::Arm(false), CrtpMessage::Arm(false)]
+            vec![
+                CrtpMessage::Stop,
+                CrtpMessage::NotifySetpointsStop { remain_valid_ms: 100 },
+                CrtpMessage::Arm(false),
+                CrtpMessage::Arm(false)
+            ]
         );
-        assert_eq!(ports(&Command::StopMotors)[1..], [PORT_PLATFORM, PORT_SUPERVISOR]);
+        assert_eq!(ports(&Command::StopMotors)[2..], [PORT_PLATFORM, PORT_SUPERVISOR]);
         assert_eq!(decoded(&Command::EmergencyStop), vec![CrtpMessage::EmergencyStop; 2]);
         assert_eq!(ports(&Command::EmergencyStop), vec![PORT_LOCALIZATION, PORT_SUPERVISOR]);
         let takeoff = Command::Takeoff { height_m: 0.5, duration_s: 2.0 };

@@ -56,7 +56,7 @@ fn lifecycle_commands_on_the_wire_equal_cflibs_packets() {
         (Command::Takeoff { height_m: 0.5, duration_s: 2.0 }, &["station_takeoff"]),
         (Command::NotifyStop, &["station_notify_stop"]),
         (Command::Land { height_m: 0.0, duration_s: 3.0 }, &["station_notify_stop", "station_land"]),
-        (Command::StopMotors, &["stop", "legacy_disarm", "disarm"]),
+        (Command::StopMotors, &["stop", "station_notify_stop", "legacy_disarm", "disarm"]),
         (Command::EmergencyStop, &["legacy_emergency_stop", "emergency_stop"]),
     ];
     let mut buf = [0u8; 64];

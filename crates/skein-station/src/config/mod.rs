@@ -271,9 +271,9 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<Fligh
     raw.safety.validate().map_err(|e| (format!("safety.{}", e.key), e.reason))?;
     raw.sitl.validate().map_err(|(f, why)| (format!("sitl.{f}"), why))?;
     let drones = validate_drones(&raw.drones, &mpc, template)?;
-    for (k, f) in raw.sitl.mocap_faults.iter().enumerate() {
-        if let Some(b) = f.bodies().into_iter().find(|b| !drones.iter().any(|d| d.rigid_body.as_ref() == *b)) {
-            return Err((format!("sitl.mocap_faults[{k}]"), format!("no drone has rigid body `{b}`")));
+    for (key, b) in raw.sitl.named_bodies() {
+        if !drones.iter().any(|d| d.rigid_body.as_ref() == b) {
+            return Err((format!("sitl.{key}"), format!("no drone has rigid body `{b}`")));
         }
     }
     let name = raw.name.unwrap_or_else(|| default_name.to_string());
