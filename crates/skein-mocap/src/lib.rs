@@ -2,14 +2,17 @@
 //!
 //! Implementations (the SITL plant today; NatNet, Qualisys and VRPN clients behind the same
 //! trait) timestamp frames on arrival with the station clock and convert them to the z-up
-//! world frame before handing them over.
+//! world frame before handing them over. [`timeline`] puts frames back in the order their
+//! source captured them and maps their capture times onto the station clock.
 
 pub mod axes;
 pub mod natnet;
 pub mod qualisys;
+pub mod timeline;
 pub mod vrpn;
 
 pub use axes::UpAxis;
+pub use timeline::{MocapTimeline, TimedFrame, TimelineConfig, TimelineStats};
 
 use std::sync::Arc;
 
