@@ -22,7 +22,7 @@ use skein_mocap::natnet::{
     self, ConnectionInfo, FrameOfData, FrameSuffix, IDENTITY_XYZW, Message, ModelDef, Response, RigidBodyData,
     RigidBodyDescription, Sender, ServerInfo, Version,
 };
-use skein_types::{UnitQuaternion, Vec3};
+use skein_types::{NS_PER_S, UnitQuaternion, Vec3, ns_to_s, s_to_ns};
 
 /// Where frames go.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -195,7 +195,20 @@ impl NatNetServer {
         transmit_s: f64,
         bodies: &[(i32, Vec3, UnitQuaternion<f64>, bool)],
     ) -> io::Result<usize> {
-        let frame = self.frame(frame_number, (exposure_s, transmit_s), bodies);
+        self.publish_stamped_ns(frame_number, s_to_ns(exposure_s), s_to_ns(transmit_s), bodies)
+    }
+
+    /// As [`NatNetServer::publish_stamped`], with the times in ns of the server's clock (the
+    /// mocap system's own clock, not the station's): the high-resolution stamps carry them to
+    /// the tick (100 ns), the suffix timestamp as seconds.
+    pub fn publish_stamped_ns(
+        &mut self,
+        frame_number: u64,
+        exposure_ns: u64,
+        transmit_ns: u64,
+        bodies: &[(i32, Vec3, UnitQuaternion<f64>, bool)],
+    ) -> io::Result<usize> {
+        let frame = self.frame(frame_number, (exposure_ns, transmit_ns), bodies);
         let bytes = self.encode(&Message::FrameOfData(frame))?;
         self.stats.frames += 1;
         let (sent, targets) = match &self.data {
@@ -214,23 +227,22 @@ impl NatNetServer {
     fn frame(
         &mut self,
         frame_number: u64,
-        (exposure_s, transmit_s): (f64, f64),
+        (exposure_ns, transmit_ns): (u64, u64),
         bodies: &[(i32, Vec3, UnitQuaternion<f64>, bool)],
     ) -> FrameOfData {
         let rigid_bodies =
             bodies.iter().map(|(id, p, q, tracked)| RigidBodyData::from_pose(*id, p, q, *tracked)).collect();
-        // Saturating float to integer: a negative or NaN time gives tick 0.
-        let ticks = |t_s: f64| (t_s * CLOCK_FREQUENCY as f64) as u64;
+        let ticks = |t_ns: u64| t_ns / (NS_PER_S / CLOCK_FREQUENCY);
         let params = if std::mem::take(&mut self.models_changed) { FrameSuffix::MODELS_CHANGED } else { 0 };
         FrameOfData {
             frame_number: (frame_number % (1 << 31)) as i32,
             rigid_bodies,
             skipped: Default::default(),
             suffix: FrameSuffix {
-                timestamp: exposure_s,
-                stamp_camera_mid_exposure: ticks(exposure_s),
-                stamp_data_received: ticks(exposure_s),
-                stamp_transmit: ticks(transmit_s),
+                timestamp: ns_to_s(exposure_ns),
+                stamp_camera_mid_exposure: ticks(exposure_ns),
+                stamp_data_received: ticks(exposure_ns),
+                stamp_transmit: ticks(transmit_ns),
                 params,
                 ..FrameSuffix::default()
             },
@@ -408,6 +420,19 @@ mod tests {
         let s = f.suffix;
         assert_eq!((s.stamp_camera_mid_exposure, s.stamp_transmit, s.timestamp), (15_000_000, 16_000_000, 1.5));
         assert_eq!(server.stats().connects, 1);
+    }
+
+    #[test]
+    fn stamps_in_ns_reach_clients_to_the_tick() {
+        let mut server = unicast();
+        let c = client();
+        ask(&mut server, &c, &Message::Connect(Connect::Empty));
+        let exposure_ns = 1_000_000_000_123_400; // 11.6 days on the server's clock
+        server.publish_stamped_ns(5, exposure_ns, exposure_ns + 4_000_000, &poses()).unwrap();
+        let Message::FrameOfData(f) = recv(&mut server, &c) else { panic!() };
+        let s = f.suffix;
+        assert_eq!((s.stamp_camera_mid_exposure, s.stamp_transmit), (10_000_000_001_234, 10_000_000_041_234));
+        assert_eq!(s.timestamp, 1_000_000.0001234);
     }
 
     #[test]

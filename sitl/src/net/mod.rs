@@ -181,7 +181,8 @@ impl NetSitl {
 }
 
 impl NatNetOut {
-    /// Answer clients, then publish every frame that has reached the wire by now.
+    /// Answer clients, then publish every frame that has reached the wire by now (frames
+    /// delivered together go out back to back).
     fn serve(&mut self, world: &mut crate::SitlWorld) {
         if let Err(e) = self.server.pump() {
             tracing::warn!(error = %e, "SITL NatNet server");
@@ -198,9 +199,11 @@ impl NatNetOut {
                     (id, back * b.pos_world, back * b.quat_world_body, b.tracked)
                 })
                 .collect();
-            let transmit_s = f.t_ns as f64 * 1e-9;
-            let exposure_s = transmit_s - f.latency_ns.unwrap_or(0) as f64 * 1e-9;
-            if let Err(e) = self.server.publish_stamped(f.frame_number, exposure_s, transmit_s, &bodies) {
+            // Stamped on the mocap system's clock: mid-exposure at capture, sent a latency later.
+            let latency_ns = f.latency_ns.unwrap_or(0);
+            let exposure_ns = f.t_source_ns.unwrap_or_else(|| f.t_ns.saturating_sub(latency_ns));
+            let transmit_ns = exposure_ns.saturating_add(latency_ns);
+            if let Err(e) = self.server.publish_stamped_ns(f.frame_number, exposure_ns, transmit_ns, &bodies) {
                 tracing::warn!(error = %e, "SITL NatNet publish");
             }
         }
