@@ -1,8 +1,10 @@
 """Real NatNet clients against skein's Motive emulator (crates/skein-transport/tests/natnet_python.rs).
 
 Each PyPI client connects to the emulator on 127.0.0.1, waits for a frame with the expected
-number of rigid bodies and prints what it decoded on one line prefixed "RESULT ", as JSON:
-{"peer", "version", "bodies": [{"id", "name", "pos": [x, y, z], "quat": [x, y, z, w], "tracked"}]}
+number of rigid bodies (and, where the client exposes the frame suffix, STAMPS frames) and prints
+what it decoded on one line prefixed "RESULT ", as JSON:
+{"peer", "version", "bodies": [{"id", "name", "pos": [x, y, z], "quat": [x, y, z, w], "tracked"}],
+ "stamps": [[frame number, timestamp (s), mid-exposure (ticks), transmit (ticks)], ...]}
 (fields a client does not expose are null). The clients print their own chatter on stdout and
 stderr too, hence the prefix.
 
@@ -11,7 +13,8 @@ stderr too, hence the prefix.
 PEER: natnet (0.3.0, unicast or multicast), new_natnet_client (4.1.2, unicast; the script sends
 its connect request, which the package's own connect() drops),
 motioncapture (libmotioncapture 1.1 bindings, type "optitrack"; multicast: in unicast it
-listens on the server's data port, where Motive does not send, and never sends keep-alives).
+listens on the server's data port, where Motive does not send, and never sends keep-alives; its
+Python bindings expose no timestamps, so it reports no stamps).
 """
 
 import argparse
@@ -22,10 +25,13 @@ import threading
 import time
 
 TIMEOUT_S = 12.0
+# Frames whose suffix timestamps are reported.
+STAMPS = 5
 
 
-def result(peer, version, bodies):
-    print("RESULT " + json.dumps({"peer": peer, "version": version, "bodies": bodies}), flush=True)
+def result(peer, version, bodies, stamps=None):
+    out = {"peer": peer, "version": version, "bodies": bodies, "stamps": stamps}
+    print("RESULT " + json.dumps(out), flush=True)
 
 
 def run_natnet(args):
@@ -48,7 +54,7 @@ def run_natnet(args):
     while time.time() < deadline:
         client.update_sync()
         full = [f for f in frames if len(f.rigid_bodies) == args.expect]
-        if descriptions and full:
+        if descriptions and len(full) >= STAMPS:
             names = {d.id_num: d.name for d in descriptions[-1].rigid_bodies}
             bodies = [
                 {
@@ -60,7 +66,16 @@ def run_natnet(args):
                 }
                 for rb in full[-1].rigid_bodies
             ]
-            result("natnet", str(client.protocol_version), bodies)
+            stamps = [
+                [
+                    f.prefix.frame_number,
+                    f.suffix.timestamp,
+                    f.suffix.stamp_camera_mid_exposure,
+                    f.suffix.stamp_transmit,
+                ]
+                for f in full[-STAMPS:]
+            ]
+            result("natnet", str(client.protocol_version), bodies, stamps)
             client.shutdown()
             return
         time.sleep(0.01)
@@ -84,14 +99,24 @@ def run_new_natnet_client(args):
     client.send_request(NAT_Messages.CONNECT, "")
     deadline = time.time() + TIMEOUT_S
     asked = time.time()
+    stamps = {}
     while time.time() < deadline:
         mocap = client.MoCap
+        if mocap is not None:
+            sfx = mocap.suffix_data
+            stamps[mocap.prefix_data.frame_number] = [
+                mocap.prefix_data.frame_number,
+                sfx.timestamp,
+                sfx.camera_mid_exposure,
+                sfx.stamp_transmit,
+            ]
         if mocap is None and time.time() - asked > 2.0:
             # On a loaded machine the first request can go out before the client listens for
             # the answer: ask again, as a user would, until frames flow.
             client.send_request(NAT_Messages.CONNECT, "")
             asked = time.time()
-        if mocap is not None and mocap.rigid_body_data.num_rigid_bodies == args.expect:
+        full = mocap is not None and mocap.rigid_body_data.num_rigid_bodies == args.expect
+        if full and len(stamps) >= STAMPS:
             info = client.server_info
             bodies = [
                 {
@@ -103,7 +128,8 @@ def run_new_natnet_client(args):
                 }
                 for rb in mocap.rigid_body_data.rigid_bodies
             ]
-            result("new_natnet_client", "%d.%d" % (info.nat_net_major, info.nat_net_minor), bodies)
+            version = "%d.%d" % (info.nat_net_major, info.nat_net_minor)
+            result("new_natnet_client", version, bodies, [stamps[n] for n in sorted(stamps)[-STAMPS:]])
             os._exit(0)  # its threads block up to 3 s in recv on shutdown
         time.sleep(0.01)
     print("new_natnet_client: no full frame", file=sys.stderr, flush=True)

@@ -1,6 +1,6 @@
 //! Our NatNet client against our Motive emulator over loopback, unicast and multicast, for
 //! every layout version: named poses arrive in our z-up world, stamped on arrival by the
-//! injected clock; unknown ids make the client ask for the model definitions again; garbage is
+//! injected clock and with their capture time on the server's clock; unknown ids make the client ask for the model definitions again; garbage is
 //! counted and dropped; keep-alives follow the clock; a client that goes away disconnects.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -138,8 +138,12 @@ fn unicast_frames_arrive_named_in_our_world_in_every_version() {
         assert_eq!(f.t_ns, clock.now_ns(), "stamped on arrival with the injected clock");
         let latency_ns = f.latency_ns.unwrap();
         assert!(latency_ns.abs_diff(4_000_000) <= 200, "mid-exposure to transmit: {latency_ns} ns, {v}");
+        // Captured on the server's clock: mid-exposure (n + 1) x 10 ms, exact to the 100 ns tick.
+        assert_eq!(f.t_source_ns, Some((f.frame_number + 1) * 10_000_000), "{v}");
         let g = frame_with(&mut source, &clock, 3);
         assert!(g.frame_number > f.frame_number && g.t_ns > f.t_ns);
+        let advanced = g.t_source_ns.zip(f.t_source_ns).map(|(g, f)| g - f);
+        assert_eq!(advanced, Some((g.frame_number - f.frame_number) * 10_000_000), "one period per frame");
         // Keep-alives follow the injected clock: one per second.
         let before = source.stats().keep_alives;
         clock.0.fetch_add(NS_PER_S, Ordering::SeqCst);

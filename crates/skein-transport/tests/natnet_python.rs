@@ -2,7 +2,9 @@
 //! `natnet` 0.3.0, `new-natnet-client` 4.1.2 and `motioncapture` 1.1 (libmotioncapture,
 //! type "optitrack"), installed into `target/pyenv` by `tests/run.sh`. Each connects to the
 //! emulator on loopback (`tests/python/natnet_peers.py`), decodes a frame of fixed poses and
-//! prints them; they must equal what we sent, to f32 precision.
+//! prints them; they must equal what we sent, to f32 precision. `natnet` and
+//! `new-natnet-client` also print the suffix timestamps of five frames: they must be the
+//! source-clock stamps we sent (`motioncapture`'s bindings expose none).
 //!
 //! Which peer runs how: `natnet` unicast (3.1, 4.2) and multicast (4.1); `new-natnet-client`
 //! unicast 4.1 only (it picks its frame unpacker before the server info arrives, so it reads
@@ -86,7 +88,7 @@ fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> 
             break None;
         }
         server.pump().unwrap();
-        server.publish(n, n as f64 / 100.0, &frames).unwrap();
+        server.publish_stamped_ns(n, exposure_ns(n), exposure_ns(n) + 4_000_000, &frames).unwrap();
         n += 1;
         std::thread::sleep(Duration::from_millis(10));
     };
@@ -94,6 +96,29 @@ fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> 
     assert!(status.is_some_and(|s| s.success()), "{peer} failed ({status:?}):\n{out}\n{err}");
     let line = out.lines().find_map(|l| l.strip_prefix("RESULT ")).unwrap_or_else(|| panic!("no result:\n{out}"));
     Some(serde_json::from_str(line).unwrap())
+}
+
+/// Frame `n`'s mid-exposure on the emulated Motive's clock: 1000 s since it started, 100 Hz.
+fn exposure_ns(n: u64) -> u64 {
+    1_000_000_000_000 + n * 10_000_000
+}
+
+/// The peer read our source-clock stamps: the timestamp in seconds, the mid-exposure and
+/// transmit in 10 MHz ticks, one frame period apart from frame to frame.
+fn assert_stamps(result: &Value) {
+    let stamps = result["stamps"].as_array().unwrap();
+    assert_eq!(stamps.len(), 5, "{result}");
+    let int = |v: &Value| v.as_u64().unwrap();
+    let mut last = None;
+    for s in stamps {
+        let (n, timestamp_s, mid, transmit) = (int(&s[0]), s[1].as_f64().unwrap(), int(&s[2]), int(&s[3]));
+        assert_eq!(timestamp_s, skein_types::ns_to_s(exposure_ns(n)), "{s}");
+        assert_eq!((mid, transmit - mid), (exposure_ns(n) / 100, 40_000), "{s}");
+        if let Some((n0, mid0)) = last {
+            assert_eq!(mid - mid0, (n - n0) * 100_000, "one period (100 000 ticks) per frame: {result}");
+        }
+        last = Some((n, mid));
+    }
 }
 
 /// Reads a pipe to its end on a thread (so that a chatty child never blocks on it).
@@ -141,6 +166,7 @@ fn natnet_decodes_our_unicast_stream_in_3_1() {
     if let Some(r) = run_peer("natnet", Version::V3_1, Mode::Unicast, 3) {
         assert_eq!(r["version"], "3.1.0.0");
         assert_decoded(&r, false);
+        assert_stamps(&r);
     }
 }
 
@@ -149,6 +175,7 @@ fn natnet_decodes_our_unicast_stream_in_4_2() {
     if let Some(r) = run_peer("natnet", Version::V4_2, Mode::Unicast, 3) {
         assert_eq!(r["version"], "4.2.0.0");
         assert_decoded(&r, false);
+        assert_stamps(&r);
     }
 }
 
@@ -156,6 +183,7 @@ fn natnet_decodes_our_unicast_stream_in_4_2() {
 fn natnet_decodes_our_multicast_stream_in_4_1() {
     if let Some(r) = run_peer("natnet", Version::V4_1, Mode::Multicast(Ipv4Addr::new(239, 255, 42, 91)), 3) {
         assert_decoded(&r, false);
+        assert_stamps(&r);
     }
 }
 
@@ -164,6 +192,7 @@ fn new_natnet_client_decodes_our_unicast_stream_in_4_1() {
     if let Some(r) = run_peer("new_natnet_client", Version::V4_1, Mode::Unicast, 3) {
         assert_eq!(r["version"], "4.1");
         assert_decoded(&r, false);
+        assert_stamps(&r);
     }
 }
 

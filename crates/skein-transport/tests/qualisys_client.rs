@@ -164,6 +164,9 @@ fn streams_named_6d_frames_in_metres_over_loopback() {
 
     assert_eq!(frames.iter().map(|f| f.frame_number).collect::<Vec<_>>(), [1, 2, 3, 4, 5]);
     assert!(frames.windows(2).all(|w| w[0].t_ns <= w[1].t_ns), "stamped on arrival, in order");
+    // QTM's timestamps (1 ms per frame here) are the capture times on the source clock.
+    let sources: Vec<_> = frames.iter().map(|f| f.t_source_ns).collect();
+    assert_eq!(sources, (1..=5).map(|f| Some(f * 1_000_000)).collect::<Vec<_>>());
     for (i, f) in frames.iter().enumerate() {
         let [cf1, cf2] = &f.bodies[..] else { panic!("two bodies") };
         assert_eq!((&*cf1.name, &*cf2.name), ("cf1", "cf2"));

@@ -18,7 +18,7 @@ use std::{
 };
 
 use skein_mocap::{
-    MocapError, MocapFrame, MocapSource, UpAxis,
+    MocapError, MocapFrame, MocapSource, MocapTimeline, TimelineConfig, UpAxis,
     vrpn::{
         COOKIE_LEN, Cookie, Header, POS_QUAT_TYPE, PosQuat, SENDER_DESCRIPTION, TYPE_DESCRIPTION, decode_message,
         decode_name, encode_message, encode_name,
@@ -182,9 +182,58 @@ fn streams_tracker_poses_over_loopback() {
     assert!(!bodies[&3][2].2, "a NaN pose is not tracked");
     let q = frames[0].bodies[0].quat_world_body;
     assert!(q.angle_to(&yaw(30.0)) < 1e-12);
+    // The server's timeval (1000 + k s, 500 us) is each frame's capture time on its clock.
+    for f in &frames {
+        assert_eq!(f.t_source_ns, Some((1000 + f.frame_number) * 1_000_000_000 + 500_000), "frame {}", f.frame_number);
+    }
     let stats = source.stats();
     assert_eq!((stats.reports, stats.bad_messages, stats.resyncs), (6, 1, 0));
     assert_eq!(stats.frames, frames.len() as u64);
+}
+
+#[test]
+fn frames_cut_by_a_poll_pass_a_timeline_as_parts_of_one_frame() {
+    let (listener, addr) = listen();
+    let server = thread::spawn(move || {
+        let mut stream = accept(&listener);
+        stream.write_all(&Cookie::CURRENT.encode().unwrap()).unwrap();
+        read_client_hello(&mut stream, 2);
+        let mut hello = Vec::new();
+        for (id, name) in [(0, "cf1"), (1, "cf2")] {
+            message(&mut hello, 1000, id, SENDER_DESCRIPTION, &encode_name(name).unwrap());
+        }
+        message(&mut hello, 1000, 7, TYPE_DESCRIPTION, &encode_name(POS_QUAT_TYPE).unwrap());
+        stream.write_all(&hello).unwrap();
+        for k in 1..=3u32 {
+            // Each frame's two reports 50 ms apart: the client reads them in different polls.
+            for id in [0, 1] {
+                let mut report = Vec::new();
+                let pose = PosQuat::from_pose(0, &Vec3::new(f64::from(k), f64::from(id), 1.0), &yaw(0.0));
+                message(&mut report, 1000 + k, id, 7, &pose.encode());
+                stream.write_all(&report).unwrap();
+                thread::sleep(Duration::from_millis(50));
+            }
+        }
+    });
+    let mut source = VrpnSource::connect(&addr, vec!["cf1".into(), "cf2".into()], UpAxis::Z, clock()).unwrap();
+    let frames = drain(&mut source);
+    server.join().unwrap();
+    let parts: Vec<_> = frames.iter().map(|f| (f.frame_number, f.bodies.len())).collect();
+    assert_eq!(parts, [(1, 1), (1, 1), (2, 1), (2, 1), (3, 1), (3, 1)], "every frame cut in two");
+    // Three seconds of source time in 300 ms of arrivals: a burst, not a clock jump.
+    let cfg = TimelineConfig { jump_ns: 10_000_000_000, ..TimelineConfig::default() };
+    let mut timeline = MocapTimeline::new(cfg);
+    let mut out = Vec::new();
+    for f in frames.iter().cloned() {
+        let now = f.t_ns;
+        timeline.push(f);
+        timeline.release(now, &mut out);
+    }
+    let released: Vec<MocapFrame> = out.iter().map(|t| t.frame.clone()).collect();
+    assert_eq!(released, frames, "both parts of each frame released, in order");
+    assert!(out.chunks(2).all(|p| p[0].t_capture_ns == p[1].t_capture_ns), "one capture time per frame");
+    let stats = timeline.stats();
+    assert_eq!((stats.continuations, stats.duplicates, stats.late), (3, 0, 0));
 }
 
 #[test]

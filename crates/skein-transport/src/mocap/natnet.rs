@@ -6,8 +6,8 @@
 //! to the configured timeout. From then on [`NatNetSource::poll`] never blocks: it drains the
 //! command socket (model definitions, and frames in unicast, which Motive sends to the address
 //! the connect came from) and, in multicast, the data socket joined to the group; it stamps
-//! each frame with the station clock on arrival, converts it to our z-up world with the
-//! configured [`UpAxis`], sends a keep-alive every second (unicast), and asks for the model
+//! each frame with the station clock on arrival and with its capture time on the server's clock
+//! (the cameras' mid-exposure), converts it to our z-up world with the configured [`UpAxis`], sends a keep-alive every second (unicast), and asks for the model
 //! definitions again when a frame carries an unknown id or flags changed models. Datagrams
 //! that do not decode are counted and dropped. See `docs/natnet.md`.
 
@@ -313,10 +313,11 @@ impl NatNetSource {
             self.request_model_def(t_ns)?;
         }
         let latency_ns = self.latency_ns(&f.suffix);
+        let clock_frequency = self.info.as_ref().and_then(|i| i.connection).map(|c| c.clock_frequency);
         Ok(MocapFrame {
             t_ns,
             frame_number: u64::from(f.frame_number.cast_unsigned()),
-            t_source_ns: None,
+            t_source_ns: source_time_ns(&f.suffix, clock_frequency),
             latency_ns,
             bodies,
         })
@@ -422,7 +423,41 @@ fn body_pose(name: &Arc<str>, b: &RigidBodyData, up: UpAxis) -> BodyPose {
     }
 }
 
+/// Capture time on the server's clock (ns): the cameras' mid-exposure in ticks of the server
+/// info's clock frequency (NatNet 3+), else the suffix timestamp (s since the server started).
+fn source_time_ns(s: &FrameSuffix, clock_frequency: Option<u64>) -> Option<u64> {
+    match clock_frequency {
+        Some(freq) if freq > 0 && s.stamp_camera_mid_exposure > 0 => {
+            let ns = u128::from(s.stamp_camera_mid_exposure) * u128::from(NS_PER_S) / u128::from(freq);
+            u64::try_from(ns).ok()
+        }
+        // Saturating float-to-integer conversion; a negative or NaN timestamp gives none.
+        _ => (s.timestamp.is_finite() && s.timestamp >= 0.0).then(|| (s.timestamp * NS_PER_S as f64).round() as u64),
+    }
+}
+
 /// Errors an unconnected UDP socket may report for an earlier datagram's ICMP answer.
 fn is_icmp(e: &io::Error) -> bool {
     matches!(e.kind(), ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_source_time_is_the_mid_exposure_else_the_software_timestamp() {
+        let s = FrameSuffix { timestamp: 12.5, stamp_camera_mid_exposure: 123_456_789, ..FrameSuffix::default() };
+        assert_eq!(source_time_ns(&s, Some(10_000_000)), Some(12_345_678_900), "10 MHz ticks");
+        assert_eq!(source_time_ns(&s, Some(3_000_000_000)), Some(41_152_263), "rounded down at 3 GHz");
+        assert_eq!(source_time_ns(&s, None), Some(12_500_000_000), "no clock frequency (pre-3.0 info)");
+        assert_eq!(source_time_ns(&s, Some(0)), Some(12_500_000_000));
+        let unstamped = FrameSuffix { stamp_camera_mid_exposure: 0, ..s };
+        assert_eq!(source_time_ns(&unstamped, Some(10_000_000)), Some(12_500_000_000));
+        let max = FrameSuffix { stamp_camera_mid_exposure: u64::MAX, ..s };
+        assert_eq!(source_time_ns(&max, Some(1)), None, "beyond u64 ns");
+        for bad in [f64::NAN, -1.0, f64::INFINITY] {
+            assert_eq!(source_time_ns(&FrameSuffix { timestamp: bad, ..unstamped }, None), None);
+        }
+    }
 }

@@ -4,7 +4,8 @@
 //! selects the protocol version (1.25, then older ones down to 1.13 if QTM refuses), reads the
 //! body names from `GetParameters 6D` and starts `StreamFrames AllFrames 6D` on the same
 //! connection; that handshake blocks up to a timeout, after which the socket is non-blocking.
-//! Each data packet becomes a [`MocapFrame`] stamped with the station clock on arrival,
+//! Each data packet becomes a [`MocapFrame`] stamped with the station clock on arrival and with
+//! QTM's timestamp as its capture time on the source clock,
 //! positions in metres and orientations from QTM's rotation matrices, turned to our z-up world
 //! by the configured [`UpAxis`]. Packets that do not decode are counted and dropped; when the
 //! body count stops matching the names (bodies added in QTM) the names are asked for again.
@@ -344,11 +345,12 @@ impl QualisysSource {
                 }
             })
             .collect();
-        // QTM's timestamp counts from the measurement's start on QTM's clock: no latency from it.
+        // QTM's timestamp (µs) counts from the measurement's start on QTM's clock: it is the
+        // capture time on the source clock, but gives no latency.
         Some(MocapFrame {
             t_ns,
             frame_number: u64::from(data.frame_number),
-            t_source_ns: None,
+            t_source_ns: data.timestamp_us.checked_mul(1000),
             latency_ns: None,
             bodies,
         })

@@ -11,7 +11,8 @@
 //! is ignored); an empty list takes every tracker. A report of sensor 0 becomes the body
 //! `cf1`, of sensor `n` the body `cf1:n`. Reports sharing a server timestamp, read in the same
 //! poll, form one [`MocapFrame`]; its `frame_number` counts distinct timestamps. Frames are
-//! stamped with the station clock on arrival; positions are taken as metres. Messages that do
+//! stamped with the station clock on arrival and carry the server's timestamp as their capture
+//! time on the source clock; positions are taken as metres. Messages that do
 //! not decode are counted and dropped.
 
 use super::resolve;
@@ -229,7 +230,7 @@ impl VrpnSource {
                 let f = frame.get_or_insert_with(|| MocapFrame {
                     t_ns,
                     frame_number: self.frame_number,
-                    t_source_ns: None,
+                    t_source_ns: timeval_ns(header.sec, header.usec),
                     // The server's timestamp is on its own clock: no latency from it.
                     latency_ns: None,
                     bodies: Vec::new(),
@@ -314,4 +315,9 @@ impl MocapSource for VrpnSource {
         }
         Ok(())
     }
+}
+
+/// A VRPN timeval (`tv_sec`, `tv_usec`) in ns; `None` when the microseconds are not below 10^6.
+fn timeval_ns(sec: u32, usec: u32) -> Option<u64> {
+    (usec < 1_000_000).then(|| u64::from(sec) * 1_000_000_000 + u64::from(usec) * 1000)
 }
