@@ -7,6 +7,7 @@
 //! default), so a flight runs as fast as the computer allows and is deterministic for a seed.
 
 mod crazyflie;
+mod delivery;
 mod faults;
 pub mod natnet_server;
 pub mod net;
@@ -15,6 +16,7 @@ mod seams;
 mod world;
 
 pub use crazyflie::{CrazyflieSim, OnboardGains};
+pub use delivery::{Delivery, DeliveryStats, MocapDelivery, axis_error};
 pub use faults::MocapFault;
 pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
 pub use world::{SitlWorld, TruthSample};
@@ -52,6 +54,14 @@ pub struct SitlConfig {
     pub mocap_dropout_prob: f64,
     /// Scheduled mocap faults (dropouts, swaps, jumps), by rigid-body name.
     pub mocap_faults: Vec<MocapFault>,
+    /// How frames reach the station: bursts, swaps, duplicates, jitter, the source clock's
+    /// epoch (`[sitl.mocap_delivery]`; default: even delivery).
+    pub mocap_delivery: MocapDelivery,
+    /// The up axis the simulated mocap system really streams in (default: the config's
+    /// `mocap.up`); set otherwise, it rehearses a wrongly configured up axis (see
+    /// [`axis_error`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mocap_up: Option<skein_mocap::UpAxis>,
 }
 
 impl Default for SitlConfig {
@@ -65,6 +75,8 @@ impl Default for SitlConfig {
             mocap_latency_s: 0.0,
             mocap_dropout_prob: 0.0,
             mocap_faults: Vec::new(),
+            mocap_delivery: MocapDelivery::default(),
+            mocap_up: None,
         }
     }
 }
@@ -82,6 +94,7 @@ impl SitlConfig {
         check("tilt_max_deg", self.tilt_max_deg > 0.0 && self.tilt_max_deg < 60.0, "must be in (0, 60)")?;
         check("mocap_latency_s", (0.0..=0.5).contains(&self.mocap_latency_s), "must be in [0, 0.5]")?;
         check("mocap_dropout_prob", (0.0..=1.0).contains(&self.mocap_dropout_prob), "must be in [0, 1]")?;
+        self.mocap_delivery.validate()?;
         for f in &self.mocap_faults {
             f.validate().map_err(|why| ("mocap_faults", why))?;
         }

@@ -9,7 +9,7 @@ use skein_metrics::FlightMetrics;
 use skein_mocap::{BodyPose, MocapFrame};
 use skein_types::{NS_PER_S, NonFinite, UnitQuaternion, Vec3};
 
-use crate::{CrazyflieSim, MocapFault, MocapSim, SitlConfig};
+use crate::{CrazyflieSim, Delivery, DeliveryStats, MocapFault, MocapSim, SitlConfig};
 
 /// All simulated drones on one clock.
 #[derive(Debug)]
@@ -25,6 +25,7 @@ pub struct SitlWorld {
     next_mocap_ns: u64,
     frame_number: u64,
     frames: VecDeque<MocapFrame>,
+    delivery: Delivery,
     rng: Xoshiro256PlusPlus,
     metrics: Option<FlightMetrics>,
     truth: Option<Vec<TruthSample>>,
@@ -64,6 +65,7 @@ impl SitlWorld {
             next_mocap_ns: 0,
             frame_number: 0,
             frames: VecDeque::new(),
+            delivery: Delivery::new(&cfg.mocap_delivery, mocap_period_ns, seed),
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
             metrics: None,
             truth: None,
@@ -127,7 +129,20 @@ impl SitlWorld {
         }
     }
 
-    /// Mocap frames that have reached the station by now (after the configured latency).
+    /// Turn every mocap pose by `rotation` from now on: the station takes the stream for
+    /// other axes than it is in (`skein_sitl::axis_error(streamed, assumed)`). For the
+    /// in-process mocap only: the NatNet emulator streams in the axes it is given instead.
+    pub fn set_axis_error(&mut self, rotation: Option<UnitQuaternion<f64>>) {
+        self.delivery.set_axis_error(rotation);
+    }
+
+    /// Counters of the mocap delivery (`[sitl.mocap_delivery]`).
+    pub fn mocap_delivery_stats(&self) -> DeliveryStats {
+        self.delivery.stats()
+    }
+
+    /// Mocap frames that have reached the station by now (after the configured latency and
+    /// `[sitl.mocap_delivery]`), in arrival order.
     pub fn drain_frames(&mut self, out: &mut Vec<MocapFrame>) {
         while self.frames.front().is_some_and(|f| f.t_ns <= self.t_ns) {
             out.extend(self.frames.pop_front());
@@ -192,7 +207,7 @@ impl SitlWorld {
             latency_ns: Some(latency_ns),
             bodies,
         };
-        self.frames.push_back(frame);
+        self.delivery.deliver(frame, &mut self.frames);
         self.frame_number += 1;
     }
 
