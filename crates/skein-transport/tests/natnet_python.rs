@@ -4,7 +4,8 @@
 //! emulator on loopback (`tests/python/natnet_peers.py`), decodes a frame of fixed poses and
 //! prints them; they must equal what we sent, to f32 precision. `natnet` and
 //! `new-natnet-client` also print the suffix timestamps of five frames: they must be the
-//! source-clock stamps we sent (`motioncapture`'s bindings expose none).
+//! source-clock stamps we sent (`motioncapture`'s bindings expose none), and `natnet` those of
+//! the SITL world's frames delivered in bursts through `NetSitl`.
 //!
 //! Which peer runs how: `natnet` unicast (3.1, 4.2) and multicast (4.1); `new-natnet-client`
 //! unicast 4.1 only (it picks its frame unpacker before the server info arrives, so it reads
@@ -17,12 +18,16 @@ use std::io::Read;
 use std::net::{Ipv4Addr, SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+use skein_mocap::UpAxis;
 use skein_mocap::natnet::Version;
 use skein_sitl::natnet_server::{DataTarget, NatNetServer};
-use skein_types::{UnitQuaternion, Vec3};
+use skein_sitl::net::NetSitl;
+use skein_sitl::{MocapDelivery, MocapSim, Sitl, SitlConfig, SitlWorld};
+use skein_types::{Clock, UnitQuaternion, Vec3};
 
 /// The Python of the test venv: `$SKEIN_PYTHON`, else `target/pyenv/bin/python`.
 fn python() -> Option<PathBuf> {
@@ -48,10 +53,6 @@ enum Mode {
 
 /// Runs `peer` against an emulator streaming `v`; returns the peer's JSON result.
 fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> {
-    let Some(py) = python() else {
-        eprintln!("SKIPPED: no Python peers (run ./tests/run.sh, which installs them into target/pyenv)");
-        return None;
-    };
     let (target, extra) = match mode {
         Mode::Unicast => (DataTarget::Unicast, vec![]),
         Mode::Multicast(group) => {
@@ -63,11 +64,28 @@ fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> 
     let bodies = poses().iter().map(|(id, name, ..)| ((*name).to_string(), *id)).collect();
     let local: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let mut server = NatNetServer::bind(local, target, v, bodies).unwrap();
+    let port = server.local_addr().unwrap().port();
+    let frames: Vec<_> = poses().iter().map(|(id, _, p, q, t)| (*id, *p, *q, *t)).collect();
+    let mut n = 0u64;
+    run_script(peer, port, expect, extra, || {
+        server.pump().unwrap();
+        server.publish_stamped_ns(n, exposure_ns(n), exposure_ns(n) + 4_000_000, &frames).unwrap();
+        n += 1;
+    })
+}
+
+/// Runs `peer` against the emulator on command port `port`, calling `tick` every 10 ms until
+/// the peer exits; returns its JSON result (`None`: no Python peers here).
+fn run_script(peer: &str, port: u16, expect: usize, extra: Vec<String>, mut tick: impl FnMut()) -> Option<Value> {
+    let Some(py) = python() else {
+        eprintln!("SKIPPED: no Python peers (run ./tests/run.sh, which installs them into target/pyenv)");
+        return None;
+    };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/python/natnet_peers.py");
     let mut child = Command::new(py)
         .arg(script)
         .arg(peer)
-        .arg(format!("--port={}", server.local_addr().unwrap().port()))
+        .arg(format!("--port={port}"))
         .arg(format!("--expect={expect}"))
         .args(extra)
         .stdout(Stdio::piped())
@@ -75,9 +93,7 @@ fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> 
         .spawn()
         .unwrap();
     let readers = [child.stdout.take().map(drain), child.stderr.take().map(drain)].map(Option::unwrap);
-    let frames: Vec<_> = poses().iter().map(|(id, _, p, q, t)| (*id, *p, *q, *t)).collect();
     let deadline = Instant::now() + Duration::from_secs(20);
-    let mut n = 0u64;
     let status = loop {
         if let Some(status) = child.try_wait().unwrap() {
             break Some(status);
@@ -87,9 +103,7 @@ fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> 
             child.wait().unwrap();
             break None;
         }
-        server.pump().unwrap();
-        server.publish_stamped_ns(n, exposure_ns(n), exposure_ns(n) + 4_000_000, &frames).unwrap();
-        n += 1;
+        tick();
         std::thread::sleep(Duration::from_millis(10));
     };
     let [out, err] = readers.map(|r| r.join().unwrap());
@@ -98,7 +112,8 @@ fn run_peer(peer: &str, v: Version, mode: Mode, expect: usize) -> Option<Value> 
     Some(serde_json::from_str(line).unwrap())
 }
 
-/// Frame `n`'s mid-exposure on the emulated Motive's clock: 1000 s since it started, 100 Hz.
+/// Frame `n`'s mid-exposure on the emulated Motive's clock: 1000 s since it started, 100 Hz
+/// (the SITL world's frame `n` with `source_clock_offset_s = 1000`).
 fn exposure_ns(n: u64) -> u64 {
     1_000_000_000_000 + n * 10_000_000
 }
@@ -207,5 +222,31 @@ fn motioncapture_decodes_our_multicast_stream_in_3_1() {
 fn motioncapture_decodes_our_multicast_stream_in_4_1() {
     if let Some(r) = run_peer("motioncapture", Version::V4_1, Mode::Multicast(Ipv4Addr::new(239, 255, 42, 93)), 2) {
         assert_decoded(&r, true);
+    }
+}
+
+/// The SITL world behind the emulator, its frames in bursts of 5 on a clock 1000 s ahead, flown
+/// on simulated time at wall-clock pace: `natnet` reads the world's source stamps.
+#[test]
+fn natnet_reads_the_sitl_worlds_source_stamps_through_bursts() {
+    let delivery = MocapDelivery { burst_frames: 5, source_clock_offset_s: 1000.0, ..MocapDelivery::default() };
+    let cfg = SitlConfig { mocap_latency_s: 0.004, mocap_delivery: delivery, ..SitlConfig::default() };
+    let drones: Vec<(Arc<str>, Vec3)> = vec![("cf1".into(), Vec3::new(0.0, 0.0, 1.0)), ("cf2".into(), Vec3::zeros())];
+    let world = SitlWorld::new(cfg, MocapSim { rate_hz: 100.0, noise_m: 0.0 }, &drones, 1).unwrap();
+    let bodies = vec![("cf1".to_string(), 1), ("cf2".to_string(), 2)];
+    let local: SocketAddr = "127.0.0.1:0".parse().unwrap();
+    let server = NatNetServer::bind(local, DataTarget::Unicast, Version::V4_1, bodies).unwrap();
+    let host = NetSitl::bind(Sitl::new(world), &[], None).unwrap().with_natnet(server, UpAxis::Y);
+    let port = host.natnet_addr().unwrap().port();
+    let clock = host.into_clock();
+    let mut t_ns = 0;
+    let r = run_script("natnet", port, 2, vec![], || {
+        t_ns += 10_000_000;
+        drop(clock.sleep_until(t_ns));
+    });
+    if let Some(r) = r {
+        let names: Vec<_> = r["bodies"].as_array().unwrap().iter().map(|b| b["name"].as_str().unwrap()).collect();
+        assert_eq!(names, ["cf1", "cf2"]);
+        assert_stamps(&r);
     }
 }
