@@ -9,6 +9,7 @@
 pub mod battery;
 mod crash;
 pub mod crazyflie;
+mod delivery;
 mod faults;
 pub mod natnet_server;
 pub mod net;
@@ -19,6 +20,7 @@ mod world;
 pub use battery::BatterySim;
 pub use crash::{CRASH_HEIGHT_M, CRASH_IMPACT_MPS, Crash, CrashCause};
 pub use crazyflie::{CrazyflieSim, Drive, HlError, OnboardGains, PlannerState, Spawn};
+pub use delivery::{Delivery, DeliveryStats, MocapDelivery, axis_error};
 pub use faults::{LinkFault, MocapFault};
 pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
 pub use world::{SitlError, SitlWorld, TruthSample};
@@ -60,6 +62,14 @@ pub struct SitlConfig {
     pub battery: BatterySim,
     /// Scheduled losses of the link to single drones, by rigid-body name.
     pub link_faults: Vec<LinkFault>,
+    /// How frames reach the station: bursts, swaps, duplicates, jitter, the source clock's
+    /// epoch (`[sitl.mocap_delivery]`; default: even delivery).
+    pub mocap_delivery: MocapDelivery,
+    /// The up axis the simulated mocap system really streams in (default: the config's
+    /// `mocap.up`); set otherwise, it rehearses a wrongly configured up axis (see
+    /// [`axis_error`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mocap_up: Option<skein_mocap::UpAxis>,
 }
 
 impl Default for SitlConfig {
@@ -75,6 +85,8 @@ impl Default for SitlConfig {
             mocap_faults: Vec::new(),
             battery: BatterySim::default(),
             link_faults: Vec::new(),
+            mocap_delivery: MocapDelivery::default(),
+            mocap_up: None,
         }
     }
 }
@@ -92,6 +104,7 @@ impl SitlConfig {
         check("tilt_max_deg", self.tilt_max_deg > 0.0 && self.tilt_max_deg < 60.0, "must be in (0, 60)")?;
         check("mocap_latency_s", (0.0..=0.5).contains(&self.mocap_latency_s), "must be in [0, 0.5]")?;
         check("mocap_dropout_prob", (0.0..=1.0).contains(&self.mocap_dropout_prob), "must be in [0, 1]")?;
+        self.mocap_delivery.validate()?;
         for f in &self.mocap_faults {
             f.validate().map_err(|why| ("mocap_faults", why))?;
         }
