@@ -14,7 +14,10 @@
 //! The gate grows with the time since the last accepted measurement (`gate_m + a t^2 / 2`), as
 //! does the reported position uncertainty, so a body seen again after a dropout is re-acquired
 //! where it could have flown. A body unseen for `stale_s` is reported stale, and fresh again
-//! when a measurement is accepted.
+//! when a measurement is accepted; that measurement restarts its filter (after a long gap one
+//! alpha-beta step would leave the estimate far from it). An unseen body's estimate follows its
+//! last velocity for at most `predict_max_s`, then holds: a drone without mocap is commanded
+//! to stop, not to fly on.
 
 use skein_types::{State, UnitQuaternion, Vec3};
 
@@ -41,6 +44,8 @@ pub struct TrackerConfig {
     pub stale_s: f64,
     /// Rejected measurements in a row that agree with each other, after which the track restarts.
     pub reacquire_frames: u32,
+    /// An unseen body's estimate follows its last velocity this long, then holds (s).
+    pub predict_max_s: f64,
 }
 
 impl TrackerConfig {
@@ -56,6 +61,7 @@ impl TrackerConfig {
             max_rate_rps: 20.0,
             stale_s: (5.0 / rate_hz).max(0.1),
             reacquire_frames: 10,
+            predict_max_s: 0.2,
         }
     }
 }
@@ -186,10 +192,21 @@ impl Tracker {
         self.tracks.get(i).map(|t| t.counters)
     }
 
+    /// Body `i`'s filter predicted to `t_ns`, following its velocity for at most `predict_max_s`.
+    fn predict(&self, i: usize, t_ns: u64) -> Option<State> {
+        let f = &self.tracks.get(i)?.filter;
+        let last = f.last_t_ns()?;
+        let cap_ns = (self.cfg.predict_max_s.max(0.0) * 1e9) as u64;
+        if t_ns.saturating_sub(last) <= cap_ns {
+            return f.predict(t_ns);
+        }
+        f.predict(last.saturating_add(cap_ns)).map(|s| State::at_rest(s.pos_world))
+    }
+
     /// Body `i`'s estimate predicted to `t_ns` (`None` until first seen).
     pub fn estimate(&self, i: usize, t_ns: u64) -> Option<Estimate> {
         let tr = self.tracks.get(i)?;
-        let state = tr.filter.predict(t_ns)?;
+        let state = self.predict(i, t_ns)?;
         let age_s = tr.filter.last_t_ns().map_or(0.0, |t| t_ns.saturating_sub(t) as f64 * 1e-9);
         let sigma_m = self.cfg.noise_m + 0.5 * self.cfg.accel_max_mps2 * age_s * age_s;
         Some(Estimate {
@@ -210,7 +227,7 @@ impl Tracker {
 
     /// Distance of `m` from body `i`'s prediction at `t_ns` (infinite if never seen).
     fn miss(&self, i: usize, t_ns: u64, m: &Vec3) -> f64 {
-        self.tracks[i].filter.predict(t_ns).map_or(f64::INFINITY, |s| (s.pos_world - m).norm())
+        self.predict(i, t_ns).map_or(f64::INFINITY, |s| (s.pos_world - m).norm())
     }
 
     fn fits(&self, i: usize, t_ns: u64, m: &Vec3) -> bool {
@@ -272,12 +289,13 @@ impl Tracker {
     fn fuse(&mut self, i: usize, t_ns: u64, p: Vec3, q: UnitQuaternion<f64>, events: &mut Vec<TrackEvent>) {
         let cfg = self.cfg;
         let gate = self.gate(i, t_ns);
+        let predicted = self.predict(i, t_ns);
         let tr = &mut self.tracks[i];
         if tr.filter.last_t_ns().is_some_and(|last| t_ns <= last) {
             tr.counters.rejected += 1; // a frame older than one already used
             return;
         }
-        let Some(pred) = tr.filter.predict(t_ns) else {
+        let Some(pred) = predicted else {
             if tr.filter.update(t_ns, p).is_ok() {
                 tr.quat = q;
                 tr.counters.accepted += 1;
@@ -290,6 +308,10 @@ impl Tracker {
         let turn = tr.quat.angle_to(&q);
         let spun = turn > cfg.max_turn_rad + cfg.max_rate_rps * dt;
         if dist <= gate && !spun {
+            if tr.stale {
+                // Seen again after a long gap: start afresh where it is.
+                tr.filter = AlphaBeta::for_tracking(cfg.rate_hz, cfg.noise_m, 2.0, f64::INFINITY);
+            }
             if tr.filter.update(t_ns, p).is_ok() {
                 tr.quat = q;
                 tr.candidate = None;

@@ -42,11 +42,19 @@ fn a_one_second_dropout_holds_the_estimate_with_growing_uncertainty() {
     }
     assert_eq!(events, vec![TrackEvent::Stale { body: 0 }]);
     assert!(sigmas.windows(2).all(|w| w[1] > w[0]) && sigmas[99] > 1.0, "{sigmas:?}");
-    // Constant-velocity prediction over the gap: still on the straight line.
-    assert!((pos(&tr, 0, 199) - truth(199)[0]).norm() < 0.02);
+    // The last velocity is followed for predict_max_s (0.2 s) on the straight line, then held.
+    assert!((pos(&tr, 0, 110) - truth(110)[0]).norm() < 0.02);
+    assert!((pos(&tr, 0, 199) - truth(119)[0]).norm() < 0.02, "{:?}", pos(&tr, 0, 199));
+    assert_eq!(tr.estimate(0, 199 * DT_NS).unwrap().state.vel_world, Vec3::zeros());
     let back = tr.update(200 * DT_NS, &[Some((truth(200)[0], q())), Some((truth(200)[1], q()))]);
     assert_eq!(back, vec![TrackEvent::Fresh { body: 0 }]);
     assert_eq!(tr.counters(0).unwrap().dropouts, 100);
+    // Seen again, 0.4 m from where it was held: the filter restarts there, and tracks on.
+    assert!((pos(&tr, 0, 200) - truth(200)[0]).norm() < 1e-9);
+    for k in 201..220 {
+        assert!(tr.update(k * DT_NS, &[Some((truth(k)[0], q())), Some((truth(k)[1], q()))]).is_empty(), "frame {k}");
+    }
+    assert!((pos(&tr, 0, 219) - truth(219)[0]).norm() < 0.01);
 }
 
 #[test]

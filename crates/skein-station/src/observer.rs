@@ -87,7 +87,8 @@ pub struct BodyMocapStats {
     pub counters: skein_estimate::BodyCounters,
     /// Accepted measurements per second over the last round (Hz).
     pub rate_hz: f64,
-    /// Last capture-to-arrival latency the system reported (ms).
+    /// Last capture-to-arrival latency on the station clock (ms): the system's own latency
+    /// plus the network's, from the mocap timeline.
     pub latency_ms: Option<f64>,
 }
 

@@ -99,6 +99,11 @@ pub enum SimError {
     Transport(#[from] skein_transport::TransportError),
 }
 
+/// The axes the SITL mocap system streams in: `sitl.mocap_up`, else what the config expects.
+pub(crate) fn streamed_up(cfg: &FlightConfig) -> skein_mocap::UpAxis {
+    cfg.sitl.mocap_up.unwrap_or_else(|| cfg.mocap.up_axis())
+}
+
 /// How the SITL spawns the drones of `cfg`: on the floor, or hovering at their starts.
 pub(crate) fn spawn(cfg: &FlightConfig) -> Spawn {
     match cfg.fly.start {
@@ -188,6 +193,11 @@ impl SitlRig {
         let mut world = SitlWorld::new(cfg.sitl.clone(), mocap, &bodies, seed, spawn(cfg))
             .map_err(|e| SimError::Setup(e.to_string()))?;
         world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
+        if cfg.mocap.kind == MocapKind::Sitl {
+            // A mocap system streaming other axes than the config says (rehearsal of a mistake).
+            let up = cfg.mocap.up_axis();
+            world.set_axis_error(Some(skein_sitl::axis_error(streamed_up(cfg), up)));
+        }
         let sitl = Sitl::new(world);
         let n = cfg.drones.len();
         let (links, host) = open_links(&sitl, n, transport)?;
@@ -205,7 +215,7 @@ impl SitlRig {
             return Ok(Self { links, clock: Arc::new(sitl.clock()), mocap, sitl, signals: false });
         };
         if let Some(server) = natnet {
-            host = host.with_natnet(server, cfg.mocap.up_axis());
+            host = host.with_natnet(server, streamed_up(cfg));
         }
         let clock = host.into_clock();
         let mocap: Box<dyn MocapSource> = match cfg.mocap.kind {

@@ -73,7 +73,7 @@ pub fn serve(
         NetSitl::bind(sitl.clone(), &vehicles, None).map_err(|e| SitlHostError::Setup(format!("sockets: {e}")))?;
     if cfg.mocap.kind == MocapKind::Natnet {
         let server = natnet_server(cfg, false).map_err(|e| SitlHostError::Setup(e.to_string()))?;
-        host = host.with_natnet(server, cfg.mocap.up_axis());
+        host = host.with_natnet(server, crate::sim::streamed_up(cfg));
     }
     let started = Instant::now();
     let mut next_status = Duration::ZERO;

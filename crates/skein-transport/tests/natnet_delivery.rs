@@ -27,7 +27,10 @@ const SOURCE_AHEAD: u64 = 3_600_000 * MS;
 fn connect(delivery: MocapDelivery) -> (Sitl, NetClock, NatNetSource) {
     let cfg = SitlConfig { mocap_latency_s: 0.004, mocap_delivery: delivery, ..SitlConfig::default() };
     let drones: Vec<(Arc<str>, Vec3)> = vec![("cf1".into(), Vec3::new(0.0, 0.0, 1.0)), ("cf2".into(), Vec3::zeros())];
-    let sitl = Sitl::new(SitlWorld::new(cfg, MocapSim { rate_hz: 100.0, noise_m: 0.0 }, &drones, 1, skein_sitl::Spawn::Hovering).unwrap());
+    let sitl = Sitl::new(
+        SitlWorld::new(cfg, MocapSim { rate_hz: 100.0, noise_m: 0.0 }, &drones, 1, skein_sitl::Spawn::Hovering)
+            .unwrap(),
+    );
     let bodies = vec![("cf1".to_string(), 1), ("cf2".to_string(), 2)];
     let server = NatNetServer::bind("127.0.0.1:0".parse().unwrap(), DataTarget::Unicast, Version::V4_1, bodies);
     let host = NetSitl::bind(sitl.clone(), &[], None).unwrap().with_natnet(server.unwrap(), UpAxis::Y);

@@ -232,7 +232,8 @@ fn natnet_reads_the_sitl_worlds_source_stamps_through_bursts() {
     let delivery = MocapDelivery { burst_frames: 5, source_clock_offset_s: 1000.0, ..MocapDelivery::default() };
     let cfg = SitlConfig { mocap_latency_s: 0.004, mocap_delivery: delivery, ..SitlConfig::default() };
     let drones: Vec<(Arc<str>, Vec3)> = vec![("cf1".into(), Vec3::new(0.0, 0.0, 1.0)), ("cf2".into(), Vec3::zeros())];
-    let world = SitlWorld::new(cfg, MocapSim { rate_hz: 100.0, noise_m: 0.0 }, &drones, 1, skein_sitl::Spawn::Hovering).unwrap();
+    let world = SitlWorld::new(cfg, MocapSim { rate_hz: 100.0, noise_m: 0.0 }, &drones, 1, skein_sitl::Spawn::Hovering)
+        .unwrap();
     let bodies = vec![("cf1".to_string(), 1), ("cf2".to_string(), 2)];
     let local: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let server = NatNetServer::bind(local, DataTarget::Unicast, Version::V4_1, bodies).unwrap();

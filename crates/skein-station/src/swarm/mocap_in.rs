@@ -3,7 +3,7 @@
 use std::{collections::HashMap, sync::Arc};
 
 use skein_estimate::{Estimate, Measurement, TrackEvent, Tracker, TrackerConfig};
-use skein_mocap::{MocapError, MocapFrame, MocapSource};
+use skein_mocap::{MocapError, MocapFrame, MocapSource, MocapTimeline, TimedFrame, TimelineConfig, TimelineStats};
 
 use crate::{
     config::FlightConfig,
@@ -13,9 +13,12 @@ use crate::{
 /// A measurement the tracker accepted in this poll, to forward to its drone.
 pub(crate) type Accepted = (usize, skein_types::Vec3, skein_types::UnitQuaternion<f64>);
 
-/// Mocap source, tracker and counters of a flight.
+/// Mocap source, timeline, tracker and counters of a flight: frames go through the timeline
+/// (source clock to station clock, duplicates dropped, reordering undone) and the tracker's
+/// dynamics run on their capture times.
 pub(crate) struct MocapIn {
     source: Box<dyn MocapSource>,
+    timeline: MocapTimeline,
     /// `Some` once the source failed: it is not polled again and every estimate goes stale.
     pub failed: Option<MocapError>,
     tracker: Tracker,
@@ -38,6 +41,7 @@ impl MocapIn {
         let n = cfg.drones.len();
         Self {
             source,
+            timeline: MocapTimeline::new(TimelineConfig::default()),
             failed: None,
             tracker: Tracker::new(TrackerConfig::for_rate(cfg.mocap.rate_hz, cfg.mocap.noise_m), n),
             body_index: cfg.drones.iter().enumerate().map(|(i, d)| (d.rigid_body.clone(), i)).collect(),
@@ -71,18 +75,30 @@ impl MocapIn {
             self.failed = Some(e);
         }
         self.frames += frames.len() as u64;
-        if frames.is_empty() {
+        for frame in frames {
+            self.timeline.push(frame);
+        }
+        let mut timed = Vec::new();
+        self.timeline.release(now_ns, &mut timed);
+        if timed.is_empty() {
             let events = self.tracker.tick(now_ns);
             self.events.extend(events.into_iter().map(|e| (now_ns, e)));
         }
         let mut accepted = Vec::new();
-        for frame in &frames {
+        for frame in &timed {
             self.fuse(frame, &mut accepted);
         }
         accepted
     }
 
-    fn fuse(&mut self, frame: &MocapFrame, accepted: &mut Vec<Accepted>) {
+    /// What the timeline counted (duplicates, late frames, reorders, clock resets).
+    pub fn timeline_stats(&self) -> TimelineStats {
+        self.timeline.stats()
+    }
+
+    fn fuse(&mut self, timed: &TimedFrame, accepted: &mut Vec<Accepted>) {
+        let frame: &MocapFrame = &timed.frame;
+        let latency_ms = timed.t_arrival_ns.saturating_sub(timed.t_capture_ns) as f64 * 1e-6;
         let n = self.accepted_at_round.len();
         let mut measured: Vec<Measurement> = vec![None; n];
         for body in &frame.bodies {
@@ -91,13 +107,11 @@ impl MocapIn {
             }
             let Some(&i) = self.body_index.get(&body.name).filter(|_| body.tracked) else { continue };
             measured[i] = Some((body.pos_world, body.quat_world_body));
-            if let Some(l) = frame.latency_ns {
-                self.latency_ms[i] = Some(l as f64 * 1e-6);
-            }
+            self.latency_ms[i] = Some(latency_ms);
         }
         let before: Vec<skein_estimate::BodyCounters> = (0..n).map(|i| self.counters(i)).collect();
-        let events = self.tracker.update(frame.t_ns, &measured);
-        self.events.extend(events.into_iter().map(|e| (frame.t_ns, e)));
+        let events = self.tracker.update(timed.t_capture_ns, &measured);
+        self.events.extend(events.into_iter().map(|e| (timed.t_capture_ns, e)));
         for (i, m) in measured.iter().enumerate() {
             let now = self.counters(i);
             self.rejected += now.rejected - before[i].rejected;

@@ -117,7 +117,9 @@ pub struct FlightReport {
     pub poses_forwarded: u64,
     /// Telemetry messages received from the drones.
     pub telemetry: u64,
-    /// What the mocap tracker noticed (swaps, jumps, stale bodies), with the frame time (ns).
+    /// What the mocap timeline counted: duplicates, late and reordered frames, clock resets.
+    pub mocap_timeline: skein_mocap::TimelineStats,
+    /// What the mocap tracker noticed (swaps, jumps, stale bodies), with the capture time (ns).
     pub track_events: Vec<(u64, TrackEvent)>,
     /// Each drone's rigid body at the end: tracker counters, last rate, reported latency.
     pub mocap_bodies: Vec<BodyMocapStats>,
@@ -245,6 +247,7 @@ impl Swarm {
         report.mocap_bodies = self.mocap.stats(self.cfg.mpc.h_s).bodies;
         report.mocap_frames = self.mocap.frames;
         report.rejected_measurements = self.mocap.rejected;
+        report.mocap_timeline = self.mocap.timeline_stats();
         report.transitions = std::mem::take(&mut self.transitions);
         report.final_states = self.drones.iter().map(|d| (d.sup.state(), d.sup.reason())).collect();
         obs.on_end(&report);
