@@ -41,6 +41,13 @@ const EMERGENCY_STOPS: u32 = 3;
 const INCONSISTENT_REJECTS: u32 = 3;
 /// Shortest landing (s).
 const MIN_LANDING_S: f64 = 0.5;
+/// Slower than this (m/s), a landing descends at once; faster, it stops first.
+const STILL_MPS: f64 = 0.05;
+
+/// How long a descent from `from` to `spot` takes at the landing speed (s).
+fn descent_s(from: Vec3, spot: Vec3, lc: &Lifecycle) -> f64 {
+    skein_supervisor::transfer_duration_s((from - spot).norm(), lc.landing_speed_mps).max(MIN_LANDING_S)
+}
 
 /// The lifecycle settings of a flight, from its config.
 #[derive(Debug, Clone, Copy)]
@@ -49,6 +56,8 @@ pub(crate) struct Lifecycle {
     pub landing_speed_mps: f64,
     pub onboard_takeoff: bool,
     pub acc_max_mps2: Vec3,
+    /// A drone further than this from its plan (m) is where its estimate says, not its plan.
+    pub tracking_tol_m: f64,
 }
 
 impl Lifecycle {
@@ -58,6 +67,7 @@ impl Lifecycle {
             landing_speed_mps: cfg.fly.landing_speed_mps,
             onboard_takeoff: cfg.fly.onboard_takeoff,
             acc_max_mps2: cfg.mpc.acc_max_mps2,
+            tracking_tol_m: cfg.mpc.replan_pos_m,
         }
     }
 }
@@ -89,6 +99,8 @@ pub(crate) struct Drone {
     pub solver_failures: u32,
     pub too_close: bool,
     pub link_failure_reported: bool,
+    /// A landing that stops first: when its descent starts (ns) and where it touches down.
+    descent_at: Option<(u64, Vec3)>,
 }
 
 impl Drone {
@@ -126,6 +138,7 @@ impl Drone {
             solver_failures: 0,
             too_close: false,
             link_failure_reported: false,
+            descent_at: None,
         }
     }
 
@@ -195,22 +208,52 @@ impl Drone {
         }
     }
 
-    /// Where the drone is meant to be at `t_ns`: its plan, else its estimate at rest.
-    fn now_sample(&self, t_ns: u64, est: Option<&Estimate>) -> PlanSample {
-        match (&self.plan, est) {
-            (Some(p), _) => p.sample(t_ns),
-            (None, Some(e)) => {
-                PlanSample { pos_world: e.state.pos_world, vel_world: Vec3::zeros(), acc_world: Vec3::zeros() }
+    /// Where the drone is at `t_ns`: its plan while it tracks it (within `tracking_tol_m` of
+    /// a trusted estimate, or without one), else its estimate.
+    fn now_sample(&self, t_ns: u64, est: Option<&Estimate>, lc: &Lifecycle) -> PlanSample {
+        let z = Vec3::zeros();
+        let trusted = est.filter(|e| e.age_s <= self.sup.config().mocap_hold_s && e.state.is_finite());
+        let at_estimate =
+            |e: &Estimate, v: Vec3| PlanSample { pos_world: e.state.pos_world, vel_world: v, acc_world: z };
+        match (&self.plan, trusted) {
+            (Some(p), Some(e)) => {
+                let s = p.sample(t_ns);
+                let tracks = (s.pos_world - e.state.pos_world).norm() <= lc.tracking_tol_m;
+                if tracks { s } else { at_estimate(e, e.state.vel_world) }
             }
-            (None, None) => {
-                PlanSample { pos_world: self.start_world, vel_world: Vec3::zeros(), acc_world: Vec3::zeros() }
-            }
+            (Some(p), None) => p.sample(t_ns),
+            (None, Some(e)) => at_estimate(e, z),
+            (None, None) => PlanSample { pos_world: self.start_world, vel_world: z, acc_world: z },
         }
     }
 
+    /// Where the drone would touch down if it landed now: below where it is.
+    pub fn below(&self, t_ns: u64, est: Option<&Estimate>, lc: &Lifecycle) -> Vec3 {
+        let p = self.now_sample(t_ns, est, lc).pos_world;
+        Vec3::new(p.x, p.y, self.sup.ground_z_m())
+    }
+
+    /// A lost drone's obstacle follows its trusted estimate (its own failsafe flies it).
+    pub fn follow_estimate(&mut self, t_ns: u64, est: Option<&Estimate>, lc: &Lifecycle) {
+        let hold_s = self.sup.config().mocap_hold_s;
+        let Some(e) = est.filter(|e| e.age_s <= hold_s && e.state.is_finite()) else { return };
+        let plan = Plan::brake(t_ns, e.state.pos_world, e.state.vel_world, lc.acc_max_mps2);
+        let goal = plan.sample(plan.end_ns()).pos_world;
+        let intent = Intent { goal_world: goal, stuck: false, obstacle_m: Some(0.0) };
+        self.plan = Some(Arc::new(plan.with_intent(intent)));
+    }
+
     /// Do what entering `tr.to` asks; returns the plan to seed the controller with when the
-    /// drone (re)starts flying its mission.
-    pub fn enter(&mut self, tr: &Transition, t_ns: u64, est: Option<&Estimate>, lc: &Lifecycle) -> Option<Arc<Plan>> {
+    /// drone (re)starts flying its mission. A landing touches down at `spot` (the swarm picks
+    /// it: below the drone unless another drone is, or will be, on the floor there).
+    pub fn enter(
+        &mut self,
+        tr: &Transition,
+        t_ns: u64,
+        est: Option<&Estimate>,
+        lc: &Lifecycle,
+        spot: Vec3,
+    ) -> Option<Arc<Plan>> {
         use DroneState as S;
         let obstacle = |plan: Plan, goal: Vec3| {
             Arc::new(plan.with_intent(Intent { goal_world: goal, stuck: false, obstacle_m: Some(0.0) }))
@@ -219,7 +262,7 @@ impl Drone {
             S::Preflight => {}
             S::Armed => self.send(t_ns, &Command::Arm),
             S::TakingOff => {
-                let from = self.now_sample(t_ns, est);
+                let from = self.now_sample(t_ns, est, lc);
                 let to = Vec3::new(from.pos_world.x, from.pos_world.y, self.start_world.z);
                 let duration_s = skein_supervisor::transfer_duration_s(to.z - from.pos_world.z, lc.takeoff_speed_mps);
                 self.fly_move(t_ns, from, to, duration_s, lc);
@@ -233,25 +276,29 @@ impl Drone {
                 return self.plan.clone();
             }
             S::Holding => {
-                let s = self.now_sample(t_ns, est);
+                let s = self.now_sample(t_ns, est, lc);
                 self.plan = Some(obstacle(Plan::brake(t_ns, s.pos_world, s.vel_world, lc.acc_max_mps2), s.pos_world));
                 self.maneuver = None;
                 self.onboard = false;
             }
             S::EmergencyLanding if tr.from == S::Landing => {} // the same descent, now blind
             S::Landing | S::EmergencyLanding => {
-                let from = self.now_sample(t_ns, est);
-                let to = Vec3::new(from.pos_world.x, from.pos_world.y, self.sup.ground_z_m());
-                let d = skein_supervisor::transfer_duration_s(from.pos_world.z - to.z, lc.landing_speed_mps);
-                let duration_s = d.max(MIN_LANDING_S);
-                self.fly_move(t_ns, from, to, duration_s, lc);
-                if self.onboard {
-                    self.send(t_ns, &Command::NotifyStop);
-                    self.send(t_ns, &Command::Land { height_m: to.z, duration_s });
+                let from = self.now_sample(t_ns, est, lc);
+                if from.vel_world.norm() <= STILL_MPS {
+                    self.descend(t_ns, from.pos_world, spot, lc);
+                } else {
+                    // Stop first (streamed), then descend from where it stopped.
+                    let brake = Plan::brake(t_ns, from.pos_world, from.vel_world, lc.acc_max_mps2);
+                    let (t_go, stop) = (brake.end_ns(), brake.sample(brake.end_ns()).pos_world);
+                    self.plan = Some(obstacle(brake, stop));
+                    self.onboard = false;
+                    self.descent_at = Some((t_go, spot));
+                    let end_ns = t_go + s_to_ns(descent_s(stop, spot, lc));
+                    self.maneuver = Some(Maneuver { end_ns, target_world: spot });
                 }
             }
             S::Landed => {
-                let s = self.now_sample(t_ns, est);
+                let s = self.now_sample(t_ns, est, lc);
                 self.plan = Some(obstacle(Plan::brake(t_ns, s.pos_world, Vec3::zeros(), lc.acc_max_mps2), s.pos_world));
                 self.maneuver = None;
                 self.onboard = false;
@@ -268,7 +315,7 @@ impl Drone {
                 }
             }
             S::Lost => {
-                let s = self.now_sample(t_ns, est);
+                let s = self.now_sample(t_ns, est, lc);
                 let p = est.map_or(s.pos_world, |e| e.state.pos_world);
                 self.plan = Some(obstacle(Plan::brake(t_ns, p, Vec3::zeros(), lc.acc_max_mps2), p));
                 self.maneuver = None;
@@ -276,6 +323,19 @@ impl Drone {
             }
         }
         None
+    }
+
+    /// Descend from rest at `from` to `spot`: on board for a Crazyflie when configured and
+    /// straight down (its high-level commander lands vertically), streamed otherwise.
+    fn descend(&mut self, t_ns: u64, from: Vec3, spot: Vec3, lc: &Lifecycle) {
+        let duration_s = descent_s(from, spot, lc);
+        let rest = PlanSample { pos_world: from, vel_world: Vec3::zeros(), acc_world: Vec3::zeros() };
+        self.fly_move(t_ns, rest, spot, duration_s, lc);
+        self.onboard &= (from.xy() - spot.xy()).norm() < 0.01;
+        if self.onboard {
+            self.send(t_ns, &Command::NotifyStop);
+            self.send(t_ns, &Command::Land { height_m: spot.z, duration_s });
+        }
     }
 
     /// Start a take-off or landing from `from` to `to` over `duration_s`: on board for a
@@ -296,8 +356,23 @@ impl Drone {
     }
 
     /// What to send at the link tick `t_ns`; returns the setpoint streamed, if any.
-    pub fn stream(&mut self, t_ns: u64, est: Option<&Estimate>, non_finite: &mut u64) -> Option<Setpoint> {
+    pub fn stream(
+        &mut self,
+        t_ns: u64,
+        est: Option<&Estimate>,
+        lc: &Lifecycle,
+        non_finite: &mut u64,
+    ) -> Option<Setpoint> {
         use DroneState as S;
+        let landing = matches!(self.sup.state(), S::Landing | S::EmergencyLanding);
+        match self.descent_at.take() {
+            Some((t_go, spot)) if landing && t_ns >= t_go => {
+                let stop = self.plan.as_ref().map_or(spot, |p| p.sample(t_ns).pos_world);
+                self.descend(t_ns, stop, spot, lc);
+            }
+            Some(pending) if landing => self.descent_at = Some(pending),
+            _ => {}
+        }
         match self.sup.state() {
             S::Armed if self.airframe == Airframe::Mavlink => {
                 // PX4 engages offboard only under a stream: hold where it sits.
@@ -354,6 +429,7 @@ impl Drone {
 
     /// The estimate as the controller sees it: the tracker's, else at rest at the plan.
     pub fn measured(&self, t_ns: u64, est: Option<&Estimate>) -> State {
-        est.map_or_else(|| State::at_rest(self.now_sample(t_ns, None).pos_world), |e| e.state)
+        let planned = || self.plan.as_ref().map_or(self.start_world, |p| p.sample(t_ns).pos_world);
+        est.map_or_else(|| State::at_rest(planned()), |e| e.state)
     }
 }

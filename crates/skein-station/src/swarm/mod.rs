@@ -10,6 +10,7 @@
 //! swarm, and the loop ends only when every drone is stopped (or lost to its own failsafe).
 
 mod drone;
+mod landing;
 mod mocap_in;
 mod preflight;
 mod round;
@@ -397,7 +398,8 @@ impl Swarm {
         obs.on_transition(i, &tr);
         self.transitions.push((i, tr));
         let est = self.mocap.estimate(i, tr.t_ns);
-        if let Some(seed) = self.drones[i].enter(&tr, tr.t_ns, est.as_ref(), &self.lifecycle) {
+        let spot = self.landing_spot(i, tr.t_ns);
+        if let Some(seed) = self.drones[i].enter(&tr, tr.t_ns, est.as_ref(), &self.lifecycle, spot) {
             self.pending_seeds.push((i, seed));
         }
     }
@@ -513,7 +515,7 @@ impl Swarm {
         let mut estimates = Vec::with_capacity(self.drones.len());
         for i in 0..self.drones.len() {
             let est = self.mocap.estimate(i, t_ns);
-            sent.push(self.drones[i].stream(t_ns, est.as_ref(), &mut report.non_finite_setpoints));
+            sent.push(self.drones[i].stream(t_ns, est.as_ref(), &self.lifecycle, &mut report.non_finite_setpoints));
             estimates.push(est.map(|e| e.state));
         }
         obs.on_tick(t_ns, &sent, &estimates);

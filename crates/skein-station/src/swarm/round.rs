@@ -86,6 +86,10 @@ impl Swarm {
             if self.drones[i].sup.state() == DroneState::Flying {
                 continue;
             }
+            if self.drones[i].sup.state() == DroneState::Lost {
+                let est = self.mocap.estimate(i, t_ns);
+                self.drones[i].follow_estimate(t_ns, est.as_ref(), &self.lifecycle);
+            }
             let extra = self.obstacle_extra_m(i, t_ns);
             let Some(plan) = self.drones[i].obstacle_plan(extra) else { continue };
             match round.checked_sub(1) {
