@@ -106,3 +106,40 @@ impl LinkFault {
         Ok(())
     }
 }
+
+/// A scheduled push on one drone (`[[sitl.push_faults]]`): an external force (a hand, a
+/// draught) of `force_n` (N, world frame) from `at_s` for `duration_s`, on top of the gusts.
+/// Stronger than the drone's tilt-limited thrust can fight, it moves the drone: a geofence
+/// rehearsal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushFault {
+    /// Rigid-body name of the drone.
+    pub body: String,
+    /// The force (N, world frame).
+    pub force_n: [f64; 3],
+    /// Start (s of simulated time).
+    pub at_s: f64,
+    /// Length (s).
+    pub duration_s: f64,
+}
+
+impl PushFault {
+    /// The force at `t_s` (N).
+    pub fn force_at(&self, t_s: f64) -> skein_types::Vec3 {
+        let on = t_s >= self.at_s && t_s < self.at_s + self.duration_s;
+        if on { skein_types::Vec3::from(self.force_n) } else { skein_types::Vec3::zeros() }
+    }
+
+    /// Check times and force; the error says what is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        let (at_s, duration_s) = (self.at_s, self.duration_s);
+        if !(at_s.is_finite() && at_s >= 0.0 && duration_s.is_finite() && duration_s > 0.0) {
+            return Err(format!("at_s must be >= 0 and duration_s > 0, got {at_s} and {duration_s}"));
+        }
+        if !self.force_n.iter().all(|f| f.is_finite() && f.abs() <= 10.0) {
+            return Err("force_n must be finite, at most 10 N a component".into());
+        }
+        Ok(())
+    }
+}

@@ -21,7 +21,7 @@ pub use battery::BatterySim;
 pub use crash::{CRASH_HEIGHT_M, CRASH_IMPACT_MPS, Crash, CrashCause};
 pub use crazyflie::{CrazyflieSim, Drive, HlError, OnboardGains, PlannerState, Spawn};
 pub use delivery::{Delivery, DeliveryStats, MocapDelivery, axis_error};
-pub use faults::{LinkFault, MocapFault};
+pub use faults::{LinkFault, MocapFault, PushFault};
 pub use seams::{Sitl, SitlClock, SitlLink, SitlMocap};
 pub use world::{SitlError, SitlWorld, TruthSample};
 
@@ -62,6 +62,8 @@ pub struct SitlConfig {
     pub battery: BatterySim,
     /// Scheduled losses of the link to single drones, by rigid-body name.
     pub link_faults: Vec<LinkFault>,
+    /// Scheduled pushes on single drones (external forces), by rigid-body name.
+    pub push_faults: Vec<PushFault>,
     /// How frames reach the station: bursts, swaps, duplicates, jitter, the source clock's
     /// epoch (`[sitl.mocap_delivery]`; default: even delivery).
     pub mocap_delivery: MocapDelivery,
@@ -85,6 +87,7 @@ impl Default for SitlConfig {
             mocap_faults: Vec::new(),
             battery: BatterySim::default(),
             link_faults: Vec::new(),
+            push_faults: Vec::new(),
             mocap_delivery: MocapDelivery::default(),
             mocap_up: None,
         }
@@ -108,6 +111,9 @@ impl SitlConfig {
         for f in &self.mocap_faults {
             f.validate().map_err(|why| ("mocap_faults", why))?;
         }
+        for f in &self.push_faults {
+            f.validate().map_err(|why| ("push_faults", why))?;
+        }
         for f in &self.link_faults {
             f.validate().map_err(|why| ("link_faults", why))?;
         }
@@ -121,6 +127,9 @@ impl SitlConfig {
         let mut out = Vec::new();
         for (k, f) in self.mocap_faults.iter().enumerate() {
             out.extend(f.bodies().into_iter().map(|b| (format!("mocap_faults[{k}]"), b)));
+        }
+        for (k, f) in self.push_faults.iter().enumerate() {
+            out.push((format!("push_faults[{k}]"), f.body.as_str()));
         }
         for (k, f) in self.link_faults.iter().enumerate() {
             out.push((format!("link_faults[{k}]"), f.body.as_str()));

@@ -263,10 +263,13 @@ impl SitlWorld {
         self.t_ns += self.dt_ns;
         let dt_s = self.dt_ns as f64 * 1e-9;
         let (decay, drive) = (1.0 - dt_s / self.cfg.gust_tau_s, (2.0 * dt_s / self.cfg.gust_tau_s).sqrt());
+        let t_s = self.t_ns as f64 * 1e-9;
         for (i, (cf, gust)) in self.drones.iter_mut().zip(&mut self.gusts).enumerate() {
             let kick = gaussian3(&mut self.rng);
             *gust = *gust * decay + kick * (self.cfg.gust_n * drive);
-            if let Some(c) = cf.step(self.t_ns, dt_s, gust) {
+            let name = &self.names[i];
+            let push: Vec3 = self.cfg.push_faults.iter().filter(|f| f.body == **name).map(|f| f.force_at(t_s)).sum();
+            if let Some(c) = cf.step(self.t_ns, dt_s, &(*gust + push)) {
                 tracing::warn!(drone = i, t_ns = c.t_ns, impact_mps = c.impact_mps, cause = ?c.cause, "SITL crash");
                 self.crashes.push(Crash { drone: i, t_ns: c.t_ns, impact_mps: c.impact_mps, cause: c.cause });
             }
@@ -353,6 +356,7 @@ fn gaussian3(rng: &mut Xoshiro256PlusPlus) -> Vec3 {
 mod tests {
     use super::*;
     use crate::{BatterySim, CrashCause, LinkFault};
+    use skein_types::Setpoint;
 
     const S: u64 = NS_PER_S;
 
@@ -363,6 +367,32 @@ mod tests {
     fn ground_world(cfg: SitlConfig) -> SitlWorld {
         let mocap = MocapSim { rate_hz: 100.0, noise_m: 0.0 };
         SitlWorld::new(cfg, mocap, &bodies(), 1, Spawn::OnGround { floor_z_m: 0.1 }).unwrap()
+    }
+
+    #[test]
+    fn a_push_moves_a_hovering_drone_only_while_it_lasts() {
+        let push = crate::PushFault { body: "cf2".into(), force_n: [0.2, 0.0, 0.0], at_s: 1.0, duration_s: 1.0 };
+        let cfg = SitlConfig { gust_n: 0.0, push_faults: vec![push], ..SitlConfig::default() };
+        let mut w =
+            SitlWorld::new(cfg, MocapSim { rate_hz: 100.0, noise_m: 0.0 }, &bodies(), 1, Spawn::Hovering).unwrap();
+        // The station streams each drone a hover at its start (the watchdog would act otherwise).
+        let mut fly_to = |w: &mut SitlWorld, until_ns: u64| {
+            while w.t_ns() < until_ns {
+                for (i, (_, p)) in bodies().iter().enumerate() {
+                    w.command(i, &Command::Setpoint(Setpoint::hover(*p).unwrap()));
+                }
+                w.advance_to(w.t_ns() + 20_000_000);
+            }
+        };
+        fly_to(&mut w, S);
+        assert!((w.drones()[1].state.pos_world - Vec3::new(1.0, 0.5, 1.0)).norm() < 1e-3);
+        fly_to(&mut w, 2 * S);
+        let pushed = w.drones()[1].state.pos_world.x - 1.0;
+        assert!(pushed > 0.3, "a 0.2 N push on 32 g beats a 25 degree tilt: moved {pushed} m");
+        assert!((w.drones()[0].state.pos_world - Vec3::new(0.0, 0.0, 1.0)).norm() < 1e-3, "only cf2 is pushed");
+        fly_to(&mut w, 6 * S);
+        let back = w.drones()[1].state.pos_world;
+        assert!((back - Vec3::new(1.0, 0.5, 1.0)).norm() < 0.05, "back once it stops: {back:?}, pushed {pushed}");
     }
 
     #[test]

@@ -31,6 +31,11 @@ use crate::{
     swarm::{FlightError, FlightReport, Swarm},
 };
 
+/// After a flight, falling drones get this many steps of ...
+const FALL_WAIT_STEPS: u32 = 300;
+/// ... this long (ns) to reach the floor.
+const FALL_STEP_NS: u64 = 10_000_000;
+
 /// Result of a SITL flight.
 #[derive(Debug, Clone)]
 pub struct SimOutcome {
@@ -42,6 +47,10 @@ pub struct SimOutcome {
     pub metrics: FlightMetrics,
     /// True final position of each drone (m).
     pub final_pos_world: Vec<skein_types::Vec3>,
+    /// Whether each drone's motors still run at the end.
+    pub final_motors_on: Vec<bool>,
+    /// Drones that fell or hit the floor hard (the SITL records them; none is silent).
+    pub crashes: Vec<skein_sitl::Crash>,
     /// The flight log, if one was written: its path and message count, or why it failed.
     pub log: Option<(PathBuf, Result<u64, LogError>)>,
 }
@@ -173,6 +182,8 @@ pub struct SitlRig {
     pub mocap: Box<dyn MocapSource>,
     /// Turn Ctrl-C into commands (land all, then stop all), for flights paced on wall time.
     pub signals: bool,
+    /// Commands into the flight (tests, scripted rehearsals); Ctrl-C then does not apply.
+    pub commands: Option<std::sync::mpsc::Receiver<crate::OperatorCommand>>,
 }
 
 impl SitlRig {
@@ -212,7 +223,7 @@ impl SitlRig {
         };
         let Some(mut host) = host else {
             let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
-            return Ok(Self { links, clock: Arc::new(sitl.clock()), mocap, sitl, signals: false });
+            return Ok(Self { links, clock: Arc::new(sitl.clock()), mocap, sitl, signals: false, commands: None });
         };
         if let Some(server) = natnet {
             host = host.with_natnet(server, streamed_up(cfg));
@@ -223,7 +234,7 @@ impl SitlRig {
             _ => Box::new(sitl.mocap()),
         };
         let clock: Arc<dyn Clock> = Arc::new(clock);
-        Ok(Self { sitl, links, clock, mocap, signals: false })
+        Ok(Self { sitl, links, clock, mocap, signals: false, commands: None })
     }
 
     /// Fly `cfg` through this rig's seams and collect the ground truth.
@@ -239,17 +250,38 @@ impl SitlRig {
         obs: &mut dyn FlightObserver,
     ) -> Result<SimOutcome, SimError> {
         let started = Instant::now();
+        let clock = self.clock.clone();
         let mut swarm = Swarm::new(cfg.clone(), self.clock, self.mocap, self.links, seed)?;
-        let signals = self.signals.then(|| tokio::spawn(crate::fly::forward_signals(swarm.commands())));
+        let signals = match self.commands {
+            Some(rx) => {
+                swarm = swarm.with_commands(rx);
+                None
+            }
+            None => self.signals.then(|| tokio::spawn(crate::fly::forward_signals(swarm.commands()))),
+        };
         let flown = swarm.run_observed(obs).await;
         if let Some(s) = signals {
             s.abort();
         }
         let report = flown?;
-        let (metrics, final_pos_world) = {
+        // Drones whose motors were cut in the air are still falling: let them land, so that
+        // every fall is on record as a crash.
+        let mut t = clock.now_ns();
+        let falling = |sitl: &Sitl| sitl.world().drones().iter().any(|d| !d.motors_on() && !d.on_floor());
+        for _ in 0..FALL_WAIT_STEPS {
+            if !falling(&self.sitl) {
+                break;
+            }
+            t += FALL_STEP_NS;
+            clock.sleep_until(t).await;
+        }
+        let (metrics, final_pos_world, final_motors_on, crashes) = {
             let mut w = self.sitl.world();
             let finals = w.drones().iter().map(|d| d.state.pos_world).collect();
-            (w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?, finals)
+            let motors = w.drones().iter().map(|d| d.motors_on()).collect();
+            let crashes = w.crashes().to_vec();
+            let metrics = w.take_metrics().ok_or_else(|| SimError::Setup("metrics were detached".into()))?;
+            (metrics, finals, motors, crashes)
         };
         let mut metrics = metrics;
         metrics.set_start_ns(report.takeoff_ns.unwrap_or(report.t0_ns));
@@ -257,7 +289,7 @@ impl SitlRig {
             metrics.set_mission_end_ns(end);
         }
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
-        Ok(SimOutcome { summary, report, metrics, final_pos_world, log: None })
+        Ok(SimOutcome { summary, report, metrics, final_pos_world, final_motors_on, crashes, log: None })
     }
 }
 

@@ -221,6 +221,13 @@ impl Swarm {
         tx
     }
 
+    /// Take commands from `rx` (made by the caller: a test or a console that exists before
+    /// the swarm does).
+    pub fn with_commands(mut self, rx: std_mpsc::Receiver<OperatorCommand>) -> Self {
+        self.commands = Some(rx);
+        self
+    }
+
     /// Fly the whole lifecycle.
     pub async fn run(self) -> Result<FlightReport, FlightError> {
         self.run_observed(&mut NoObserver).await
