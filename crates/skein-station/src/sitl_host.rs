@@ -33,6 +33,9 @@ pub enum SitlHostError {
     Setup(String),
 }
 
+/// After being asked to stop, falling drones get this long to reach the floor.
+const FALL_WAIT: Duration = Duration::from_secs(3);
+
 /// What the hosted world looks like at one instant, for the status line.
 #[derive(Debug, Clone)]
 pub struct HostStatus {
@@ -40,6 +43,10 @@ pub struct HostStatus {
     pub t_s: f64,
     /// Each drone: name, address, position (m).
     pub drones: Vec<(String, String, Vec3)>,
+    /// Each drone's motors run.
+    pub motors_on: Vec<bool>,
+    /// The crashes so far.
+    pub crashes: Vec<skein_sitl::Crash>,
     /// The NatNet emulator's command address, when mocap is served.
     pub natnet: Option<String>,
 }
@@ -55,11 +62,13 @@ fn vehicle(name: &str, uri: &LinkUri) -> Result<Vehicle, SitlHostError> {
     }
 }
 
-/// Host `cfg`'s drones for `duration` (forever if `None`), calling `status` once a second.
+/// Host `cfg`'s drones for `duration` (forever if `None`) or until `stop` is set, calling
+/// `status` once a second.
 pub fn serve(
     cfg: &FlightConfig,
     seed: u64,
     duration: Option<Duration>,
+    stop: &std::sync::atomic::AtomicBool,
     mut status: impl FnMut(&HostStatus),
 ) -> Result<HostStatus, SitlHostError> {
     let vehicles = cfg.drones.iter().map(|d| vehicle(&d.name, &d.uri)).collect::<Result<Vec<_>, _>>()?;
@@ -77,14 +86,23 @@ pub fn serve(
     }
     let started = Instant::now();
     let mut next_status = Duration::ZERO;
+    let mut asked_at: Option<Duration> = None;
     loop {
         let now = started.elapsed();
         host.advance_to(u64::try_from(now.as_nanos()).unwrap_or(u64::MAX));
-        if now >= next_status || duration.is_some_and(|d| now >= d) {
+        if asked_at.is_none() && (duration.is_some_and(|d| now >= d) || stop.load(std::sync::atomic::Ordering::Relaxed))
+        {
+            asked_at = Some(now);
+        }
+        // Asked to stop, a drone whose motors were cut may still be falling: let it land (up
+        // to FALL_WAIT), so that its crash is on record.
+        let falling = host.sitl().world().drones().iter().any(|d| !d.motors_on() && !d.on_floor());
+        let done = asked_at.is_some_and(|a| !falling || now.saturating_sub(a) >= FALL_WAIT);
+        if now >= next_status || done {
             next_status += Duration::from_secs(1);
             let snapshot = snapshot(&host, cfg, now);
             status(&snapshot);
-            if duration.is_some_and(|d| now >= d) {
+            if done {
                 return Ok(snapshot);
             }
         }
@@ -104,5 +122,11 @@ fn snapshot(host: &NetSitl, cfg: &FlightConfig, now: Duration) -> HostStatus {
             (d.name.clone(), addr, cf.state.pos_world)
         })
         .collect();
-    HostStatus { t_s: now.as_secs_f64(), drones, natnet: host.natnet_addr().map(|a| a.to_string()) }
+    HostStatus {
+        t_s: now.as_secs_f64(),
+        drones,
+        motors_on: world.drones().iter().map(|d| d.motors_on()).collect(),
+        crashes: world.crashes().to_vec(),
+        natnet: host.natnet_addr().map(|a| a.to_string()),
+    }
 }

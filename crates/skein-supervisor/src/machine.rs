@@ -200,11 +200,13 @@ impl Supervisor {
         obs.pos_world.filter(|_| self.mocap_bad_s(t_ns) <= self.cfg.mocap_hold_s)
     }
 
+    /// Down on the floor: as the drone itself reports it where it does (a PX4 refuses to
+    /// disarm before its land detector agrees), else as the mocap sees it.
     fn on_ground(&self, t_ns: u64, obs: &Observation) -> bool {
         let seen_down = self.trusted_pos(t_ns, obs).is_some_and(|p| {
             p.z <= self.ground_z_m + self.cfg.touchdown_height_m && obs.vel_world.norm() <= self.cfg.touchdown_speed_mps
         });
-        seen_down || obs.reports_landed == Some(true)
+        obs.reports_landed.unwrap_or(seen_down)
     }
 
     fn link(&mut self, t_ns: u64, obs: &Observation) -> Option<Transition> {

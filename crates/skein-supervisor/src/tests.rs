@@ -198,8 +198,11 @@ fn a_vehicle_that_refuses_to_engage_is_stopped_on_the_ground() {
 fn the_vehicles_own_landed_state_counts() {
     let mut s = flying();
     s.request(0, Request::Land, Reason::Operator);
+    // Seen on the floor while the vehicle's land detector has not agreed yet: not down.
+    let not_yet = Observation { reports_landed: Some(false), ..at(0.0, 0.0, 0.02) };
+    assert_eq!(step(&mut s, 20, &not_yet), None);
     let px4 = Observation { reports_landed: Some(true), ..at(0.0, 0.0, 0.3) };
-    assert_eq!(step(&mut s, 20, &px4), Some((S::Landed, Reason::Touchdown)));
+    assert_eq!(step(&mut s, 40, &px4), Some((S::Landed, Reason::Touchdown)));
 }
 
 #[test]

@@ -296,11 +296,23 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         r.outcomes.brake,
         r.max_slack_m
     );
-    let lifecycle = if cfg.fly.start == skein_station::config::StartOn::Ground || !r.transitions.is_empty() {
+    let mut lifecycle = if cfg.fly.start == skein_station::config::StartOn::Ground || !r.transitions.is_empty() {
         print_lifecycle(&cfg, r)
     } else {
         Ok(())
     };
+    for c in &out.crashes {
+        let name = cfg.drones.get(c.drone).map_or("?", |d| d.name.as_str());
+        say!(
+            "  crash        {name} at {:.2} s ({:?}, {:.1} m/s at the floor)",
+            c.t_ns as f64 * 1e-9,
+            c.cause,
+            c.impact_mps
+        );
+    }
+    if !out.crashes.is_empty() && lifecycle.is_ok() {
+        lifecycle = Err(Unclean(format!("{} drone(s) fell", out.crashes.len())).into());
+    }
     match &out.log {
         Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
         Some((path, Err(e))) => eprintln!("warning: flight log {} incomplete: {e}", path.display()),
@@ -433,8 +445,10 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
         None => None,
     };
     say!("skein sitl: hosting {} drones of {}", cfg.drones.len(), cfg.name);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    stop_on_signal(stop.clone());
     let mut first = true;
-    let last = skein_station::sitl_host::serve(&cfg, seed, duration, |st| {
+    let last = skein_station::sitl_host::serve(&cfg, seed, duration, &stop, |st| {
         if std::mem::take(&mut first) {
             for (name, addr, _) in &st.drones {
                 say_err(&format!("  {name:<8} on {addr}"));
@@ -448,8 +462,12 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
         say_err(&format!("t {:6.1} s  {}", st.t_s, line.join("  ")));
     })
     .with_context(|| format!("hosting {}", config.display()))?;
-    for (name, _, p) in &last.drones {
-        say!("{name} {:.4} {:.4} {:.4}", p.x, p.y, p.z);
+    for ((name, _, p), on) in last.drones.iter().zip(&last.motors_on) {
+        say!("{name} {:.4} {:.4} {:.4} motors {}", p.x, p.y, p.z, if *on { "on" } else { "off" });
+    }
+    for c in &last.crashes {
+        let name = cfg.drones.get(c.drone).map_or("?", |d| d.name.as_str());
+        say!("crash {name} at {:.2} s: {:?}, {:.1} m/s", c.t_ns as f64 * 1e-9, c.cause, c.impact_mps);
     }
     Ok(())
 }
@@ -487,10 +505,32 @@ fn fly(config: &Path, log: Option<Option<PathBuf>>) -> Result<()> {
         }
     }
     print_lifecycle(&cfg, r)?;
-    if !r.completed {
+    let shutdown = r.transitions.iter().any(|(_, t)| t.reason == skein_supervisor::Reason::Shutdown);
+    if !r.completed && !shutdown {
         return Err(Unclean("the mission did not complete: not every drone arrived (see above)".into()).into());
     }
     Ok(())
+}
+
+/// Set `stop` on Ctrl-C or SIGTERM (a thread of its own waits for them).
+fn stop_on_signal(stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    std::thread::spawn(move || {
+        let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() else { return };
+        rt.block_on(async {
+            #[cfg(unix)]
+            {
+                use tokio::signal::unix::{SignalKind, signal};
+                let Ok(mut term) = signal(SignalKind::terminate()) else { return };
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            #[cfg(not(unix))]
+            let _ = tokio::signal::ctrl_c().await;
+        });
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
 }
 
 /// A status line on stderr (stdout carries results).

@@ -201,7 +201,7 @@ fn bench_formation_writes_its_json_and_plots_and_refuses_bad_options() {
 #[test]
 fn sitl_hosts_udp_crazyflies_and_refuses_what_it_cannot_host() {
     let cfg = scratch("sitl-udp.toml");
-    let drones = "[workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
+    let drones = "[fly]\nstart = \"air\"\n[workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
                   [[drones]]\nname = \"cf1\"\nuri = \"udp://127.0.0.1:0\"\nstart = [0.0, 0.0, 1.0]\ngoal = [0.5, 0.0, 1.0]\n\
                   [[drones]]\nname = \"cf2\"\nuri = \"udp://127.0.0.1:0\"\nstart = [1.0, 0.0, 1.0]\ngoal = [0.5, 0.5, 1.0]\n";
     // Port 0 picks a free port; two drones cannot share one URI, so the second listens on IPv4's any-address.
@@ -215,7 +215,7 @@ fn sitl_hosts_udp_crazyflies_and_refuses_what_it_cannot_host() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     for (name, start) in [("cf1", [0.0, 0.0, 1.0]), ("cf2", [1.0, 0.0, 1.0])] {
         let line = stdout.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("{stdout}"));
-        let pos: Vec<f64> = line.split_whitespace().skip(1).map(|v| v.parse().unwrap()).collect();
+        let pos: Vec<f64> = line.split_whitespace().skip(1).take(3).map(|v| v.parse().unwrap()).collect();
         assert!(pos.iter().zip(start).all(|(p, s)| (p - s).abs() < 0.01), "{line}");
     }
 
@@ -235,54 +235,6 @@ fn sim_flies_the_default_scenario_through_udp_sockets() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("reached      10/10") && stdout.contains(" 0 colliding pairs"), "{stdout}");
-}
-
-/// A free loopback UDP port (bound, read, released).
-fn free_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-#[test]
-fn fly_flies_drones_hosted_by_sitl_in_another_process() {
-    // Two Crazyflies on CRTP/UDP and a NatNet mocap, all on loopback ports picked now. They pass
-    // each other 1 m apart: this checks the two-process pipeline, not avoidance on a loaded
-    // machine (a debug build on wall time, next to other tests).
-    let (a, b, natnet) = (free_port(), free_port(), free_port());
-    let cfg = scratch("fly.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n\
-             [workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
-             [[drones]]\nname = \"cf1\"\nuri = \"udp://127.0.0.1:{a}\"\nstart = [0.6, 0.5, 1.0]\ngoal = [-0.6, 0.5, 1.0]\n\
-             [[drones]]\nname = \"cf2\"\nuri = \"udp://127.0.0.1:{b}\"\nstart = [-0.6, -0.5, 1.0]\ngoal = [0.6, -0.5, 1.0]\n"
-        ),
-    )
-    .unwrap();
-    let mut sitl = Command::new(env!("CARGO_BIN_EXE_skein"))
-        .args(["sitl", cfg.to_str().unwrap(), "--duration", "20"])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    let log = scratch("fly.mcap");
-    let out = skein(&["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]);
-    sitl.kill().unwrap();
-    sitl.wait().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("reached      2/2") && stdout.contains(" 0 colliding pairs"), "{stdout}");
-    assert!(stdout.contains("completed true"), "{stdout}");
-    // The log of a real flight is readable, and its report (from the logged estimates) agrees.
-    let json = scratch("fly.json");
-    let report = skein(&["report", log.to_str().unwrap(), "--json", json.to_str().unwrap()]);
-    assert!(report.status.success(), "{}", String::from_utf8_lossy(&report.stderr));
-    let text = String::from_utf8_lossy(&report.stdout);
-    assert!(text.contains("from the station's mocap estimates") && text.contains("reached      2/2"), "{text}");
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
-    assert_eq!(v["collisions"], 0);
-    assert!(v["min_distance_m"].as_f64().unwrap() > 0.2, "{v}");
 }
 
 /// `configs/formation/velocity-sharing.toml` shortened to `duration_s` in a scratch file (its

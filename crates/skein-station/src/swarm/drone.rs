@@ -41,6 +41,8 @@ const EMERGENCY_STOPS: u32 = 3;
 const INCONSISTENT_REJECTS: u32 = 3;
 /// Shortest landing (s).
 const MIN_LANDING_S: f64 = 0.5;
+/// A streamed MAVLink landing aims this far below the floor (m).
+const PRESS_DOWN_M: f64 = 0.05;
 /// Slower than this (m/s), a landing descends at once; faster, it stops first.
 const STILL_MPS: f64 = 0.05;
 
@@ -328,6 +330,9 @@ impl Drone {
     /// Descend from rest at `from` to `spot`: on board for a Crazyflie when configured and
     /// straight down (its high-level commander lands vertically), streamed otherwise.
     fn descend(&mut self, t_ns: u64, from: Vec3, spot: Vec3, lc: &Lifecycle) {
+        // A PX4 or ArduPilot vehicle lands (its land detector, then a disarm it accepts) only
+        // once it sits on the floor: aim a little below it, as PX4's offboard docs advise.
+        let spot = if self.airframe == Airframe::Mavlink { spot - Vec3::new(0.0, 0.0, PRESS_DOWN_M) } else { spot };
         let duration_s = descent_s(from, spot, lc);
         let rest = PlanSample { pos_world: from, vel_world: Vec3::zeros(), acc_world: Vec3::zeros() };
         self.fly_move(t_ns, rest, spot, duration_s, lc);

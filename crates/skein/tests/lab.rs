@@ -1,0 +1,198 @@
+//! The lab workflow across two processes on wall time: `skein sitl` hosts the drones behind
+//! real sockets (CRTP Crazyflies, MAVLink PX4 vehicles) and a NatNet mocap; `skein fly` takes
+//! them from the floor through the whole lifecycle, lands them and stops their motors, and
+//! exits by itself; what the drones did is read on the SITL's side.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::{
+    io::Read,
+    path::{Path, PathBuf},
+    process::{Child, Command, Output, Stdio},
+    time::{Duration, Instant},
+};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("skein-lab-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// A free loopback UDP port (bound, read, released).
+fn free_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn skein() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_skein"));
+    c.current_dir(root());
+    c
+}
+
+/// Two drones on the floor with a NatNet mocap, both at ports picked now. They pass each other
+/// 1 m apart: this checks the two-process pipeline, not avoidance on a loaded machine.
+fn config(name: &str, uris: [String; 2]) -> PathBuf {
+    let natnet = free_port();
+    let path = scratch(name);
+    std::fs::write(
+        &path,
+        format!(
+            "[mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n\
+             [workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
+             [[drones]]\nname = \"d1\"\nuri = \"{}\"\nstart = [0.6, 0.5, 1.0]\ngoal = [-0.6, 0.5, 1.0]\n\
+             [[drones]]\nname = \"d2\"\nuri = \"{}\"\nstart = [-0.6, -0.5, 1.0]\ngoal = [0.6, -0.5, 1.0]\n",
+            uris[0], uris[1]
+        ),
+    )
+    .unwrap();
+    path
+}
+
+fn crazyflies() -> [String; 2] {
+    [format!("udp://127.0.0.1:{}", free_port()), format!("udp://127.0.0.1:{}", free_port())]
+}
+
+fn px4s() -> [String; 2] {
+    let station = free_port();
+    [1, 2].map(|id| format!("mavlink+udp://127.0.0.1:{station}?sysid={id}"))
+}
+
+/// `skein sitl CONFIG`, hosting until told to stop.
+fn host(cfg: &Path) -> Child {
+    let child =
+        skein().args(["sitl", cfg.to_str().unwrap()]).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    child
+}
+
+fn interrupt(child: &Child) {
+    let ok = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(ok.success());
+}
+
+/// One drone as the SITL saw it at the end.
+#[derive(Debug)]
+struct Hosted {
+    name: String,
+    pos: [f64; 3],
+    motors_on: bool,
+}
+
+/// Stop the host with Ctrl-C; what it printed about each drone, and its crash lines.
+fn stop(mut sitl: Child) -> (Vec<Hosted>, Vec<String>) {
+    interrupt(&sitl);
+    let mut out = String::new();
+    sitl.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    assert!(sitl.wait().unwrap().success(), "{out}");
+    let drones = out
+        .lines()
+        .filter(|l| l.contains(" motors "))
+        .map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            let pos = [w[1], w[2], w[3]].map(|v| v.parse().unwrap());
+            Hosted { name: w[0].into(), pos, motors_on: w[5] == "on" }
+        })
+        .collect();
+    let crashes = out.lines().filter(|l| l.starts_with("crash ")).map(String::from).collect();
+    (drones, crashes)
+}
+
+fn text(out: &Output) -> (String, String) {
+    (String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+const LANDED: &str = "landing (mission_complete) > landed (touchdown) > stopped (motors_stopped)";
+
+fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) {
+    let cfg = config(&format!("{name}.toml"), uris);
+    let sitl = host(&cfg);
+    let log = scratch(&format!("{name}.mcap"));
+    let out = skein().args(["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]).output().unwrap();
+    let (hosted, crashes) = stop(sitl);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    for d in ["d1", "d2"] {
+        let line = stdout.lines().find(|l| l.contains(&format!("drone {d} "))).unwrap_or_else(|| panic!("{stdout}"));
+        assert!(line.contains("armed (armed) > taking_off (takeoff) > flying (takeoff_complete) > "), "{line}");
+        assert!(line.ends_with(LANDED), "{line}");
+    }
+    assert!(stdout.contains("reached      2/2") && stdout.contains(" 0 colliding pairs"), "{stdout}");
+    // The SITL's side: both on the floor below their goals, motors off, nothing fell.
+    assert!(crashes.is_empty(), "{crashes:?}");
+    assert_eq!(hosted.len(), 2, "{hosted:?}");
+    for (h, goal_x) in hosted.iter().zip([-0.6, 0.6]) {
+        assert!(h.pos[2] < 0.02 && (h.pos[0] - goal_x).abs() < 0.1, "{h:?}");
+        assert!(!h.motors_on, "{h:?}");
+    }
+    // The log of a real flight is readable, and its report names what it holds.
+    let report = skein().args(["report", log.to_str().unwrap()]).output().unwrap();
+    let (rtext, rerr) = text(&report);
+    assert!(report.status.success(), "{rerr}");
+    assert!(rtext.contains("from the station's mocap estimates"), "{rtext}");
+}
+
+#[test]
+fn fly_takes_crazyflies_hosted_by_sitl_from_the_floor_and_lands_them() {
+    fly_from_the_floor_and_back("crazyflies", crazyflies());
+}
+
+#[test]
+fn fly_takes_px4_vehicles_hosted_by_sitl_from_the_floor_lands_and_disarms_them() {
+    fly_from_the_floor_and_back("px4", px4s());
+}
+
+/// `skein fly CONFIG` in the background; Ctrl-C `times` times once the swarm flies its mission.
+fn fly_interrupted(name: &str, times: usize) -> (Output, Vec<Hosted>, Vec<String>) {
+    let cfg = config(&format!("{name}.toml"), crazyflies());
+    let sitl = host(&cfg);
+    let fly = skein()
+        .args(["fly", cfg.to_str().unwrap(), "--no-log"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Preflight 1 s, take-off 4.4 s: mid-transition by 7 s.
+    let started = Instant::now();
+    std::thread::sleep(Duration::from_secs(7));
+    for _ in 0..times {
+        interrupt(&fly);
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let out = fly.wait_with_output().unwrap();
+    assert!(started.elapsed() < Duration::from_secs(40), "took {:?}", started.elapsed());
+    let (hosted, crashes) = stop(sitl);
+    (out, hosted, crashes)
+}
+
+#[test]
+fn ctrl_c_lands_every_drone_and_fly_exits_0_once_they_are_down() {
+    let (out, hosted, crashes) = fly_interrupted("ctrl-c", 1);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stderr.contains("interrupted: landing every drone"), "{stderr}");
+    for d in ["d1", "d2"] {
+        let line = stdout.lines().find(|l| l.contains(&format!("drone {d} "))).unwrap_or_else(|| panic!("{stdout}"));
+        assert!(line.ends_with("landing (shutdown) > landed (touchdown) > stopped (motors_stopped)"), "{line}");
+    }
+    assert!(crashes.is_empty(), "{crashes:?}");
+    assert!(hosted.iter().all(|h| h.pos[2] < 0.02 && !h.motors_on), "{hosted:?}");
+}
+
+#[test]
+fn a_second_ctrl_c_cuts_every_motor() {
+    let (out, hosted, crashes) = fly_interrupted("ctrl-c-twice", 2);
+    let (stdout, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(2), "{stdout}\n{stderr}");
+    assert!(stderr.contains("emergency stop: cutting every motor"), "{stderr}");
+    for d in ["d1", "d2"] {
+        let line = stdout.lines().find(|l| l.contains(&format!("drone {d} "))).unwrap_or_else(|| panic!("{stdout}"));
+        assert!(line.ends_with("stopped (shutdown)"), "{line}");
+    }
+    // Cut in the air, they fell: the SITL reports every fall.
+    assert_eq!(crashes.len(), 2, "{crashes:?}");
+    assert!(hosted.iter().all(|h| !h.motors_on), "{hosted:?}");
+}
