@@ -59,7 +59,9 @@ fn corrupted_mocap_is_rejected_and_the_flight_goes_on() {
 }
 
 /// The default flight with the SITL mocap system's own faults: a 1 s dropout of cf3, cf1 and cf2
-/// swapped for 0.5 s, a 20 cm jump of cf4 for 50 ms, 5 ms latency and 1 % random dropouts.
+/// swapped for 0.5 s, a 20 cm jump of cf4 for 50 ms, 5 ms latency and 1 % random dropouts. The
+/// swap and the jump are flown through; the dropout outlasts the safety ladder's 0.5 s, so cf3
+/// is held, then landed blind (`docs/safety.md`), and the nine others arrive round it.
 #[test]
 fn mocap_dropout_swap_and_jump_are_flagged_and_flown_through() {
     let text = std::fs::read_to_string(skein_e2e::root().join("configs/sim/poster-10.toml")).unwrap();
@@ -76,7 +78,12 @@ fn mocap_dropout_swap_and_jump_are_flagged_and_flown_through() {
     let cfg = skein_station::FlightConfig::parse(&text, "faulty.toml", "faulty").unwrap();
     let out = skein_station::run_sim(&cfg, 1, Some(2)).unwrap();
     let s = &out.summary;
-    assert_eq!((s.reached, s.collisions), (10, 0), "{s:?}");
+    assert_eq!((s.reached, s.collisions), (9, 0), "{s:?}");
+    use skein_supervisor::{DroneState as S, Reason as R};
+    let cf3: Vec<(S, R)> =
+        out.report.transitions.iter().filter(|(i, _)| *i == 2).map(|(_, t)| (t.to, t.reason)).collect();
+    assert_eq!(cf3[..2], [(S::Holding, R::MocapStale), (S::EmergencyLanding, R::MocapStale)], "{cf3:?}");
+    assert!(out.report.transitions.iter().all(|(i, _)| *i == 2), "only cf3 left its mission");
     let events: Vec<TrackEvent> = out.report.track_events.iter().map(|(_, e)| *e).collect();
     let (cf1, cf2, cf3, cf4) = (0, 1, 2, 3);
     // Dropout: held with growing uncertainty, flagged stale, fresh again when seen.

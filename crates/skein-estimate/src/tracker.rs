@@ -162,6 +162,9 @@ struct Track {
 pub struct Tracker {
     cfg: TrackerConfig,
     tracks: Vec<Track>,
+    /// The latest time staleness was judged at: frames (capture times) and ticks (now) come
+    /// from two clocks of different lag, and staleness must not flicker between them.
+    judged_ns: u64,
 }
 
 /// One body's pose in a frame, by body index (`None`: missing or untracked).
@@ -179,7 +182,7 @@ impl Tracker {
             counters: BodyCounters::default(),
             rejected_in_row: 0,
         };
-        Self { cfg, tracks: vec![track; bodies] }
+        Self { cfg, tracks: vec![track; bodies], judged_ns: 0 }
     }
 
     /// The settings.
@@ -345,6 +348,8 @@ impl Tracker {
     }
 
     fn check_stale(&mut self, t_ns: u64, events: &mut Vec<TrackEvent>) {
+        self.judged_ns = self.judged_ns.max(t_ns);
+        let t_ns = self.judged_ns;
         for (i, tr) in self.tracks.iter_mut().enumerate() {
             let Some(last) = tr.filter.last_t_ns() else { continue };
             let stale = t_ns.saturating_sub(last) as f64 * 1e-9 > self.cfg.stale_s;

@@ -124,3 +124,15 @@ fn an_attitude_flip_is_rejected() {
     assert!(matches!(events[..], [TrackEvent::AttitudeJump { body: 0, .. }]), "{events:?}");
     assert_eq!(tr.estimate(0, 100 * DT_NS).unwrap().quat_world_body, q());
 }
+
+#[test]
+fn staleness_judged_at_now_is_not_undone_by_an_older_capture_time() {
+    let mut tr = tracker();
+    // Mocap silent: at "now" = 0.11 s after the last frame the body is stale ...
+    assert_eq!(tr.tick(99 * DT_NS + 110_000_000), vec![TrackEvent::Stale { body: 0 }, TrackEvent::Stale { body: 1 }]);
+    // ... and a late frame captured 0.10 s after the last one does not make it fresh and then
+    // stale again: only an accepted measurement does.
+    let [_, b] = truth(109);
+    assert_eq!(tr.update(109 * DT_NS, &[None, Some((b, q()))]), vec![TrackEvent::Fresh { body: 1 }]);
+    assert!(tr.estimate(0, 109 * DT_NS).unwrap().stale);
+}
