@@ -3,6 +3,7 @@
 //! The binary `skein` (crate `skein`) is a thin CLI over this library.
 
 pub mod bench;
+pub mod bench_faults;
 pub mod bench_formation;
 pub mod bench_links;
 pub mod bench_logging;

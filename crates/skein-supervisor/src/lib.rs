@@ -223,6 +223,9 @@ pub enum Severity {
 pub struct Transition {
     /// When (ns, station clock).
     pub t_ns: u64,
+    /// When its cause became true (ns): the threshold crossing of a rung (mocap this old, the
+    /// link this silent), else `t_ns`. `t_ns - trigger_ns` is how long the station took.
+    pub trigger_ns: u64,
     /// From.
     pub from: DroneState,
     /// To.

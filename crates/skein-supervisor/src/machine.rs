@@ -152,10 +152,20 @@ impl Supervisor {
     }
 
     fn go(&mut self, t_ns: u64, to: DroneState, reason: Reason) -> Option<Transition> {
+        self.go_since(t_ns, t_ns, to, reason)
+    }
+
+    /// [`Self::go`] for a cause that became true at `trigger_ns`.
+    fn go_since(&mut self, t_ns: u64, trigger_ns: u64, to: DroneState, reason: Reason) -> Option<Transition> {
         let from = std::mem::replace(&mut self.state, to);
         self.reason = reason;
         self.since_ns = t_ns;
-        Some(Transition { t_ns, from, to, reason })
+        Some(Transition { t_ns, trigger_ns: trigger_ns.min(t_ns), from, to, reason })
+    }
+
+    /// When the mocap had been untrusted for `after_s` (ns).
+    fn mocap_bad_at(&self, after_s: f64) -> u64 {
+        self.last_good_ns.map_or(0, |g| g.saturating_add((after_s * 1e9) as u64))
     }
 
     /// Ask for a lifecycle step; `None` when it does not apply in the current state.
@@ -218,7 +228,10 @@ impl Supervisor {
             S::Lost if self.on_ground(t_ns, obs) => self.go(t_ns, S::Landed, Reason::LinkRecovered),
             S::Lost if self.trusted_pos(t_ns, obs).is_some() => self.go(t_ns, S::Landing, Reason::LinkRecovered),
             S::Lost => self.go(t_ns, S::EmergencyLanding, Reason::LinkRecovered),
-            _ if silent => self.go(t_ns, S::Lost, Reason::LinkLost),
+            _ if silent => {
+                let over_ns = ((obs.link_silent_s - self.cfg.link_timeout_s) * 1e9) as u64;
+                self.go_since(t_ns, t_ns.saturating_sub(over_ns), S::Lost, Reason::LinkLost)
+            }
             _ => None,
         }
     }
@@ -261,7 +274,9 @@ impl Supervisor {
         let past_end_s = |m: &Option<Maneuver>| m.map(|m| t_ns as f64 * 1e-9 - m.end_ns as f64 * 1e-9);
         match self.state {
             S::Armed if obs.link_failed => self.go(t_ns, S::Landed, Reason::LinkFailed),
-            S::TakingOff | S::Flying if bad_s > self.cfg.mocap_hold_s => self.go(t_ns, S::Holding, mocap_reason),
+            S::TakingOff | S::Flying if bad_s > self.cfg.mocap_hold_s => {
+                self.go_since(t_ns, self.mocap_bad_at(self.cfg.mocap_hold_s), S::Holding, mocap_reason)
+            }
             S::TakingOff => {
                 let late = past_end_s(&obs.maneuver)?;
                 let target = obs.maneuver.map(|m| m.target_world)?;
@@ -278,7 +293,9 @@ impl Supervisor {
             S::Flying if obs.solver_failures >= self.cfg.solver_hold_rounds => {
                 self.go(t_ns, S::Holding, Reason::SolverFailing)
             }
-            S::Holding if bad_s > self.cfg.mocap_land_s => self.go(t_ns, S::EmergencyLanding, mocap_reason),
+            S::Holding if bad_s > self.cfg.mocap_land_s => {
+                self.go_since(t_ns, self.mocap_bad_at(self.cfg.mocap_land_s), S::EmergencyLanding, mocap_reason)
+            }
             S::Holding
                 if matches!(self.reason, Reason::MocapStale | Reason::EstimateInconsistent)
                     && bad_s <= self.cfg.mocap_hold_s =>
@@ -288,7 +305,9 @@ impl Supervisor {
             S::Holding if self.reason == Reason::SolverFailing && in_state_s > self.cfg.solver_land_s => {
                 self.go(t_ns, S::Landing, Reason::SolverFailing)
             }
-            S::Landing if bad_s > self.cfg.mocap_land_s => self.go(t_ns, S::EmergencyLanding, mocap_reason),
+            S::Landing if bad_s > self.cfg.mocap_land_s => {
+                self.go_since(t_ns, self.mocap_bad_at(self.cfg.mocap_land_s), S::EmergencyLanding, mocap_reason)
+            }
             S::Landing | S::EmergencyLanding if self.on_ground(t_ns, obs) => {
                 self.go(t_ns, S::Landed, Reason::Touchdown)
             }

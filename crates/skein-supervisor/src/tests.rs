@@ -70,7 +70,8 @@ fn mocap_loss_holds_then_resumes() {
     let mut s = flying();
     let obs = at(0.0, 0.0, 1.0);
     assert_eq!(step(&mut s, 90, &stale(obs, 0.09)), None);
-    assert_eq!(step(&mut s, 110, &stale(obs, 0.11)), Some((S::Holding, Reason::MocapStale)));
+    let tr = s.update(110 * MS, &stale(obs, 0.11)).unwrap();
+    assert_eq!((tr.to, tr.reason, tr.trigger_ns), (S::Holding, Reason::MocapStale, 100 * MS), "0.1 s after t = 0");
     assert_eq!(step(&mut s, 300, &stale(obs, 0.3)), None, "holding");
     assert_eq!(step(&mut s, 320, &stale(obs, 0.005)), Some((S::Flying, Reason::MocapRecovered)));
 }
@@ -114,7 +115,9 @@ fn a_silent_link_is_lost_and_a_recovered_one_lands() {
     let mut s = flying();
     let obs = at(0.0, 0.0, 1.0);
     assert_eq!(step(&mut s, 240, &Observation { link_silent_s: 0.24, ..obs }), None);
-    assert_eq!(step(&mut s, 260, &Observation { link_silent_s: 0.26, ..obs }), Some((S::Lost, Reason::LinkLost)));
+    let tr = s.update(260 * MS, &Observation { link_silent_s: 0.26, ..obs }).unwrap();
+    assert_eq!((tr.to, tr.reason), (S::Lost, Reason::LinkLost));
+    assert!((tr.trigger_ns as i64 - 250 * MS as i64).abs() < 1000, "silent 0.25 s at {}", tr.trigger_ns);
     assert_eq!(step(&mut s, 900, &Observation { link_silent_s: 0.9, ..obs }), None);
     assert_eq!(step(&mut s, 920, &obs), Some((S::Landing, Reason::LinkRecovered)));
     // Recovered on the floor (the firmware cut its motors): just stop.

@@ -16,6 +16,19 @@ use crate::{BENCH_CONFIG, DEFAULT_CONFIG, write_json};
 
 #[derive(Subcommand)]
 pub(crate) enum BenchCmd {
+    /// How fast the station answers a fault: threshold crossing to first answering command,
+    /// per rung of the safety ladder, over onsets sweeping the link tick's phase.
+    Faults {
+        /// The lab config flown (its mocap is made in-process).
+        #[arg(long, default_value = "configs/sim/lab-4.toml")]
+        config: PathBuf,
+        /// Flights per fault.
+        #[arg(long, default_value_t = 20)]
+        onsets: usize,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Mocap ingest-to-forward latency: NatNet in, tracker, external pose out.
     Mocap {
         /// Frame rates (Hz).
@@ -121,6 +134,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             transitions(&config, &agents, trials, seed, json.as_deref())
         }
         BenchCmd::Logging { agents, dir, json } => logging(&agents, &dir, json.as_deref()),
+        BenchCmd::Faults { config, onsets, json } => faults(&config, onsets, json.as_deref()),
         BenchCmd::Links { drones, seconds, json } => links(drones, seconds, json.as_deref()),
         BenchCmd::Mocap { rates, bodies, seconds, json } => mocap(&rates, &bodies, seconds, json.as_deref()),
         BenchCmd::Formation {
@@ -159,6 +173,39 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             crate::bench_formation::formation(&options, json.as_deref(), &plots)
         }
     }
+}
+
+fn faults(config: &Path, onsets: usize, json: Option<&Path>) -> Result<()> {
+    if onsets == 0 {
+        bail!("--onsets must be at least 1");
+    }
+    let template = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let bar = indicatif::ProgressBar::new((2 * onsets) as u64);
+    // The flights' own warnings (every fault is one) would bury the figures.
+    let quiet = tracing::subscriber::NoSubscriber::default();
+    let r = tracing::subscriber::with_default(quiet, || {
+        skein_station::bench_faults::run(&template, onsets, |done, _| bar.set_position(done as u64))
+    })?;
+    bar.finish_and_clear();
+    say!("skein bench faults: {} ({} onsets per fault, link tick {:.0} ms)", template.name, onsets, r.tick_ms);
+    say!("  {:<14} {:<18} {:>9}  {:>5}  threshold to first answering command", "fault", "rung", "threshold", "runs");
+    for g in &r.rungs {
+        say!(
+            "  {:<14} {:<18} {:>7.0} ms  {:>5}  median {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+            g.fault,
+            g.rung,
+            g.threshold_s * 1e3,
+            g.count,
+            g.median_ms,
+            g.p99_ms,
+            g.max_ms
+        );
+    }
+    if let Some(path) = json {
+        write_json(path, &r)?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
 }
 
 fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: Option<&Path>) -> Result<()> {
