@@ -39,8 +39,10 @@ fn faults_injected_in_sitl_cross_the_natnet_wire_and_are_handled() {
         { kind = \"swap\", a = \"cf1\", b = \"cf2\", at_s = 2.0, duration_s = 0.5 },\n\
         { kind = \"jump\", body = \"cf4\", offset_m = [0.2, 0.0, 0.0], at_s = 1.5, duration_s = 0.05 },\n]\n";
     let out = run_sim(&config("kind = \"natnet\"\nserver = \"127.0.0.1:0\"\nup = \"z\"", faults), 1, Some(2)).unwrap();
+    // The 1 s dropout outlasts the ladder's 0.5 s: cf3 is landed blind, the nine others arrive.
     let s = &out.summary;
-    assert_eq!((s.reached, s.collisions), (10, 0), "{s:?}");
+    assert_eq!((s.reached, s.collisions), (9, 0), "{s:?}");
+    assert!(out.report.transitions.iter().all(|(i, _)| *i == 2), "only cf3 left its mission");
     let events: Vec<TrackEvent> = out.report.track_events.iter().map(|(_, e)| *e).collect();
     assert!(events.contains(&TrackEvent::Stale { body: 2 }) && events.contains(&TrackEvent::Fresh { body: 2 }));
     assert!(events.iter().filter(|e| **e == TrackEvent::Swapped { a: 0, b: 1 }).count() >= 45, "{events:?}");

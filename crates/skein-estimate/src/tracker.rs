@@ -127,6 +127,9 @@ pub struct BodyCounters {
     pub dropouts: u64,
     /// Swaps it took part in.
     pub swaps: u64,
+    /// Measurements older than one already used (a timing artefact, not a disagreement: not
+    /// counted as rejected).
+    pub late: u64,
 }
 
 /// A body's estimate at some instant.
@@ -295,7 +298,7 @@ impl Tracker {
         let predicted = self.predict(i, t_ns);
         let tr = &mut self.tracks[i];
         if tr.filter.last_t_ns().is_some_and(|last| t_ns <= last) {
-            tr.counters.rejected += 1; // a frame older than one already used
+            tr.counters.late += 1;
             return;
         }
         let Some(pred) = predicted else {

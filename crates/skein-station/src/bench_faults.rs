@@ -92,7 +92,11 @@ fn with_fault(template: &FlightConfig, sitl: &str) -> Result<FlightConfig, SimEr
 }
 
 /// Fly `onsets` flights per fault; `progress(done, total)` after each.
-pub fn run(template: &FlightConfig, onsets: usize, mut progress: impl FnMut(usize, usize)) -> Result<FaultBench, SimError> {
+pub fn run(
+    template: &FlightConfig,
+    onsets: usize,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<FaultBench, SimError> {
     let total = onsets * CASES.len();
     let mut done = 0;
     let mut rungs = Vec::new();
@@ -102,7 +106,11 @@ pub fn run(template: &FlightConfig, onsets: usize, mut progress: impl FnMut(usiz
             let at = FIRST_ONSET_S + k as f64 * ONSET_STEP_S;
             let out = run_sim(&with_fault(template, &(case.sitl)(at))?, 1, None)?;
             for (r, (state, reason, _)) in case.rungs.iter().enumerate() {
-                let tr = out.report.transitions.iter().find(|(i, t)| *i == case.drone && t.to == *state && t.reason == *reason);
+                let tr = out
+                    .report
+                    .transitions
+                    .iter()
+                    .find(|(i, t)| *i == case.drone && t.to == *state && t.reason == *reason);
                 if let Some((_, t)) = tr {
                     ms[r].push(t.t_ns.saturating_sub(t.trigger_ns) as f64 * 1e-6);
                 }

@@ -67,7 +67,7 @@ impl Default for SafetyConfig {
             stop_timeout_s: 3.0,
             battery: BatteryThresholds::default(),
             lost_margin_m: 0.1,
-            drift_accel_mps2: 1.0,
+            drift_accel_mps2: 0.3,
             drift_radius_max_m: 1.0,
         }
     }

@@ -158,9 +158,10 @@ impl Link for CrtpUdpLink {
 
     /// Send a null packet if nothing went out for [`KEEPALIVE_NS`], then drain the socket. The
     /// Crazyflie's downlink (null answers, console, log blocks) is counted, not decoded: the
-    /// station's state comes from mocap. Packets on ports we speak that fail to decode are
-    /// counted as rejected.
-    fn poll(&mut self, t_ns: u64, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+    /// station's state comes from mocap. Replies to our commands are read (a high-level command
+    /// the firmware refused is reported as a mode message); other packets on ports we speak that
+    /// fail to decode are counted as rejected.
+    fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
         if self.last_sent_ns.is_none_or(|l| t_ns.saturating_sub(l) >= KEEPALIVE_NS) {
             self.send_bytes(t_ns, &crtp::NULL_PACKET)?;
         }
@@ -172,9 +173,18 @@ impl Link for CrtpUdpLink {
                     if crtp::is_null(packet) {
                         continue;
                     }
-                    let ours = packet.first().is_some_and(|h| matches!(h >> 4, 6..=9));
-                    if ours && crtp::decode(packet).is_err() {
-                        self.stats.rejected += 1;
+                    match crtp::reply(packet) {
+                        Some(crtp::Reply::HighLevel { command, result }) if result != 0 => {
+                            let mode = format!("high-level command {command} refused (error {result})");
+                            out.push(Telemetry::Mode { t_ns, mode });
+                        }
+                        Some(_) => {}
+                        None => {
+                            let ours = packet.first().is_some_and(|h| matches!(h >> 4, 6..=9));
+                            if ours && crtp::decode(packet).is_err() {
+                                self.stats.rejected += 1;
+                            }
+                        }
                     }
                 }
                 Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),

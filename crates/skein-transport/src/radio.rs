@@ -206,7 +206,7 @@ pub(crate) fn packed_pose(id: u8, pos_world: &Vec3, quat: &UnitQuaternion<f64>) 
 /// A downlink packet on a port we speak that does not decode (counted as rejected).
 pub(crate) fn is_rejected(packet: &[u8]) -> bool {
     let ours = packet.first().is_some_and(|h| matches!(crtp::port_of(*h), 6..=9));
-    ours && !crtp::is_null(packet) && crtp::decode(packet).is_err()
+    ours && !crtp::is_null(packet) && crtp::decode(packet).is_err() && crtp::reply(packet).is_none()
 }
 
 /// A link-echo probe sent at `sent_us` (µs on the radio thread's clock). The Crazyflie returns

@@ -20,6 +20,7 @@ mod header;
 mod high_level;
 mod localization;
 mod quat;
+mod reply;
 mod setpoint;
 mod supervisor;
 mod wire;
@@ -30,6 +31,7 @@ pub use header::{
 };
 pub use localization::{MAX_PACKED_POSES, MAX_PACKED_POSITIONS, pack_poses, pack_positions};
 pub use quat::{compress_quat, decompress_quat};
+pub use reply::{Reply, reply};
 pub use setpoint::full_state;
 
 use skein_types::{UnitQuaternion, Vec3};

@@ -278,8 +278,17 @@ impl Drone {
                 return self.plan.clone();
             }
             S::Holding => {
-                let s = self.now_sample(t_ns, est, lc);
-                self.plan = Some(obstacle(Plan::brake(t_ns, s.pos_world, s.vel_world, lc.acc_max_mps2), s.pos_world));
+                // Without a trusted estimate (or a solution) there is nothing to replan from:
+                // hold on the committed plan, which the neighbours planned round. An operator's
+                // hold, or two drones too close, stop the drone where it is.
+                let blind =
+                    matches!(tr.reason, Reason::MocapStale | Reason::EstimateInconsistent | Reason::SolverFailing);
+                let committed = self.plan.as_ref().is_some_and(|p| p.end_ns() > t_ns && !self.onboard);
+                if !(blind && committed) {
+                    let s = self.now_sample(t_ns, est, lc);
+                    let brake = Plan::brake(t_ns, s.pos_world, s.vel_world, lc.acc_max_mps2);
+                    self.plan = Some(obstacle(brake, s.pos_world));
+                }
                 self.maneuver = None;
                 self.onboard = false;
             }
