@@ -376,7 +376,7 @@ mod tests {
         let mut w =
             SitlWorld::new(cfg, MocapSim { rate_hz: 100.0, noise_m: 0.0 }, &bodies(), 1, Spawn::Hovering).unwrap();
         // The station streams each drone a hover at its start (the watchdog would act otherwise).
-        let mut fly_to = |w: &mut SitlWorld, until_ns: u64| {
+        let fly_to = |w: &mut SitlWorld, until_ns: u64| {
             while w.t_ns() < until_ns {
                 for (i, (_, p)) in bodies().iter().enumerate() {
                     w.command(i, &Command::Setpoint(Setpoint::hover(*p).unwrap()));

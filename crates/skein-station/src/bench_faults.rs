@@ -52,12 +52,15 @@ pub struct FaultBench {
     pub rungs: Vec<RungLatency>,
 }
 
+/// A rung to time: the state it enters, why, and its threshold in the config (s).
+type Rung = (DroneState, Reason, fn(&FlightConfig) -> f64);
+
 /// A fault to inject, the drone it hits, and the rungs to time.
 struct Case {
     fault: &'static str,
     sitl: fn(f64) -> String,
     drone: usize,
-    rungs: &'static [(DroneState, Reason, fn(&FlightConfig) -> f64)],
+    rungs: &'static [Rung],
 }
 
 const CASES: [Case; 2] = [

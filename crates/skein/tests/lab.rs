@@ -124,7 +124,8 @@ fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) {
     // The SITL's side: both on the floor below their goals, motors off, nothing fell.
     assert!(crashes.is_empty(), "{crashes:?}");
     assert_eq!(hosted.len(), 2, "{hosted:?}");
-    for (h, goal_x) in hosted.iter().zip([-0.6, 0.6]) {
+    for (h, (name, goal_x)) in hosted.iter().zip([("d1", -0.6), ("d2", 0.6)]) {
+        assert_eq!(h.name, name);
         assert!(h.pos[2] < 0.02 && (h.pos[0] - goal_x).abs() < 0.1, "{h:?}");
         assert!(!h.motors_on, "{h:?}");
     }
