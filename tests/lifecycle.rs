@@ -305,8 +305,9 @@ impl FlightObserver for EstimateError {
 }
 
 #[test]
-fn natnet_frames_in_bursts_give_estimates_within_2_cm_and_a_safe_flight() {
-    let cfg = lab(true, "mocap_delivery = { burst_frames = 5 }");
+fn natnet_frames_in_bursts_out_of_order_and_twice_give_estimates_within_2_cm_and_a_safe_flight() {
+    // Bursts of five every 50 ms, one frame in ten swapped with the next, one in twenty twice.
+    let cfg = lab(true, "mocap_delivery = { burst_frames = 5, reorder_prob = 0.1, duplicate_prob = 0.05 }");
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).build().unwrap();
     let (out, err) = rt.block_on(async {
         let rig = SitlRig::new(&cfg, 1).unwrap();
@@ -320,8 +321,26 @@ fn natnet_frames_in_bursts_give_estimates_within_2_cm_and_a_safe_flight() {
     assert_eq!((s.reached, s.collisions), (4, 0), "{s:?}");
     assert!(s.min_distance_m >= cfg.mpc.r_min_m);
     let tl = out.report.mocap_timeline;
-    assert!(tl.released > 1000 && tl.late == 0 && tl.duplicates == 0, "{tl:?}");
+    assert!(tl.released > 1000 && tl.reordered > 50 && tl.duplicates > 30, "{tl:?}");
     for i in 0..4 {
         assert_eq!(states(&out, i), NORMAL, "drone {i}");
     }
+}
+
+#[test]
+fn a_lifecycle_flight_log_reports_the_live_summary_and_replays_bit_for_bit() {
+    let cfg = lab(false, "mocap_faults = [{ kind = \"dropout\", body = \"cf2\", at_s = 6.5, duration_s = 0.3 }]");
+    let path = std::env::temp_dir().join(format!("skein-lifecycle-{}.mcap", std::process::id()));
+    let options = skein_station::SimOptions { log: Some(path.clone()), threads: Some(2), ..Default::default() };
+    let live = skein_station::run_sim_with(&cfg, 1, &options).unwrap();
+    let flight = skein_station::report::LoggedFlight::open(&path).unwrap();
+    let logged = flight.summary().unwrap();
+    assert_eq!((logged.reached, logged.transition_time_s), (live.summary.reached, live.summary.transition_time_s));
+    assert_eq!((logged.collisions, logged.min_distance_m), (live.summary.collisions, live.summary.min_distance_m));
+    // Take-offs, the hold and the landings were shared as obstacles, the controllers reseeded:
+    // every plan a controller made replays bit for bit.
+    let (checked, divergence) = skein_station::replay::check(&flight, &cfg).unwrap();
+    assert_eq!(divergence, None);
+    assert!(checked > 50, "{checked} plans checked");
+    let _ = std::fs::remove_file(&path);
 }

@@ -96,6 +96,8 @@ impl FlightLog {
             timestamp: Time::from_ns(report.t_end_ns),
             t_ns: report.t_end_ns,
             completed: report.completed,
+            takeoff_ns: report.takeoff_ns,
+            mission_end_ns: report.mission_end_ns,
             summary: summary.clone(),
         };
         self.emit(topics::END, SchemaId::End, report.t_end_ns, &end);

@@ -12,7 +12,7 @@ use skein_metrics::{FlightMetrics, Summary, percentile};
 use skein_types::{Vec3, ellipsoidal_distance, ns_to_s};
 
 use crate::{
-    config::{ConfigError, FlightConfig},
+    config::{ConfigError, FlightConfig, StartOn},
     formation_log::{LoggedFormation, is_formation_log},
     sim::metrics_config,
 };
@@ -132,11 +132,15 @@ impl LoggedFlight {
             }
         }
         let start: Option<StartRecord> = self.log.topic(topics::START).next().map(|m| m.decode()).transpose()?;
-        if let Some(s) = start {
-            metrics.set_start_ns(s.t0_ns);
+        let end: Option<EndRecord> = self.log.topic(topics::END).next().map(|m| m.decode()).transpose()?;
+        // As the station judged it live: from the take-off, arrival at the mission's end.
+        if let Some(t) = end.as_ref().and_then(|e| e.takeoff_ns).or(start.map(|s| s.t0_ns)) {
+            metrics.set_start_ns(t);
+        }
+        if let Some(t) = end.as_ref().and_then(|e| e.mission_end_ns).filter(|_| self.cfg.fly.start == StartOn::Ground) {
+            metrics.set_mission_end_ns(t);
         }
         let steps: Vec<f64> = self.rounds()?.iter().flat_map(|r| r.drones.iter().map(|d| d.step_us)).collect();
-        let end: Option<EndRecord> = self.log.topic(topics::END).next().map(|m| m.decode()).transpose()?;
         Ok(metrics.summary(&steps, end.map_or(0.0, |e| e.summary.wall_time_s)))
     }
 
