@@ -9,8 +9,10 @@
 //! No path out of the loop leaves a drone in the air on purpose: errors and Ctrl-C land the
 //! swarm, and the loop ends only when every drone is stopped (or lost to its own failsafe).
 
+mod air;
 mod drone;
 mod landing;
+mod mission;
 mod mocap_in;
 mod preflight;
 mod round;
@@ -24,7 +26,7 @@ use skein_link::{Command, Link, LinkStats, Telemetry};
 use skein_mocap::{MocapError, MocapSource};
 use skein_mpc::{DmpcController, Plan, StepError};
 use skein_supervisor::{DroneState, Reason, Request, Severity, Transition};
-use skein_types::{Clock, DroneId, Setpoint, State, Vec3, ellipsoidal_distance, s_to_ns};
+use skein_types::{Clock, DroneId, State, Vec3, ellipsoidal_distance, s_to_ns};
 
 use self::{
     drone::{Drone, Lifecycle},
@@ -297,90 +299,6 @@ impl Swarm {
         }
     }
 
-    /// The swarm-level lifecycle after a round ending at `t_ns`: take-off once every link is
-    /// ready, landing at the mission's end. Returns true when the flight is over.
-    fn mission_step(
-        &mut self,
-        t0: u64,
-        t_ns: u64,
-        settled: bool,
-        report: &mut FlightReport,
-        obs: &mut dyn FlightObserver,
-    ) -> bool {
-        let states: Vec<DroneState> = self.drones.iter().map(|d| d.sup.state()).collect();
-        let max_ns = s_to_ns(self.cfg.mission.max_time_s);
-        if self.cfg.fly.start == StartOn::Air {
-            report.completed |= settled;
-            if self.mocap.failed.is_some() || states.iter().all(|s| !s.airborne() || *s == DroneState::Lost) {
-                report.mission_end_ns.get_or_insert(t_ns);
-                return states.iter().all(|s| matches!(s, DroneState::Stopped | DroneState::Lost));
-            }
-            let moving =
-                states.iter().any(|s| !matches!(s, DroneState::Flying | DroneState::Stopped | DroneState::Lost));
-            if (settled && !moving) || t_ns >= t0 + max_ns {
-                report.mission_end_ns = Some(t_ns);
-                return true;
-            }
-            return false;
-        }
-        if report.takeoff_ns.is_none() && states.iter().all(|s| *s == DroneState::Armed) {
-            if self.drones.iter().all(|d| d.link.ready()) {
-                report.takeoff_ns = Some(t_ns);
-                self.request_all(t_ns, Request::Takeoff, Reason::Takeoff, obs);
-            } else if t_ns - t0 >= s_to_ns(self.cfg.fly.engage_timeout_s)
-                || self.drones.iter().any(|d| d.link.failure().is_some())
-            {
-                let waiting: Vec<String> = self
-                    .drones
-                    .iter()
-                    .filter(|d| !d.link.ready())
-                    .map(|d| d.link.failure().map_or_else(|| d.name.clone(), |why| format!("{}: {why}", d.name)))
-                    .collect();
-                self.abort(
-                    t_ns,
-                    format!("links not ready within {} s: {}", self.cfg.fly.engage_timeout_s, waiting.join(", ")),
-                    report,
-                    obs,
-                );
-            }
-        }
-        if let Some(why) = self.mocap.failed.clone() {
-            self.abort(t_ns, format!("mocap source failed: {why}"), report, obs);
-        }
-        let taken_off = report.takeoff_ns;
-        if report.mission_end_ns.is_none()
-            && let Some(t_up) = taken_off
-        {
-            let busy = states.iter().any(|s| matches!(s, DroneState::Armed | DroneState::TakingOff));
-            let flying = states.contains(&DroneState::Flying);
-            if settled && flying && !busy {
-                report.completed = true;
-                report.mission_end_ns = Some(t_ns);
-                self.request_all(t_ns, Request::Land, Reason::MissionComplete, obs);
-            } else if t_ns >= t_up + max_ns {
-                report.mission_end_ns = Some(t_ns);
-                self.request_all(t_ns, Request::Land, Reason::MissionTimeout, obs);
-            }
-        }
-        if taken_off.is_some_and(|t| t_ns >= t + max_ns + s_to_ns(LANDING_BUDGET_S)) {
-            self.request_all(t_ns, Request::EmergencyStop, Reason::StopTimeout, obs);
-        }
-        let states: Vec<DroneState> = self.drones.iter().map(|d| d.sup.state()).collect();
-        states.iter().all(|s| matches!(s, DroneState::Stopped | DroneState::Lost))
-    }
-
-    /// Bring the swarm down because of `why` (once): land everything that flies.
-    fn abort(&mut self, t_ns: u64, why: String, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
-        if report.aborted.is_some() {
-            return;
-        }
-        tracing::error!("{why}: landing every drone");
-        obs.on_event(t_ns, EventLevel::Error, "station", &format!("{why}: landing every drone"));
-        report.aborted = Some(why);
-        report.mission_end_ns.get_or_insert(t_ns);
-        self.request_all(t_ns, Request::Land, Reason::Aborted, obs);
-    }
-
     fn request_all(&mut self, t_ns: u64, request: Request, reason: Reason, obs: &mut dyn FlightObserver) {
         for i in 0..self.drones.len() {
             self.request(i, t_ns, request, reason, obs);
@@ -542,23 +460,6 @@ impl Swarm {
         }
     }
 
-    /// Every drone flying its mission is within tolerance of its goal, and its plan has come
-    /// to rest there (the plan's velocity, not the estimate's: with many drones, one noisy
-    /// velocity estimate over the threshold would otherwise keep resetting the settle timer).
-    fn all_arrived(&self, t_ns: u64) -> bool {
-        let m = &self.cfg.mission;
-        let flying: Vec<usize> =
-            (0..self.drones.len()).filter(|&i| self.drones[i].sup.state() == DroneState::Flying).collect();
-        !flying.is_empty()
-            && flying.iter().all(|&i| {
-                let goal = self.cfg.drones[i].goal_world;
-                let near =
-                    self.mocap.estimate(i, t_ns).is_some_and(|e| (e.state.pos_world - goal).norm() < m.goal_tol_m);
-                let plan = self.drones[i].plan.as_ref();
-                near && plan.is_some_and(|p| p.sample(t_ns).vel_world.norm() < m.goal_vel_tol_mps)
-            })
-    }
-
     /// Every supervisor's state, for the observer.
     fn supervisor_views(&self, t_ns: u64) -> Vec<SupervisorView> {
         (0..self.drones.len())
@@ -599,71 +500,6 @@ impl Swarm {
             holds.push(hold);
         }
         obs.on_start(t0, &holds);
-    }
-
-    /// Flights that start in the air: poll mocap until every rigid body has been seen.
-    async fn wait_for_mocap(&mut self) -> Result<u64, FlightError> {
-        let start = self.clock.now_ns();
-        let mut scratch = FlightReport::default();
-        loop {
-            let now = self.clock.now_ns();
-            self.ingest_mocap(now, &mut scratch);
-            if let Some(e) = self.mocap.failed.clone() {
-                return Err(FlightError::Mocap(e));
-            }
-            let missing: Vec<String> = (0..self.drones.len())
-                .filter(|&i| self.mocap.estimate(i, now).is_none())
-                .map(|i| self.cfg.drones[i].rigid_body.to_string())
-                .collect();
-            if missing.is_empty() {
-                return Ok(now);
-            }
-            if now - start > s_to_ns(MOCAP_WAIT_S) {
-                return Err(FlightError::NoMocap(missing, MOCAP_WAIT_S));
-            }
-            self.clock.sleep_until(now + 10_000_000).await;
-        }
-    }
-
-    /// Flights that start in the air: arm, and stream hover setpoints where each drone is
-    /// until every link is ready (a PX4 engages offboard only under a setpoint stream).
-    async fn wait_for_links(&mut self, obs: &mut dyn FlightObserver) -> Result<u64, FlightError> {
-        let start = self.clock.now_ns();
-        let tick_ns = s_to_ns(1.0 / self.cfg.link.setpoint_rate_hz);
-        let mut scratch = FlightReport::default();
-        for d in &mut self.drones {
-            if let Err(e) = d.link.send(start, &Command::Arm) {
-                tracing::warn!(drone = %d.name, error = %e, "arm not sent");
-            }
-        }
-        let mut t = start;
-        loop {
-            self.poll_links(t, &mut scratch, obs);
-            let waiting: Vec<String> = self
-                .drones
-                .iter()
-                .filter(|d| !d.link.ready())
-                .map(|d| d.link.failure().map_or_else(|| d.name.clone(), |why| format!("{}: {why}", d.name)))
-                .collect();
-            if waiting.is_empty() {
-                return Ok(t);
-            }
-            if self.drones.iter().any(|d| d.link.failure().is_some()) || t - start > s_to_ns(LINK_WAIT_S) {
-                return Err(FlightError::LinksNotReady(waiting, LINK_WAIT_S));
-            }
-            self.ingest_mocap(t, &mut scratch);
-            for i in 0..self.drones.len() {
-                let pos = self.mocap.estimate(i, t).map_or(self.cfg.drones[i].start_world, |e| e.state.pos_world);
-                if let Ok(sp) = Setpoint::hover(pos) {
-                    let d = &mut self.drones[i];
-                    if let Err(e) = d.link.send(t, &Command::Setpoint(sp)) {
-                        tracing::warn!(drone = %d.name, error = %e, "hold setpoint not sent");
-                    }
-                }
-            }
-            t += tick_ns;
-            self.clock.sleep_until(t).await;
-        }
     }
 
     /// The station's estimate of drone `i` (for tests and the console).
