@@ -250,9 +250,10 @@ pub struct EndRecord {
     pub t_ns: u64,
     /// Every drone arrived and settled before the time limit.
     pub completed: bool,
-    /// When the swarm took off (ns), for flights that start on the floor.
+    /// When the last drone finished its take-off (ns), for flights that start on the floor:
+    /// transition times count from here.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub takeoff_ns: Option<u64>,
+    pub mission_start_ns: Option<u64>,
     /// When the mission ended and the landing began (ns): arrival is judged there.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mission_end_ns: Option<u64>,

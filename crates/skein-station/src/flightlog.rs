@@ -96,7 +96,7 @@ impl FlightLog {
             timestamp: Time::from_ns(report.t_end_ns),
             t_ns: report.t_end_ns,
             completed: report.completed,
-            takeoff_ns: report.takeoff_ns,
+            mission_start_ns: report.mission_start_ns,
             mission_end_ns: report.mission_end_ns,
             summary: summary.clone(),
         };

@@ -147,7 +147,7 @@ pub fn fly(cfg: &FlightConfig, log: Option<PathBuf>) -> Result<FlyOutcome, FlyEr
             }
         };
         let mut metrics = obs.metrics;
-        metrics.set_start_ns(report.takeoff_ns.unwrap_or(report.t0_ns));
+        metrics.set_start_ns(report.mission_start_ns.unwrap_or(report.t0_ns));
         if let Some(end) = report.mission_end_ns {
             metrics.set_mission_end_ns(end);
         }

@@ -134,7 +134,7 @@ impl LoggedFlight {
         let start: Option<StartRecord> = self.log.topic(topics::START).next().map(|m| m.decode()).transpose()?;
         let end: Option<EndRecord> = self.log.topic(topics::END).next().map(|m| m.decode()).transpose()?;
         // As the station judged it live: from the take-off, arrival at the mission's end.
-        if let Some(t) = end.as_ref().and_then(|e| e.takeoff_ns).or(start.map(|s| s.t0_ns)) {
+        if let Some(t) = end.as_ref().and_then(|e| e.mission_start_ns).or(start.map(|s| s.t0_ns)) {
             metrics.set_start_ns(t);
         }
         if let Some(t) = end.as_ref().and_then(|e| e.mission_end_ns).filter(|_| self.cfg.fly.start == StartOn::Ground) {

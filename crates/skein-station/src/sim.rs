@@ -284,7 +284,7 @@ impl SitlRig {
             (metrics, finals, motors, crashes)
         };
         let mut metrics = metrics;
-        metrics.set_start_ns(report.takeoff_ns.unwrap_or(report.t0_ns));
+        metrics.set_start_ns(report.mission_start_ns.unwrap_or(report.t0_ns));
         if let (Some(end), StartOn::Ground) = (report.mission_end_ns, cfg.fly.start) {
             metrics.set_mission_end_ns(end);
         }

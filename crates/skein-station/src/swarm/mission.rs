@@ -57,12 +57,17 @@ impl Swarm {
             self.abort(t_ns, format!("mocap source failed: {why}"), report, obs);
         }
         let taken_off = report.takeoff_ns;
+        let climbing = states.iter().any(|s| matches!(s, DroneState::Armed | DroneState::TakingOff));
+        if taken_off.is_some() && report.mission_start_ns.is_none() && !climbing {
+            let done =
+                self.transitions.iter().filter(|(_, t)| t.reason == Reason::TakeoffComplete).map(|(_, t)| t.t_ns);
+            report.mission_start_ns = Some(done.max().unwrap_or(t_ns));
+        }
         if report.mission_end_ns.is_none()
             && let Some(t_up) = taken_off
         {
-            let busy = states.iter().any(|s| matches!(s, DroneState::Armed | DroneState::TakingOff));
             let flying = states.contains(&DroneState::Flying);
-            if settled && flying && !busy {
+            if settled && flying && !climbing {
                 report.completed = true;
                 report.mission_end_ns = Some(t_ns);
                 self.request_all(t_ns, Request::Land, Reason::MissionComplete, obs);

@@ -105,6 +105,9 @@ pub struct FlightReport {
     pub t0_ns: u64,
     /// When the swarm took off (ns); `None` for flights that start in the air or never did.
     pub takeoff_ns: Option<u64>,
+    /// When the last drone finished its take-off and the mission (the transition) began (ns);
+    /// transition times count from here. `None` for flights that start in the air.
+    pub mission_start_ns: Option<u64>,
     /// When the mission ended: every drone arrived, or the time limit, a shutdown or an
     /// error sent the swarm down (ns).
     pub mission_end_ns: Option<u64>,
