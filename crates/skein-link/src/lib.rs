@@ -82,6 +82,25 @@ pub enum Telemetry {
         /// Remaining charge (%), when the drone estimates it (PX4, ArduPilot).
         remaining_pct: Option<f64>,
     },
+    /// How well the radio link carries (Crazyflie `radio.rssi` / link quality; MAVLink RADIO_STATUS).
+    LinkQuality {
+        /// Time the report was received (ns).
+        t_ns: u64,
+        /// Share of packets that got through (%), where known.
+        quality_pct: Option<f64>,
+        /// Received signal strength (dBm), where known.
+        rssi_dbm: Option<f64>,
+    },
+    /// A text message from the drone (MAVLink STATUSTEXT, a Crazyflie's console or a change of
+    /// its supervisor state worth telling), with its severity.
+    Text {
+        /// Time the report was received (ns).
+        t_ns: u64,
+        /// How serious (MAVLink's scale: 0 emergency ... 7 debug).
+        severity: u8,
+        /// The text.
+        text: String,
+    },
     /// The drone's own view of its arming and ground state, as far as it reports them.
     Status {
         /// Time the report was received (ns).

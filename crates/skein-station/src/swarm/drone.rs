@@ -94,6 +94,8 @@ pub(crate) struct Drone {
     heard_ns: u64,
     pub battery: Option<(f64, Option<f64>)>,
     pub battery_level: BatteryLevel,
+    /// The last link quality the drone reported (%, dBm).
+    pub link_quality: Option<(Option<f64>, Option<f64>)>,
     pub reports_armed: Option<bool>,
     pub reports_landed: Option<bool>,
     stops_sent: u32,
@@ -133,6 +135,7 @@ impl Drone {
             heard_ns: t_ns,
             battery: None,
             battery_level: BatteryLevel::Unknown,
+            link_quality: None,
             reports_armed: None,
             reports_landed: None,
             stops_sent: 0,
@@ -173,7 +176,10 @@ impl Drone {
                     self.reports_armed = armed.or(self.reports_armed);
                     self.reports_landed = landed.or(self.reports_landed);
                 }
-                Telemetry::State { .. } | Telemetry::Mode { .. } => {}
+                Telemetry::LinkQuality { quality_pct, rssi_dbm, .. } => {
+                    self.link_quality = Some((quality_pct, rssi_dbm));
+                }
+                Telemetry::State { .. } | Telemetry::Mode { .. } | Telemetry::Text { .. } => {}
             }
         }
     }
