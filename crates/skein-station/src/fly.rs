@@ -28,7 +28,7 @@ use crate::{
     clock::WallClock,
     config::{FlightConfig, MocapKind, StartOn},
     flightlog::FlightLog,
-    observer::{EventLevel, FlightObserver, RoundView},
+    observer::{EventLevel, FlightObserver, RoundView, Tee},
     sim::metrics_config,
     swarm::{FlightError, FlightReport, Swarm},
 };
@@ -109,6 +109,25 @@ fn open_mocap(cfg: &FlightConfig, clock: Arc<dyn Clock>) -> Result<Box<dyn Mocap
 
 /// Fly `cfg` for real, logging to `log` if given.
 pub fn fly(cfg: &FlightConfig, log: Option<PathBuf>) -> Result<FlyOutcome, FlyError> {
+    fly_with(cfg, FlyOptions { log, ..FlyOptions::default() })
+}
+
+/// How a real flight is watched and commanded.
+#[derive(Default)]
+pub struct FlyOptions<'a> {
+    /// Write the flight log here.
+    pub log: Option<PathBuf>,
+    /// Also tell this observer everything (a console).
+    pub observer: Option<&'a mut dyn FlightObserver>,
+    /// Take commands from here (a console's keys); then the caller turns signals into
+    /// commands itself (see [`forward_signals_in_thread`]). `None`: Ctrl-C and SIGTERM land the
+    /// swarm, and again stop every motor.
+    pub commands: Option<std::sync::mpsc::Receiver<OperatorCommand>>,
+}
+
+/// Fly `cfg` for real with `options`.
+pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcome, FlyError> {
+    let FlyOptions { log, observer, commands } = options;
     if cfg.fly.start == StartOn::Air {
         return Err(FlyError::AirStart);
     }
@@ -133,9 +152,20 @@ pub fn fly(cfg: &FlightConfig, log: Option<PathBuf>) -> Result<FlyOutcome, FlyEr
         let mut obs = EstimateMetrics { inner: rec, metrics: FlightMetrics::new(metrics_config(cfg)) };
         let started = Instant::now();
         let mut swarm = Swarm::new(cfg.clone(), Arc::new(clock), mocap, links, 0)?;
-        let signals = tokio::spawn(forward_signals(swarm.commands()));
-        let flown = swarm.run_observed(&mut obs).await;
-        signals.abort();
+        let signals = match commands {
+            Some(rx) => {
+                swarm = swarm.with_commands(rx);
+                None
+            }
+            None => Some(tokio::spawn(forward_signals(swarm.commands()))),
+        };
+        let flown = match observer {
+            Some(extra) => swarm.run_observed(&mut Tee(&mut obs, extra)).await,
+            None => swarm.run_observed(&mut obs).await,
+        };
+        if let Some(s) = signals {
+            s.abort();
+        }
         let report = match flown {
             Ok(report) => report,
             Err(e) => {
@@ -188,6 +218,16 @@ pub async fn forward_signals(tx: std::sync::mpsc::Sender<OperatorCommand>) {
             return;
         }
     }
+}
+
+/// [`forward_signals`] on a thread of its own (for callers without a runtime, e.g. a console
+/// that reads Ctrl-C as a key but must still answer SIGTERM).
+pub fn forward_signals_in_thread(tx: std::sync::mpsc::Sender<OperatorCommand>) {
+    std::thread::spawn(move || {
+        if let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() {
+            rt.block_on(forward_signals(tx));
+        }
+    });
 }
 
 /// The flight log, plus flight metrics computed from the station's estimates at each tick.

@@ -25,6 +25,8 @@ pub mod swarm;
 
 pub use config::{ConfigError, FlightConfig};
 pub use formation_sim::{FormationConfig, FormationError, FormationOptions, FormationOutcome};
-pub use sim::{SimError, SimOptions, SimOutcome, SimTransport, SitlRig, fly_sitl, run_sim, run_sim_with};
+pub use sim::{
+    SimError, SimOptions, SimOutcome, SimTransport, SitlRig, fly_sitl, run_sim, run_sim_watched, run_sim_with,
+};
 pub use skein_log::records::FormationSummary;
 pub use swarm::{FlightError, FlightReport, OperatorCommand, PreflightFailure, Swarm};

@@ -67,6 +67,8 @@ pub struct SupervisorView {
     pub battery: Option<(f64, Option<f64>)>,
     /// Battery level.
     pub battery_level: BatteryLevel,
+    /// The link quality the drone last reported: share of packets through (%), signal (dBm).
+    pub link_quality: Option<(Option<f64>, Option<f64>)>,
 }
 
 /// Mocap counters of a flight so far.
@@ -125,3 +127,33 @@ pub trait FlightObserver: Send {
 pub struct NoObserver;
 
 impl FlightObserver for NoObserver {}
+
+/// Two observers as one: every call goes to `.0`, then to `.1` (the flight log and a console).
+pub struct Tee<'a>(pub &'a mut dyn FlightObserver, pub &'a mut dyn FlightObserver);
+
+impl FlightObserver for Tee<'_> {
+    fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<Plan>]) {
+        self.0.on_start(t0_ns, hold_plans);
+        self.1.on_start(t0_ns, hold_plans);
+    }
+    fn on_round(&mut self, round: &RoundView<'_>) {
+        self.0.on_round(round);
+        self.1.on_round(round);
+    }
+    fn on_transition(&mut self, drone: usize, transition: &Transition) {
+        self.0.on_transition(drone, transition);
+        self.1.on_transition(drone, transition);
+    }
+    fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
+        self.0.on_tick(t_ns, setpoints, estimates);
+        self.1.on_tick(t_ns, setpoints, estimates);
+    }
+    fn on_event(&mut self, t_ns: u64, level: EventLevel, source: &str, message: &str) {
+        self.0.on_event(t_ns, level, source, message);
+        self.1.on_event(t_ns, level, source, message);
+    }
+    fn on_end(&mut self, report: &FlightReport) {
+        self.0.on_end(report);
+        self.1.on_end(report);
+    }
+}

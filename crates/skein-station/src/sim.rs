@@ -142,6 +142,18 @@ pub fn run_sim(cfg: &FlightConfig, seed: u64, threads: Option<usize>) -> Result<
 
 /// Fly `cfg` in SITL with `options`.
 pub fn run_sim_with(cfg: &FlightConfig, seed: u64, options: &SimOptions) -> Result<SimOutcome, SimError> {
+    run_sim_watched(cfg, seed, options, None, None)
+}
+
+/// [`run_sim_with`], also telling `watcher` everything (a console) and taking commands from
+/// `commands` (its keys; then Ctrl-C is the caller's).
+pub fn run_sim_watched(
+    cfg: &FlightConfig,
+    seed: u64,
+    options: &SimOptions,
+    watcher: Option<&mut dyn FlightObserver>,
+    commands: Option<std::sync::mpsc::Receiver<crate::OperatorCommand>>,
+) -> Result<SimOutcome, SimError> {
     let workers = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_all().build()?;
     rt.block_on(async {
@@ -150,8 +162,14 @@ pub fn run_sim_with(cfg: &FlightConfig, seed: u64, options: &SimOptions) -> Resu
             rig.clock = Arc::new(PacedClock::new(rig.clock));
             rig.signals = true;
         }
+        rig.commands = commands;
+        let mut none = NoObserver;
+        let watcher: &mut dyn FlightObserver = match watcher {
+            Some(w) => w,
+            None => &mut none,
+        };
         if options.log.is_none() && options.live.is_none() {
-            return rig.fly(cfg, seed).await;
+            return rig.fly_observed(cfg, seed, watcher).await;
         }
         let mut rec = FlightLog::new(cfg, seed).with_truth(rig.sitl.clone());
         if let Some(path) = &options.log {
@@ -162,7 +180,7 @@ pub fn run_sim_with(cfg: &FlightConfig, seed: u64, options: &SimOptions) -> Resu
             tracing::warn!("live view on ws://{} (open it in the Foxglove app)", server.addr());
             rec = rec.with_live(server);
         }
-        let mut out = rig.fly_observed(cfg, seed, &mut rec).await?;
+        let mut out = rig.fly_observed(cfg, seed, &mut crate::observer::Tee(&mut rec, watcher)).await?;
         let written = rec.finish(&out.summary, &out.report);
         out.log = options.log.clone().map(|p| (p, written));
         Ok(out)

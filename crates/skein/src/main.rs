@@ -9,7 +9,6 @@ use skein_station::{
     FlightConfig, SimOptions, SimTransport,
     formation_sim::{ConfigKind, is_formation_config},
     report::{AnyLog, LoggedFlight, open_any},
-    run_sim_with,
 };
 
 /// `println!` that returns the write error instead of panicking (a closed pipe is not a bug).
@@ -23,6 +22,7 @@ macro_rules! say {
 mod bench;
 mod bench_formation;
 mod formation;
+mod watch;
 
 /// The default flight: the poster's 10-drone transition.
 pub(crate) const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";
@@ -68,6 +68,9 @@ enum Cmd {
         /// Serve the flight live to the Foxglove app (WebSocket); implies --realtime.
         #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", value_name = "ADDR")]
         live: Option<std::net::SocketAddr>,
+        /// With --realtime or --live on a terminal: plain event lines instead of the console.
+        #[arg(long)]
+        no_console: bool,
         /// How the station reaches the simulated drones: function calls, CRTP over UDP
         /// (Crazyflies, one socket each) or MAVLink over UDP (PX4 vehicles on one socket)
         /// [default: in-process].
@@ -102,6 +105,9 @@ enum Cmd {
         /// Do not write a flight log.
         #[arg(long)]
         no_log: bool,
+        /// Plain event lines instead of the full-screen console (which is drawn on a terminal).
+        #[arg(long)]
+        no_console: bool,
     },
     /// Recompute a flight's summary from its log, and draw its plots.
     Report {
@@ -199,9 +205,32 @@ fn run(cli: Cli) -> Result<()> {
         1 => tracing::Level::INFO,
         _ => tracing::Level::DEBUG,
     };
-    tracing_subscriber::fmt().with_max_level(level).with_writer(std::io::stderr).init();
+    use std::io::IsTerminal;
+    tracing_subscriber::fmt()
+        .with_max_level(level)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(|| -> Box<dyn std::io::Write> {
+            match LOG_SINK.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
+                Some(feed) => Box::new(feed.log_writer()),
+                None => Box::new(std::io::stderr()),
+            }
+        })
+        .init();
+    let verbose = cli.verbose > 0;
     match cli.command {
-        Cmd::Sim { config, seed, summary_json, threads, log, no_log, realtime, live, transport, natnet } => {
+        Cmd::Sim {
+            config,
+            seed,
+            summary_json,
+            threads,
+            log,
+            no_log,
+            realtime,
+            live,
+            no_console,
+            transport,
+            natnet,
+        } => {
             let log = if no_log { None } else { Some(log) };
             if is_formation_config(&config) {
                 let unsupported = formation::Unsupported {
@@ -218,11 +247,14 @@ fn run(cli: Cli) -> Result<()> {
                 Transport::Udp => SimTransport::Udp,
                 Transport::Mavlink => SimTransport::Mavlink,
             };
-            let flags = SimFlags { threads, log, realtime, live, transport, natnet };
+            let console = (realtime || live.is_some()) && watch::wants_console(no_console);
+            let flags = SimFlags { threads, log, realtime, live, transport, natnet, console, verbose };
             sim(&config, seed.unwrap_or(1), summary_json.as_deref(), flags)
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
-        Cmd::Fly { config, log, no_log } => fly(&config, if no_log { None } else { Some(log) }),
+        Cmd::Fly { config, log, no_log, no_console } => {
+            fly(&config, if no_log { None } else { Some(log) }, watch::wants_console(no_console), verbose)
+        }
         Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
         Cmd::Validate { configs } => validate(&configs),
@@ -238,6 +270,32 @@ struct SimFlags {
     live: Option<std::net::SocketAddr>,
     transport: SimTransport,
     natnet: bool,
+    console: bool,
+    verbose: bool,
+}
+
+/// Where log lines go while the console has the terminal (else standard error).
+static LOG_SINK: std::sync::Mutex<Option<skein_console::ConsoleFeed>> = std::sync::Mutex::new(None);
+
+/// Watch a flight of `cfg` (the console, or plain lines), fly it with `fly`, give the terminal
+/// back, and return what `fly` returned.
+fn watched<T>(
+    cfg: &skein_station::FlightConfig,
+    console: bool,
+    verbose: bool,
+    fly: impl FnOnce(
+        &mut dyn skein_station::observer::FlightObserver,
+        Option<std::sync::mpsc::Receiver<skein_station::OperatorCommand>>,
+    ) -> T,
+) -> Result<T> {
+    let feed = console.then(|| watch::feed_of(cfg));
+    let mut w = watch::Watch::start(feed.clone(), verbose)?;
+    *LOG_SINK.lock().unwrap_or_else(|e| e.into_inner()) = feed;
+    let (obs, commands) = w.parts();
+    let out = fly(obs, commands);
+    *LOG_SINK.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    w.finish()?;
+    Ok(out)
 }
 
 /// `skein sim --transport`.
@@ -284,7 +342,10 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         realtime: flags.realtime,
         transport: flags.transport,
     };
-    let out = run_sim_with(&cfg, seed, &options).with_context(|| format!("flying {}", config.display()))?;
+    let flown = watched(&cfg, flags.console, flags.verbose, |obs, commands| {
+        skein_station::run_sim_watched(&cfg, seed, &options, Some(obs), commands)
+    })?;
+    let out = flown.with_context(|| format!("flying {}", config.display()))?;
     print_summary(&out.summary, cfg.mpc.r_min_m)?;
     let r = &out.report;
     say!(
@@ -472,11 +533,15 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
     Ok(())
 }
 
-fn fly(config: &Path, log: Option<Option<PathBuf>>) -> Result<()> {
+fn fly(config: &Path, log: Option<Option<PathBuf>>, console: bool, verbose: bool) -> Result<()> {
     let cfg = load_swarm(config, "fly")?;
     say!("skein fly: {} ({} drones, mocap {:?})", cfg.name, cfg.drones.len(), cfg.mocap.kind);
     let log = log.map(|l| l.unwrap_or_else(|| default_log_path(&cfg.name)));
-    let out = skein_station::fly::fly(&cfg, log).with_context(|| format!("flying {}", config.display()))?;
+    let flown = watched(&cfg, console, verbose, |obs, commands| {
+        let options = skein_station::fly::FlyOptions { log, observer: Some(obs), commands };
+        skein_station::fly::fly_with(&cfg, options)
+    })?;
+    let out = flown.with_context(|| format!("flying {}", config.display()))?;
     say!("  (from the station's mocap estimates, not ground truth)");
     print_summary(&out.summary, cfg.mpc.r_min_m)?;
     let r = &out.report;

@@ -105,6 +105,8 @@ pub(crate) struct Drone {
     pub link_failure_reported: bool,
     /// A landing that stops first: when its descent starts (ns) and where it touches down.
     descent_at: Option<(u64, Vec3)>,
+    /// The last link error since the swarm last reported one.
+    pub link_error: Option<String>,
 }
 
 impl Drone {
@@ -144,6 +146,7 @@ impl Drone {
             too_close: false,
             link_failure_reported: false,
             descent_at: None,
+            link_error: None,
         }
     }
 
@@ -210,9 +213,11 @@ impl Drone {
         }
     }
 
-    fn send(&mut self, t_ns: u64, cmd: &Command) {
+    /// Send `cmd`; a failure is kept for the swarm to report as an event (de-duplicated by
+    /// whoever watches, not printed per tick).
+    pub fn send(&mut self, t_ns: u64, cmd: &Command) {
         if let Err(e) = self.link.send(t_ns, cmd) {
-            tracing::warn!(drone = %self.name, error = %e, "command not sent");
+            self.link_error = Some(format!("command not sent: {e}"));
         }
     }
 

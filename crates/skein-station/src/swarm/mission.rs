@@ -88,7 +88,6 @@ impl Swarm {
         if report.aborted.is_some() {
             return;
         }
-        tracing::error!("{why}: landing every drone");
         obs.on_event(t_ns, EventLevel::Error, "station", &format!("{why}: landing every drone"));
         report.aborted = Some(why);
         report.mission_end_ns.get_or_insert(t_ns);

@@ -335,11 +335,8 @@ impl Swarm {
     /// An event about drone `i`, to the log and the observer.
     fn event(&self, t_ns: u64, level: EventLevel, i: usize, message: &str, obs: &mut dyn FlightObserver) {
         let name = self.drones.get(i).map_or("station", |d| d.name.as_str());
-        match level {
-            EventLevel::Info => tracing::info!(drone = %name, "{message}"),
-            EventLevel::Warning => tracing::warn!(drone = %name, "{message}"),
-            EventLevel::Error => tracing::error!(drone = %name, "{message}"),
-        }
+        // Shown (de-duplicated) by whoever watches: the console, or plain lines on stderr.
+        tracing::debug!(drone = %name, ?level, "{message}");
         obs.on_event(t_ns, level, name, message);
     }
 
@@ -384,7 +381,7 @@ impl Swarm {
             telemetry.clear();
             let d = &mut self.drones[i];
             if let Err(e) = d.link.poll(t_ns, &mut telemetry) {
-                tracing::warn!(drone = %d.name, error = %e, "link poll failed");
+                d.link_error = Some(format!("link poll failed: {e}"));
             }
             report.telemetry += telemetry.len() as u64;
             d.take_telemetry(t_ns, &telemetry, &self.cfg);
@@ -445,6 +442,9 @@ impl Swarm {
             let est = self.mocap.estimate(i, t_ns);
             sent.push(self.drones[i].stream(t_ns, est.as_ref(), &self.lifecycle, &mut report.non_finite_setpoints));
             estimates.push(est.map(|e| e.state));
+            if let Some(why) = self.drones[i].link_error.take() {
+                self.event(t_ns, EventLevel::Warning, i, &why, obs);
+            }
         }
         obs.on_tick(t_ns, &sent, &estimates);
     }
@@ -458,7 +458,7 @@ impl Swarm {
             }
             match d.link.send(t_ns, &Command::ExternalPose { pos_world, quat_world_body }) {
                 Ok(()) => report.poses_forwarded += 1,
-                Err(e) => tracing::warn!(drone = %d.name, error = %e, "pose not forwarded"),
+                Err(e) => d.link_error = Some(format!("pose not forwarded: {e}")),
             }
         }
     }
@@ -476,6 +476,7 @@ impl Swarm {
                     link_silent_s: d.silent_s(t_ns),
                     battery: d.battery,
                     battery_level: d.battery_level,
+                    link_quality: d.link_quality,
                 }
             })
             .collect()
