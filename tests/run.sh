@@ -20,6 +20,12 @@ else
     echo "tests/run.sh: python3 not found; the Python interop tests will be skipped" >&2
 fi
 
+# tmux drives the console tests (crates/skein/tests/console.rs); they say SKIPPED without it.
+if ! command -v tmux >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    apt-get install -y -qq tmux >/dev/null 2>&1 || (apt-get update -qq >/dev/null 2>&1 && apt-get install -y -qq tmux >/dev/null 2>&1) || true
+fi
+command -v tmux >/dev/null 2>&1 || echo "tests/run.sh: tmux not found; the console tests will be skipped" >&2
+
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo test --workspace --locked
