@@ -342,5 +342,18 @@ fn a_lifecycle_flight_log_reports_the_live_summary_and_replays_bit_for_bit() {
     let (checked, divergence) = skein_station::replay::check(&flight, &cfg).unwrap();
     assert_eq!(divergence, None);
     assert!(checked > 50, "{checked} plans checked");
+    // The drones' telemetry has channels of its own, and the report plots the batteries.
+    let volts: Vec<skein_log::records::TelemetryRecord> =
+        flight.log.decode_all(&skein_log::topics::telemetry("cf1", "battery")).unwrap();
+    assert!(
+        volts.len() >= 10 && volts.windows(2).all(|w| w[1].volts <= w[0].volts),
+        "{} reports, draining",
+        volts.len()
+    );
+    let dir = path.with_extension("plots");
+    let files = flight.write_plots(&dir).unwrap();
+    assert!(files.iter().any(|f| f.ends_with("battery.png")), "{files:?}");
+    assert!(flight.log.topic(skein_log::topics::SUPERVISOR).count() > 50);
+    let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_file(&path);
 }

@@ -79,6 +79,8 @@ pub enum SchemaId {
     FormationSummary,
     /// `skein.Supervisor`.
     Supervisor,
+    /// `skein.Telemetry`.
+    Telemetry,
 }
 
 impl SchemaId {
@@ -104,6 +106,7 @@ impl SchemaId {
             Self::FormationCommands => "skein.FormationCommands",
             Self::FormationSummary => "skein.FormationSummary",
             Self::Supervisor => "skein.Supervisor",
+            Self::Telemetry => "skein.Telemetry",
         }
     }
 
@@ -147,6 +150,11 @@ impl SchemaId {
             Self::FormationStep => records::formation_step_schema(),
             Self::FormationCommands => records::formation_commands_schema(),
             Self::FormationSummary => records::formation_summary_schema(),
+            Self::Telemetry => s(
+                "skein.Telemetry",
+                "What a drone reported: battery, link quality, armed/landed state or its own estimate",
+                &["timestamp", "t_ns"],
+            ),
             Self::Supervisor => s(
                 "skein.Supervisor",
                 "Every drone's supervisor state and health at one round",

@@ -35,6 +35,10 @@ pub struct PlotData {
     pub distance_label: String,
     /// (time s, median us, max us) of the controller steps of each round.
     pub step_us: Vec<(f64, f64, f64)>,
+    /// Per drone, (time s, battery V) as it reported.
+    pub battery_v: Vec<Vec<(f64, f64)>>,
+    /// Per drone, (time s, link quality %) as it reported.
+    pub link_quality_pct: Vec<Vec<(f64, f64)>>,
 }
 
 /// Write every plot into `dir` as `<name>.png` and `<name>.svg`; returns the files written.
@@ -43,7 +47,15 @@ pub fn write_plots(data: &PlotData, dir: &Path) -> Result<Vec<PathBuf>, LogError
     // Registering twice is harmless; failing means the shipped font is corrupt.
     register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| LogError::Missing("a usable plot font".into()))?;
     let mut written = Vec::new();
-    for plot in [Kind::Top, Kind::Side, Kind::MinDistance, Kind::StepTime] {
+    let mut plots = vec![Kind::Top, Kind::Side, Kind::MinDistance, Kind::StepTime];
+    // Telemetry plots where the drones reported it.
+    if data.battery_v.iter().any(|s| !s.is_empty()) {
+        plots.push(Kind::Battery);
+    }
+    if data.link_quality_pct.iter().any(|s| !s.is_empty()) {
+        plots.push(Kind::LinkQuality);
+    }
+    for plot in plots {
         let name = plot.file_name();
         let png = dir.join(format!("{name}.png"));
         let svg = dir.join(format!("{name}.svg"));
@@ -72,6 +84,8 @@ enum Kind {
     Side,
     MinDistance,
     StepTime,
+    Battery,
+    LinkQuality,
 }
 
 impl Kind {
@@ -81,6 +95,8 @@ impl Kind {
             Kind::Side => "trajectories_side",
             Kind::MinDistance => "min_distance",
             Kind::StepTime => "step_time",
+            Kind::Battery => "battery",
+            Kind::LinkQuality => "link_quality",
         }
     }
 
@@ -90,6 +106,8 @@ impl Kind {
             Kind::Side => trajectories(d, area, (0, 2), "x (m)", "z (m)", "side view"),
             Kind::MinDistance => min_distance(d, area),
             Kind::StepTime => step_time(d, area),
+            Kind::Battery => per_drone(d, area, "battery", "battery (V)", &d.battery_v),
+            Kind::LinkQuality => per_drone(d, area, "link quality", "packets through (%)", &d.link_quality_pct),
         }
     }
 }
@@ -208,6 +226,44 @@ fn step_time<DB: DrawingBackend>(d: &PlotData, area: &Area<'_, DB>) -> Result<()
             .draw_series(LineSeries::new(pts, c.stroke_width(2)))
             .map_err(|e| e.to_string())?
             .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    chart.configure_series_labels().border_style(BLACK).label_font(("sans-serif", 16)).draw().map_err(|e| e.to_string())
+}
+
+/// One line per drone of `series` (time s, value) over the flight.
+fn per_drone<DB: DrawingBackend>(
+    d: &PlotData,
+    area: &Area<'_, DB>,
+    what: &str,
+    y_desc: &str,
+    series: &[Vec<(f64, f64)>],
+) -> Result<(), String> {
+    area.fill(&WHITE).map_err(|e| e.to_string())?;
+    let all = || series.iter().flatten();
+    let t1 = all().map(|p| p.0).fold(1e-3, f64::max);
+    let (y0, y1) = bounds(all().map(|p| p.1));
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("{}: {what} over time", d.title), ("sans-serif", 28))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 18))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, s) in series.iter().enumerate() {
+        let c = colour(i);
+        let name = d.names.get(i).cloned().unwrap_or_default();
+        chart
+            .draw_series(LineSeries::new(s.iter().copied(), c.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label(name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
     }
     chart.configure_series_labels().border_style(BLACK).label_font(("sans-serif", 16)).draw().map_err(|e| e.to_string())

@@ -188,6 +188,40 @@ pub struct LinkStatsEntry {
     pub rtt_us: Option<u32>,
 }
 
+/// `skein.Telemetry` on `/drones/<name>/battery`, `/link_quality`, `/status` and `/onboard`:
+/// what a drone reported, as it came. Fields a report does not carry are absent.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TelemetryRecord {
+    /// Foxglove timestamp.
+    pub timestamp: Time,
+    /// Reception time (ns).
+    pub t_ns: u64,
+    /// Battery voltage (V).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub volts: Option<f64>,
+    /// Remaining charge (%).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub remaining_pct: Option<f64>,
+    /// Share of packets through (%).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality_pct: Option<f64>,
+    /// Signal strength (dBm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rssi_dbm: Option<f64>,
+    /// Armed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub armed: Option<bool>,
+    /// On the ground.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub landed: Option<bool>,
+    /// The drone's own position estimate (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pos: Option<[f64; 3]>,
+    /// The drone's own velocity estimate (m/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vel: Option<[f64; 3]>,
+}
+
 /// `skein.LinkStats` on `/link_stats`, once per round.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LinkStatsRecord {

@@ -41,6 +41,12 @@ pub fn pose(drone: &str) -> String {
     format!("/drones/{drone}/pose")
 }
 
+/// `skein.Telemetry` of one kind from one drone: `battery`, `link_quality`, `status` (armed,
+/// landed) or `onboard` (its own estimate).
+pub fn telemetry(drone: &str, kind: &str) -> String {
+    format!("/drones/{drone}/{kind}")
+}
+
 /// `skein.RawPacket` of a drone's link.
 pub fn raw(drone: &str) -> String {
     format!("/links/{drone}/raw")

@@ -135,6 +135,9 @@ impl<O: FlightObserver> FlightObserver for Timed<O> {
     fn on_transition(&mut self, drone: usize, transition: &Transition) {
         self.time(|o| o.on_transition(drone, transition));
     }
+    fn on_telemetry(&mut self, drone: usize, telemetry: &skein_link::Telemetry) {
+        self.time(|o| o.on_telemetry(drone, telemetry));
+    }
     fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
         self.time(|o| o.on_tick(t_ns, setpoints, estimates));
     }

@@ -11,7 +11,7 @@ use skein_log::{
     records::{
         BodyMocapEntry, ConstraintRecord, DroneRound, EndRecord, LinkStatsEntry, LinkStatsRecord, MocapStatsRecord,
         PlanRef, RoundRecord, SetpointEntry, SetpointsRecord, SharedPlan, StartRecord, StateRecord, SupervisorEntry,
-        SupervisorRecord, TruthRecord,
+        SupervisorRecord, TelemetryRecord, TruthRecord,
     },
     topics,
 };
@@ -356,6 +356,34 @@ impl FlightObserver for FlightLog {
             self.emit(&topics::pose(&name), SchemaId::PoseInFrame, t_ns, &pose);
         }
         self.check();
+    }
+
+    fn on_telemetry(&mut self, drone: usize, telemetry: &skein_link::Telemetry) {
+        use skein_link::Telemetry as T;
+        let Some(name) = self.names.get(drone).cloned() else { return };
+        let (kind, t_ns, rec) = match *telemetry {
+            T::Battery { t_ns, volts, remaining_pct } => {
+                ("battery", t_ns, TelemetryRecord { volts: Some(volts), remaining_pct, ..TelemetryRecord::default() })
+            }
+            T::LinkQuality { t_ns, quality_pct, rssi_dbm } => {
+                ("link_quality", t_ns, TelemetryRecord { quality_pct, rssi_dbm, ..TelemetryRecord::default() })
+            }
+            T::Status { t_ns, armed, landed } => {
+                ("status", t_ns, TelemetryRecord { armed, landed, ..TelemetryRecord::default() })
+            }
+            T::State { t_ns, state } => {
+                let rec = TelemetryRecord {
+                    pos: Some(state.pos_world.into()),
+                    vel: Some(state.vel_world.into()),
+                    ..TelemetryRecord::default()
+                };
+                ("onboard", t_ns, rec)
+            }
+            // Texts and modes are events (`/events`), with the drone as their source.
+            T::Text { .. } | T::Mode { .. } => return,
+        };
+        let rec = TelemetryRecord { timestamp: Time::from_ns(t_ns), t_ns, ..rec };
+        self.emit(&topics::telemetry(&name, kind), SchemaId::Telemetry, t_ns, &rec);
     }
 
     fn on_event(&mut self, t_ns: u64, level: EventLevel, source: &str, message: &str) {

@@ -249,6 +249,10 @@ impl FlightObserver for EstimateMetrics {
         self.inner.on_transition(drone, transition);
     }
 
+    fn on_telemetry(&mut self, drone: usize, telemetry: &skein_link::Telemetry) {
+        self.inner.on_telemetry(drone, telemetry);
+    }
+
     fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
         self.inner.on_tick(t_ns, setpoints, estimates);
         let states: Option<Vec<State>> = estimates.iter().copied().collect();

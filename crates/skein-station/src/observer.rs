@@ -114,6 +114,8 @@ pub trait FlightObserver: Send {
     fn on_round(&mut self, _round: &RoundView<'_>) {}
     /// A drone's supervisor changed state.
     fn on_transition(&mut self, _drone: usize, _transition: &Transition) {}
+    /// A drone reported something.
+    fn on_telemetry(&mut self, _drone: usize, _telemetry: &skein_link::Telemetry) {}
     /// Setpoints were streamed at `t_ns`; `estimates` are the station's state estimates.
     fn on_tick(&mut self, _t_ns: u64, _setpoints: &[Option<Setpoint>], _estimates: &[Option<State>]) {}
     /// Something worth telling a reviewer happened.
@@ -143,6 +145,10 @@ impl FlightObserver for Tee<'_> {
     fn on_transition(&mut self, drone: usize, transition: &Transition) {
         self.0.on_transition(drone, transition);
         self.1.on_transition(drone, transition);
+    }
+    fn on_telemetry(&mut self, drone: usize, telemetry: &skein_link::Telemetry) {
+        self.0.on_telemetry(drone, telemetry);
+        self.1.on_telemetry(drone, telemetry);
     }
     fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
         self.0.on_tick(t_ns, setpoints, estimates);

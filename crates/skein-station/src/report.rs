@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use skein_log::{
     LogError, LogReader,
     plots::{PlotData, write_plots},
-    records::{EndRecord, RoundRecord, StartRecord, TruthRecord},
+    records::{EndRecord, RoundRecord, StartRecord, TelemetryRecord, TruthRecord},
     topics,
 };
 use skein_metrics::{FlightMetrics, Summary, percentile};
@@ -182,6 +182,20 @@ impl LoggedFlight {
             })
             .collect();
         let distance_label = if z == 1.0 { "Euclidean".to_string() } else { format!("ellipsoid, z scaled 1/{z}") };
+        let series = |kind: &str,
+                      value: fn(&TelemetryRecord) -> Option<f64>|
+         -> Result<Vec<Vec<(f64, f64)>>, LogError> {
+            self.cfg
+                .drones
+                .iter()
+                .map(|d| {
+                    let recs: Vec<TelemetryRecord> = self.log.decode_all(&topics::telemetry(&d.name, kind))?;
+                    Ok(recs.iter().filter_map(|r| value(r).map(|v| (ns_to_s(r.t_ns.saturating_sub(t0)), v))).collect())
+                })
+                .collect()
+        };
+        let battery_v = series("battery", |r| r.volts)?;
+        let link_quality_pct = series("link_quality", |r| r.quality_pct)?;
         Ok(PlotData {
             title: self.cfg.name.clone(),
             names: self.cfg.drones.iter().map(|d| d.name.clone()).collect(),
@@ -192,6 +206,8 @@ impl LoggedFlight {
             r_min_m: self.cfg.mpc.r_min_m,
             distance_label,
             step_us,
+            battery_v,
+            link_quality_pct,
         })
     }
 

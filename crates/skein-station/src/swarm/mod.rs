@@ -25,7 +25,7 @@ use skein_estimate::TrackEvent;
 use skein_link::{Command, Link, LinkStats, Telemetry};
 use skein_mocap::{MocapError, MocapSource};
 use skein_mpc::{DmpcController, Plan, StepError};
-use skein_supervisor::{DroneState, Reason, Request, Severity, Transition};
+use skein_supervisor::{BatteryLevel, DroneState, Reason, Request, Severity, Transition};
 use skein_types::{Clock, DroneId, State, Vec3, ellipsoidal_distance, s_to_ns};
 
 use self::{
@@ -176,6 +176,16 @@ pub struct Swarm {
     /// Seeds sent since the last round, for the observer.
     seeds: Vec<(usize, Arc<Plan>)>,
     transitions: Vec<(usize, Transition)>,
+}
+
+/// The event level of a drone's text by MAVLink's severities: 0-3 (emergency to error) error,
+/// 4 warning, 5-7 (notice to debug) info.
+fn text_level(severity: u8) -> EventLevel {
+    match severity {
+        0..=3 => EventLevel::Error,
+        4 => EventLevel::Warning,
+        _ => EventLevel::Info,
+    }
 }
 
 /// How often the loop reads mocap (ns): a frame waits at most 1 ms before it is tracked and
@@ -374,7 +384,8 @@ impl Swarm {
         }
     }
 
-    /// Read every link: telemetry, mode changes, failures.
+    /// Read every link: telemetry (to the observer), battery levels, mode changes, texts,
+    /// failures.
     fn poll_links(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
         let mut telemetry = Vec::new();
         for i in 0..self.drones.len() {
@@ -384,13 +395,28 @@ impl Swarm {
                 d.link_error = Some(format!("link poll failed: {e}"));
             }
             report.telemetry += telemetry.len() as u64;
+            let level_before = d.battery_level;
             d.take_telemetry(t_ns, &telemetry, &self.cfg);
+            let (level_now, battery) = (d.battery_level, d.battery);
             let failure = d.link.failure().filter(|_| !d.link_failure_reported);
             d.link_failure_reported |= failure.is_some();
             for tm in &telemetry {
-                if let Telemetry::Mode { mode, .. } = tm {
-                    self.event(t_ns, EventLevel::Info, i, mode, obs);
+                obs.on_telemetry(i, tm);
+                match tm {
+                    Telemetry::Mode { mode, .. } => self.event(t_ns, EventLevel::Info, i, mode, obs),
+                    Telemetry::Text { severity, text, .. } => self.event(t_ns, text_level(*severity), i, text, obs),
+                    _ => {}
                 }
+            }
+            if level_now != level_before && level_now >= BatteryLevel::Warning {
+                let (v, pct) = battery.unwrap_or((f64::NAN, None));
+                let pct = pct.map_or(String::new(), |p| format!(", {p:.0} %"));
+                let (lvl, what) = if level_now == BatteryLevel::Critical {
+                    (EventLevel::Error, "critical")
+                } else {
+                    (EventLevel::Warning, "low")
+                };
+                self.event(t_ns, lvl, i, &format!("battery {what}: {v:.2} V{pct}"), obs);
             }
             if let Some(why) = failure {
                 self.event(t_ns, EventLevel::Error, i, &format!("link failed: {why}"), obs);
