@@ -16,6 +16,16 @@ use crate::{BENCH_CONFIG, DEFAULT_CONFIG, write_json};
 
 #[derive(Subcommand)]
 pub(crate) enum BenchCmd {
+    /// Whether the console slows the flight: the controller step's median and p99 over one
+    /// SITL flight on wall time without the console and one with it drawing at 10 Hz.
+    Console {
+        /// The flight.
+        #[arg(long, default_value = DEFAULT_CONFIG)]
+        config: PathBuf,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// How fast the station answers a fault: threshold crossing to first answering command,
     /// per rung of the safety ladder, over onsets sweeping the link tick's phase.
     Faults {
@@ -135,6 +145,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
         }
         BenchCmd::Logging { agents, dir, json } => logging(&agents, &dir, json.as_deref()),
         BenchCmd::Faults { config, onsets, json } => faults(&config, onsets, json.as_deref()),
+        BenchCmd::Console { config, json } => console(&config, json.as_deref()),
         BenchCmd::Links { drones, seconds, json } => links(drones, seconds, json.as_deref()),
         BenchCmd::Mocap { rates, bodies, seconds, json } => mocap(&rates, &bodies, seconds, json.as_deref()),
         BenchCmd::Formation {
@@ -173,6 +184,63 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             crate::bench_formation::formation(&options, json.as_deref(), &plots)
         }
     }
+}
+
+fn console(config: &Path, json: Option<&Path>) -> Result<()> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let options = skein_station::SimOptions { realtime: true, ..skein_station::SimOptions::default() };
+    let quiet = tracing::subscriber::NoSubscriber::default();
+    let plain = tracing::subscriber::with_default(quiet.clone(), || {
+        skein_station::run_sim_watched(&cfg, 1, &options, None, None)
+    })?;
+    let feed = crate::watch::feed_of(&cfg);
+    let stop = AtomicBool::new(false);
+    let (with, frames) = std::thread::scope(|s| {
+        // The console's own thread: a full 200 x 50 frame every 100 ms, as on a terminal.
+        let drawing = s.spawn(|| {
+            let mut frames: Vec<f64> = Vec::new();
+            while !stop.load(Ordering::Relaxed) {
+                let t = std::time::Instant::now();
+                if skein_console::render_text(&feed, 200, 50).is_ok() {
+                    frames.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            frames
+        });
+        let mut obs = feed.clone();
+        let out = tracing::subscriber::with_default(quiet, || {
+            skein_station::run_sim_watched(&cfg, 1, &options, Some(&mut obs), None)
+        });
+        stop.store(true, Ordering::Relaxed);
+        (out, drawing.join().unwrap_or_default())
+    });
+    let with = with?;
+    let mut frames = frames;
+    frames.sort_by(f64::total_cmp);
+    let (a, b) = (&plain.summary.qp, &with.summary.qp);
+    say!("skein bench console: {} on wall time, {} controller steps each", cfg.name, a.count);
+    say!("  without console  step median {:6.0} us  p99 {:6.0} us", a.median_us, a.p99_us);
+    say!("  with console     step median {:6.0} us  p99 {:6.0} us", b.median_us, b.p99_us);
+    say!(
+        "  console frames   {} drawn, median {:.2} ms, p99 {:.2} ms each",
+        frames.len(),
+        skein_metrics::percentile(&frames, 50.0),
+        skein_metrics::percentile(&frames, 99.0)
+    );
+    if let Some(path) = json {
+        let v = serde_json::json!({
+            "config": cfg.name,
+            "without_console": { "median_us": a.median_us, "p99_us": a.p99_us, "steps": a.count },
+            "with_console": { "median_us": b.median_us, "p99_us": b.p99_us, "steps": b.count },
+            "frames": { "count": frames.len(), "median_ms": skein_metrics::percentile(&frames, 50.0),
+                        "p99_ms": skein_metrics::percentile(&frames, 99.0) },
+        });
+        write_json(path, &v)?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
 }
 
 fn faults(config: &Path, onsets: usize, json: Option<&Path>) -> Result<()> {
