@@ -3,15 +3,17 @@
 //! and SI units; the NED/FRD conversion happens here and only here.
 
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
-    MavAutopilot, MavCmd, MavEstimatorType, MavFrame, MavModeFlag, MavResult, MavState, MavSysStatusSensor,
-    MavSysStatusSensorExtended, MavType, MavVtolState, ODOMETRY_DATA, PositionTargetTypemask,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, SYS_STATUS_DATA, VISION_POSITION_ESTIMATE_DATA,
+    BATTERY_STATUS_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA,
+    LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryFunction, MavBatteryType, MavCmd, MavEstimatorType, MavFrame,
+    MavModeFlag, MavResult, MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType,
+    MavVtolState, ODOMETRY_DATA, PositionTargetTypemask, RADIO_STATUS_DATA, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    STATUSTEXT_DATA, SYS_STATUS_DATA, VISION_POSITION_ESTIMATE_DATA,
 };
 use skein_types::{Setpoint, State, UnitQuaternion, Vec3};
 
 use super::frames::{enu_to_ned, enu_yaw_to_ned, ned_to_enu, ned_yaw_to_enu, quat_enu_flu_to_ned_frd, quat_to_wxyz};
-use super::telemetry::{Autopilot, LandedState};
+use super::statustext::STATUSTEXT_MAX_CHUNKS;
+use super::telemetry::{Autopilot, LandedState, STATUSTEXT_CHUNK_LEN};
 use super::{Endpoint, MavError, MavMessage};
 
 /// Type mask of our setpoints: position, velocity, acceleration and yaw used; yaw rate ignored
@@ -255,5 +257,88 @@ pub fn extended_sys_state(landed: LandedState) -> MavMessage {
     MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
         vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
         landed_state: landed.to_mav(),
+    })
+}
+
+/// Millivolts of `volts`, rounded, in 1..=65534 (0 and UINT16_MAX mean "none" in BATTERY_STATUS).
+fn cell_mv(volts: f64) -> u16 {
+    (volts * 1000.0).round().clamp(1.0, 65534.0) as u16
+}
+
+/// BATTERY_STATUS (147) of battery `id` (for peers and the SITL): the first 10 of `cells_v` (V,
+/// non-finite ones skipped) in `voltages`, the next 4 in `voltages_ext`, the rest of `voltages`
+/// UINT16_MAX and of `voltages_ext` 0 (common.xml's "unused"); a LiPo for every function,
+/// `remaining_pct` (`None`: -1), `current_a` (`None`: -1), consumption, energy, temperature and
+/// time remaining unknown.
+pub fn battery_status(id: u8, cells_v: &[f64], remaining_pct: Option<u8>, current_a: Option<f64>) -> MavMessage {
+    let mut voltages = [u16::MAX; 10];
+    let mut voltages_ext = [0u16; 4];
+    let cells = cells_v.iter().filter(|v| v.is_finite()).map(|&v| cell_mv(v));
+    for (i, mv) in cells.take(14).enumerate() {
+        match voltages.get_mut(i) {
+            Some(slot) => *slot = mv,
+            None => voltages_ext[i - 10] = mv,
+        }
+    }
+    let current_battery =
+        current_a.filter(|a| a.is_finite()).map_or(-1, |a| (a * 100.0).round().clamp(0.0, 32767.0) as i16);
+    MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
+        current_consumed: -1,
+        energy_consumed: -1,
+        temperature: i16::MAX,
+        voltages,
+        current_battery,
+        id,
+        battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+        mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+        battery_remaining: remaining_pct.map_or(-1, |p| p.min(100) as i8),
+        time_remaining: 0,
+        voltages_ext,
+        ..Default::default()
+    })
+}
+
+/// STATUSTEXT (253) frames of `text` (for peers and the SITL): 50-byte chunks sharing `id`,
+/// numbered from 0, the last padded with NULs. A text is cut (at a character boundary) to
+/// [`STATUSTEXT_MAX_CHUNKS`] chunks. One that fills its last chunk exactly gets no empty chunk
+/// after it (PX4's way; the reader waits for its timeout). Use `id` 0 only for a text of one
+/// chunk (common.xml: "the only chunk in the sequence").
+pub fn statustext(severity: MavSeverity, text: &str, id: u16) -> Vec<MavMessage> {
+    let max = STATUSTEXT_CHUNK_LEN * usize::from(STATUSTEXT_MAX_CHUNKS);
+    let mut end = text.len().min(max);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    let bytes = &text.as_bytes()[..end];
+    let pieces: Vec<&[u8]> = if bytes.is_empty() { vec![bytes] } else { bytes.chunks(STATUSTEXT_CHUNK_LEN).collect() };
+    pieces
+        .into_iter()
+        .enumerate()
+        .map(|(seq, piece)| {
+            let mut field = [0u8; STATUSTEXT_CHUNK_LEN];
+            field[..piece.len()].copy_from_slice(piece);
+            MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: field.into(), id, chunk_seq: seq as u8 })
+        })
+        .collect()
+}
+
+/// RADIO_STATUS (109) in the radio's units (for peers and tests); `None` is UINT8_MAX (unknown).
+pub fn radio_status(
+    rssi: Option<u8>,
+    remrssi: Option<u8>,
+    noise: Option<u8>,
+    remnoise: Option<u8>,
+    rxerrors: u16,
+    fixed: u16,
+) -> MavMessage {
+    let raw = |v: Option<u8>| v.unwrap_or(u8::MAX);
+    MavMessage::RADIO_STATUS(RADIO_STATUS_DATA {
+        rxerrors,
+        fixed,
+        rssi: raw(rssi),
+        remrssi: raw(remrssi),
+        txbuf: 100,
+        noise: raw(noise),
+        remnoise: raw(remnoise),
     })
 }

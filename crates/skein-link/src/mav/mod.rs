@@ -8,6 +8,8 @@
 //! - `messages.rs`: builders of the messages we send (and the vehicle side, for the SITL), and
 //!   [`setpoint_from_message`] reading a setpoint back.
 //! - `telemetry.rs`: [`vehicle_report`] decodes what a vehicle sends into ENU/SI reports.
+//! - `statustext.rs`: [`StatusTextAssembler`] joins chunked STATUSTEXTs, [`TextRepeats`] folds
+//!   repeated texts into one line a second.
 //! - `offboard.rs`: [`OffboardSequencer`], the pure state machine that brings a vehicle into
 //!   PX4 offboard or ArduCopter GUIDED and arms it.
 
@@ -15,6 +17,7 @@ mod frame;
 mod frames;
 mod messages;
 mod offboard;
+mod statustext;
 mod telemetry;
 
 pub use frame::{CodecStats, MavCodec, SIGNING_EPOCH_UNIX_S, signing_timestamp};
@@ -23,14 +26,20 @@ pub use frames::{
     quat_ned_frd_to_enu_flu, quat_to_wxyz, wrap_angle,
 };
 pub use messages::{
-    SETPOINT_TYPE_MASK, command_ack, command_long, extended_sys_state, heartbeat_gcs, heartbeat_vehicle,
-    local_position_ned, odometry, setpoint_from_message, setpoint_local_ned, sys_status, vision_position_estimate,
+    SETPOINT_TYPE_MASK, battery_status, command_ack, command_long, extended_sys_state, heartbeat_gcs,
+    heartbeat_vehicle, local_position_ned, odometry, radio_status, setpoint_from_message, setpoint_local_ned,
+    statustext, sys_status, vision_position_estimate,
 };
 pub use offboard::{OffboardConfig, OffboardFailure, OffboardSequencer, OffboardState};
+pub use statustext::{
+    STATUSTEXT_MAX_CHUNKS, STATUSTEXT_TIMEOUT_NS, StatusText, StatusTextAssembler, TEXT_REPEAT_MEMORY,
+    TEXT_REPEAT_WINDOW_NS, TextRepeats,
+};
 pub use telemetry::{
     ARDUCOPTER_MODE_GUIDED, ARDUCOPTER_MODE_LAND, ARDUCOPTER_MODE_LOITER, ARDUCOPTER_MODE_STABILIZE, Autopilot,
-    LandedState, PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD, PX4_MAIN_MODE_POSCTL, VehicleReport, px4_custom_mode,
-    px4_main_mode, vehicle_report,
+    BatteryStatus, COMP_ID_TELEMETRY_RADIO, LandedState, PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD,
+    PX4_MAIN_MODE_POSCTL, RadioStatus, SIK_RADIO_SYSID, STATUSTEXT_CHUNK_LEN, StatusTextChunk, VehicleReport,
+    px4_custom_mode, px4_main_mode, sik_rssi_dbm, vehicle_report,
 };
 
 /// The `mavlink` crate itself (0.21, common dialect), for code without a direct dependency.

@@ -1,6 +1,12 @@
 //! Telemetry in: the vehicle messages we read, decoded into ENU/SI [`VehicleReport`]s.
+//!
+//! Invalid values on the wire (common.xml's `invalid` attributes: UINT16_MAX voltages, -1
+//! remaining charge or current, UINT8_MAX signal strengths) decode to `None`, never to a number.
 
-use mavlink::dialects::common::{MavAutopilot, MavCmd, MavLandedState, MavModeFlag, MavResult, MavType};
+use mavlink::dialects::common::{
+    BATTERY_STATUS_DATA, MavAutopilot, MavCmd, MavLandedState, MavModeFlag, MavResult, MavType, RADIO_STATUS_DATA,
+    STATUSTEXT_DATA,
+};
 use skein_types::{State, Vec3};
 
 use super::MavMessage;
@@ -30,6 +36,14 @@ pub fn px4_custom_mode(main_mode: u8, sub_mode: u8) -> u32 {
 pub fn px4_main_mode(custom_mode: u32) -> u8 {
     ((custom_mode >> 16) & 0xff) as u8
 }
+
+/// `MAV_COMP_ID_TELEMETRY_RADIO` (68, ASCII `'D'`): the component id of a telemetry radio.
+pub const COMP_ID_TELEMETRY_RADIO: u8 = 68;
+/// The system id a SiK radio sends its RADIO_STATUS with (ASCII `'3'`, of "3D Radio"; SiK
+/// `Firmware/radio/mavlink.c` `RADIO_SOURCE_SYSTEM`).
+pub const SIK_RADIO_SYSID: u8 = b'3';
+/// Bytes of a STATUSTEXT chunk's text field (`char[50]`).
+pub const STATUSTEXT_CHUNK_LEN: usize = 50;
 
 /// Which flight stack a vehicle runs (from its HEARTBEAT).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -129,9 +143,15 @@ pub enum VehicleReport {
     Battery {
         /// Battery voltage (V).
         volts: f64,
-        /// Remaining charge (%), when the vehicle knows it.
+        /// Remaining charge (%), when the vehicle knows it (0..=100; anything else is `None`).
         remaining_pct: Option<u8>,
     },
+    /// BATTERY_STATUS of one battery.
+    BatteryStatus(BatteryStatus),
+    /// One STATUSTEXT chunk; [`super::StatusTextAssembler`] joins chunked texts.
+    StatusText(StatusTextChunk),
+    /// RADIO_STATUS of a telemetry radio (or of the vehicle forwarding its radio's).
+    RadioStatus(RadioStatus),
     /// EXTENDED_SYS_STATE: whether the vehicle is on the ground (its VTOL state is not read).
     ExtendedSysState {
         /// The landed state.
@@ -139,9 +159,131 @@ pub enum VehicleReport {
     },
 }
 
+/// BATTERY_STATUS (147) of one battery, decoded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatteryStatus {
+    /// The battery's `id` (PX4 numbers its first battery 0).
+    pub id: u8,
+    /// Pack voltage (V): the sum of the valid entries of `voltages` (not UINT16_MAX) and
+    /// `voltages_ext` (not 0). That is the sum of the cells, or the total when the sender puts it
+    /// in cell 0 (cells unknown), also when it is split over several entries above 65.534 V.
+    /// `None` when no entry is valid.
+    pub volts: Option<f64>,
+    /// Valid entries summed into `volts` (the cell count when the sender reports cells).
+    pub cells: u8,
+    /// Remaining charge (%): `battery_remaining` in 0..=100, else (-1: not estimated) `None`.
+    pub remaining_pct: Option<u8>,
+    /// Current drawn (A): `current_battery` (cA), `None` for -1 (not measured).
+    pub current_a: Option<f64>,
+}
+
+/// One STATUSTEXT (253) chunk as it came: the text field up to its first NUL.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StatusTextChunk {
+    /// `MAV_SEVERITY` (0 emergency ... 7 debug).
+    pub severity: u8,
+    /// The message id chunks share; 0: a text of one chunk, to be shown at once.
+    pub id: u16,
+    /// This chunk's index in its message, from 0.
+    pub chunk_seq: u8,
+    text: [u8; STATUSTEXT_CHUNK_LEN],
+    len: u8,
+}
+
+impl StatusTextChunk {
+    /// A chunk of `bytes` (at most [`STATUSTEXT_CHUNK_LEN`] are kept, up to the first NUL).
+    pub fn new(severity: u8, id: u16, chunk_seq: u8, bytes: &[u8]) -> Self {
+        let mut text = [0u8; STATUSTEXT_CHUNK_LEN];
+        let n = bytes.iter().take(STATUSTEXT_CHUNK_LEN).position(|&b| b == 0).unwrap_or(bytes.len());
+        let n = n.min(STATUSTEXT_CHUNK_LEN);
+        text[..n].copy_from_slice(&bytes[..n]);
+        StatusTextChunk { severity, id, chunk_seq, text, len: n as u8 }
+    }
+
+    /// The text bytes before the first NUL (UTF-8 as sent; a chunk may end inside a character).
+    pub fn bytes(&self) -> &[u8] {
+        &self.text[..usize::from(self.len)]
+    }
+
+    /// The text field held a NUL: per common.xml the last chunk of its message.
+    pub fn ends_message(&self) -> bool {
+        usize::from(self.len) < STATUSTEXT_CHUNK_LEN
+    }
+}
+
+/// RADIO_STATUS (109) as sent, in the radio's own units; `None` for UINT8_MAX (unknown).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RadioStatus {
+    /// Signal strength at the sender (device units; SiK: see [`sik_rssi_dbm`]).
+    pub rssi: Option<u8>,
+    /// Signal strength at the remote end.
+    pub remrssi: Option<u8>,
+    /// Background noise at the sender (device units; SiK: about 2 per dB).
+    pub noise: Option<u8>,
+    /// Background noise at the remote end.
+    pub remnoise: Option<u8>,
+    /// Free transmit buffer (%).
+    pub txbuf_pct: u8,
+    /// Radio packets received with errors, since boot.
+    pub rxerrors: u16,
+    /// Radio packets whose errors were corrected, since boot.
+    pub fixed: u16,
+}
+
+impl RadioStatus {
+    /// The weaker of the two signal strengths in dBm, for a SiK radio (its RADIO_STATUS comes
+    /// from [`SIK_RADIO_SYSID`] / [`COMP_ID_TELEMETRY_RADIO`]); `None` if neither is known.
+    pub fn sik_weakest_dbm(&self) -> Option<f64> {
+        let dbm = [self.rssi, self.remrssi].into_iter().flatten().map(sik_rssi_dbm);
+        dbm.reduce(f64::min)
+    }
+}
+
+/// A SiK radio's RSSI register value in dBm: `raw / 1.9 - 127` (the Si1000 datasheet's
+/// relation), limited to [-120, 0] dBm as QGroundControl does.
+pub fn sik_rssi_dbm(raw: u8) -> f64 {
+    (f64::from(raw) / 1.9 - 127.0).clamp(-120.0, 0.0)
+}
+
+/// A remaining-charge field (%): 0..=100, anything else (-1: unknown) `None`.
+fn remaining(pct: i8) -> Option<u8> {
+    u8::try_from(pct).ok().filter(|p| *p <= 100)
+}
+
+fn battery_status(b: &BATTERY_STATUS_DATA) -> BatteryStatus {
+    let cells = b.voltages.iter().filter(|&&mv| mv != u16::MAX);
+    let ext = b.voltages_ext.iter().filter(|&&mv| mv != 0);
+    let valid: Vec<u16> = cells.chain(ext).copied().collect();
+    let mv: u32 = valid.iter().map(|&v| u32::from(v)).sum();
+    BatteryStatus {
+        id: b.id,
+        volts: (!valid.is_empty()).then(|| f64::from(mv) / 1000.0),
+        cells: valid.len() as u8,
+        remaining_pct: remaining(b.battery_remaining),
+        current_a: (b.current_battery != -1).then(|| f64::from(b.current_battery) / 100.0),
+    }
+}
+
+fn status_text(s: &STATUSTEXT_DATA) -> StatusTextChunk {
+    StatusTextChunk::new(s.severity as u8, s.id, s.chunk_seq, &s.text[..])
+}
+
+fn radio_status(r: &RADIO_STATUS_DATA) -> RadioStatus {
+    let known = |v: u8| (v != u8::MAX).then_some(v);
+    RadioStatus {
+        rssi: known(r.rssi),
+        remrssi: known(r.remrssi),
+        noise: known(r.noise),
+        remnoise: known(r.remnoise),
+        txbuf_pct: r.txbuf,
+        rxerrors: r.rxerrors,
+        fixed: r.fixed,
+    }
+}
+
 /// Decodes the vehicle messages we use (HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS,
-/// EXTENDED_SYS_STATE); `None` for anything else, for a ground station's
-/// HEARTBEAT, for non-finite positions and for an unknown battery voltage.
+/// EXTENDED_SYS_STATE, BATTERY_STATUS, STATUSTEXT, RADIO_STATUS); `None` for anything else, for a
+/// ground station's HEARTBEAT, for non-finite positions and for an unknown SYS_STATUS voltage.
 pub fn vehicle_report(msg: &MavMessage) -> Option<VehicleReport> {
     match msg {
         MavMessage::HEARTBEAT(h) => {
@@ -174,8 +316,11 @@ pub fn vehicle_report(msg: &MavMessage) -> Option<VehicleReport> {
         MavMessage::COMMAND_ACK(a) => Some(VehicleReport::CommandAck { command: a.command, result: a.result }),
         MavMessage::SYS_STATUS(s) => (s.voltage_battery != u16::MAX).then(|| VehicleReport::Battery {
             volts: f64::from(s.voltage_battery) / 1000.0,
-            remaining_pct: u8::try_from(s.battery_remaining).ok().map(|p| p.min(100)),
+            remaining_pct: remaining(s.battery_remaining),
         }),
+        MavMessage::BATTERY_STATUS(b) => Some(VehicleReport::BatteryStatus(battery_status(b))),
+        MavMessage::STATUSTEXT(s) => Some(VehicleReport::StatusText(status_text(s))),
+        MavMessage::RADIO_STATUS(r) => Some(VehicleReport::RadioStatus(radio_status(r))),
         MavMessage::EXTENDED_SYS_STATE(e) => {
             Some(VehicleReport::ExtendedSysState { landed: LandedState::from_mav(e.landed_state) })
         }

@@ -202,7 +202,10 @@ impl OffboardSequencer {
                 self.landed = Some(landed);
                 self.airborne_seen |= landed.airborne();
             }
-            VehicleReport::Battery { .. } => {}
+            VehicleReport::Battery { .. }
+            | VehicleReport::BatteryStatus(_)
+            | VehicleReport::StatusText(_)
+            | VehicleReport::RadioStatus(_) => {}
         }
     }
 
