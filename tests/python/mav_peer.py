@@ -4,6 +4,7 @@ crates/skein-transport/tests/mav_px4_peer.rs (run with MAVLINK20=1).
 usage: mav_peer.py plain PORT
        mav_peer.py signed PORT KEY_HEX
        mav_peer.py px4 PORT DISARM_LAND_S     (a PX4 vehicle; see px4() below)
+       mav_peer.py telemetry PORT             (battery, texts and a SiK radio; see telemetry() below)
 
 Connects with `udpout:127.0.0.1:PORT` (dialect common) as system 1, component 1, and:
 1. sends, as a PX4 vehicle: HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS (signed with
@@ -216,8 +217,73 @@ def px4(port, disarm_land_s):
                       "final": {"armed": v.armed, "landed": v.landed, "offboard": v.offboard, "z": v.z}}))
 
 
+LONG_TEXT = "Preflight Fail: " + "".join("sensor %02d not ready; " % i for i in range(5))
+
+
+def telemetry(port):
+    """The peer of crates/skein-transport/tests/mav_telemetry_peer.rs: a PX4 vehicle (system 1,
+    component 1) and, on the same socket, a SiK radio (system '3', component 'D', MAVLink 1 as old
+    SiK firmware sends it) send, 20 ms apart:
+
+    HEARTBEAT; SYS_STATUS 15.2 V 64 %; BATTERY_STATUS id 1 (4 x 4.1 V, 80 %); BATTERY_STATUS id 0
+    (4.00/4.01/4.02/4.03 V, 70 %, 12.34 A); BATTERY_STATUS id 1 again; SYS_STATUS again;
+    BATTERY_STATUS id 0 with every voltage invalid and remaining -1; STATUSTEXT "Armed by external
+    command\t" (INFO, id 0); LONG_TEXT in 50-byte chunks (WARNING, id 42); "Failsafe enabled: no
+    offboard\t" three times (CRITICAL, ids 43-45, as PX4 numbers every text); the radio's
+    RADIO_STATUS (rssi 180, remrssi 150, noise 40, remnoise 35, rxerrors 3, fixed 1); then the
+    vehicle skips 5 sequence numbers (5 frames lost) before a HEARTBEAT; the radio's RADIO_STATUS
+    (rssi unknown 255, remrssi 100); and a RADIO_STATUS from the vehicle itself (rssi 200), as PX4
+    forwards its radio's. Prints JSON: frames the vehicle and the radio sent, and the chunks.
+    """
+    conn = mavutil.mavlink_connection(
+        "udpout:127.0.0.1:%d" % port, dialect="common", source_system=1, source_component=1
+    )
+    c, mav = mavutil.mavlink, conn.mav
+    radio = c.MAVLink(conn, srcSystem=ord("3"), srcComponent=ord("D"))
+    sent = {"vehicle": 0, "radio": 0}
+    chunks = []
+
+    def send(name, *args, via=None, **kw):
+        getattr(via or mav, name.lower() + "_send")(*args, **kw)
+        sent["radio" if via is radio else "vehicle"] += 1
+        time.sleep(0.02)
+
+    def battery(bid, cells_mv, remaining, current_ca=-1):
+        voltages = list(cells_mv) + [65535] * (10 - len(cells_mv))
+        send("BATTERY_STATUS", bid, c.MAV_BATTERY_FUNCTION_ALL, c.MAV_BATTERY_TYPE_LIPO, 32767, voltages,
+             current_ca, -1, -1, remaining, 0, 0, [0, 0, 0, 0])
+
+    def text(severity, words, tid):
+        raw = words.encode()
+        pieces = [raw[i:i + 50] for i in range(0, len(raw), 50)] or [b""]
+        for seq, piece in enumerate(pieces):
+            chunks.append({"id": tid, "seq": seq, "len": len(piece)})
+            send("STATUSTEXT", severity, piece, tid, seq)
+
+    base = c.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    send("HEARTBEAT", c.MAV_TYPE_QUADROTOR, c.MAV_AUTOPILOT_PX4, base, 3 << 16, c.MAV_STATE_STANDBY)
+    send("SYS_STATUS", 0, 0, 0, 0, 15200, -1, 64, 0, 0, 0, 0, 0, 0)
+    battery(1, [4100] * 4, 80)
+    battery(0, [4000, 4010, 4020, 4030], 70, 1234)
+    battery(1, [4100] * 4, 80)
+    send("SYS_STATUS", 0, 0, 0, 0, 15200, -1, 64, 0, 0, 0, 0, 0, 0)
+    battery(0, [], -1)
+    text(c.MAV_SEVERITY_INFO, "Armed by external command\t", 0)
+    text(c.MAV_SEVERITY_WARNING, LONG_TEXT, 42)
+    for tid in (43, 44, 45):
+        text(c.MAV_SEVERITY_CRITICAL, "Failsafe enabled: no offboard\t", tid)
+    send("RADIO_STATUS", 180, 150, 90, 40, 35, 3, 1, via=radio, force_mavlink1=True)
+    mav.seq = (mav.seq + 5) % 256
+    send("HEARTBEAT", c.MAV_TYPE_QUADROTOR, c.MAV_AUTOPILOT_PX4, base, 3 << 16, c.MAV_STATE_STANDBY)
+    send("RADIO_STATUS", 255, 100, 90, 40, 35, 4, 1, via=radio, force_mavlink1=True)
+    send("RADIO_STATUS", 200, 190, 80, 30, 30, 0, 0)
+    print(json.dumps({"sent": sent, "chunks": chunks, "long_text": LONG_TEXT}))
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "px4":
         px4(int(sys.argv[2]), float(sys.argv[3]))
+    elif sys.argv[1] == "telemetry":
+        telemetry(int(sys.argv[2]))
     else:
         main()

@@ -5,6 +5,12 @@
 //! system ids no drone is configured with are dropped and counted. In listen mode (the default
 //! for `mavlink+udp`, as a ground station listens on 14540) a vehicle's address is learnt from
 //! its first frame; until then nothing can be sent to it.
+//!
+//! A telemetry radio on the pipe (a SiK radio on the station's serial port, or behind a router
+//! on UDP) injects RADIO_STATUS under a system id of its own ('3' = 51 for SiK). Such a frame,
+//! from a system id no drone is configured with, describes the pipe, not one vehicle: it is
+//! passed to every vehicle behind it (serial, or UDP in `connect` mode: all vehicles; a UDP
+//! listener: the vehicles whose frames come from the same address), marked `from_radio`.
 
 use std::{
     collections::{HashMap, VecDeque},
@@ -30,6 +36,9 @@ pub struct HubStats {
     pub rejected: u64,
     /// Frames decoded and routed to a vehicle.
     pub routed: u64,
+    /// RADIO_STATUS frames of a telemetry radio (a system id no drone uses) passed to the
+    /// vehicles behind it.
+    pub radio: u64,
 }
 
 /// A frame received for one vehicle.
@@ -38,6 +47,8 @@ pub(crate) struct Inbound {
     pub header: MavHeader,
     pub msg: MavMessage,
     pub at: Instant,
+    /// A telemetry radio's RADIO_STATUS, about the pipe rather than from the vehicle.
+    pub from_radio: bool,
 }
 
 #[derive(Debug, Default)]
@@ -157,16 +168,32 @@ impl HubInner {
                 };
                 let q = u8::try_from(header.system_id).ok().and_then(|id| self.vehicles.get_mut(&id));
                 let Some(q) = q else {
-                    self.stats.unknown_sysid += 1;
+                    let radio = matches!(msg, MavMessage::RADIO_STATUS(_));
+                    if radio && self.route_radio(&Inbound { header, msg, at, from_radio: true }, from) {
+                        self.stats.radio += 1;
+                    } else {
+                        self.stats.unknown_sysid += 1;
+                    }
                     continue;
                 };
                 if from.is_some() {
                     q.peer = from;
                 }
                 self.stats.routed += 1;
-                q.frames.push_back(Inbound { header, msg, at });
+                q.frames.push_back(Inbound { header, msg, at, from_radio: false });
             }
         }
+    }
+
+    /// Queue a radio's frame for every vehicle behind it; false if there is none.
+    fn route_radio(&mut self, frame: &Inbound, from: Option<SocketAddr>) -> bool {
+        let whole_pipe = matches!(self.pipe, Pipe::Serial(_) | Pipe::Udp { connect: Some(_), .. });
+        let mut routed = false;
+        for q in self.vehicles.values_mut().filter(|q| whole_pipe || (from.is_some() && q.peer == from)) {
+            q.frames.push_back(frame.clone());
+            routed = true;
+        }
+        routed
     }
 
     /// Frames queued for `sysid`.

@@ -1,24 +1,106 @@
 //! One PX4 or ArduPilot vehicle on a [`MavHub`]: setpoints out as SET_POSITION_TARGET_LOCAL_NED,
 //! mocap out as ODOMETRY, a GCS heartbeat at 1 Hz, the offboard/GUIDED engagement sequence (only
 //! after `Command::Arm`), the disarm (`Command::StopMotors`) and the forced disarm
-//! (`Command::EmergencyStop`), and HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS and
-//! EXTENDED_SYS_STATE in.
+//! (`Command::EmergencyStop`), and HEARTBEAT, LOCAL_POSITION_NED, COMMAND_ACK, SYS_STATUS,
+//! BATTERY_STATUS, EXTENDED_SYS_STATE, STATUSTEXT and RADIO_STATUS in.
 //!
 //! Every frame from the vehicle's system id and autopilot component counts in
 //! `LinkStats::received`, whether or not we read its message (PX4 and ArduPilot stream
 //! attitude, position and status at tens of hertz), so a live vehicle's count keeps growing.
+//! A telemetry radio's own RADIO_STATUS (the ground radio speaks for itself, not for the
+//! vehicle) does not count.
+//!
+//! Telemetry passed on:
+//! - `Battery`: from BATTERY_STATUS of the vehicle's lowest battery id when it carries a voltage;
+//!   SYS_STATUS only while no such BATTERY_STATUS came for 5 s (PX4
+//!   and ArduPilot send both; SYS_STATUS is "ambiguous on multi-battery systems", common.xml).
+//! - `Text`: every STATUSTEXT with its severity, chunked ones joined, repeats within a second
+//!   folded into one `"TEXT (xN)"` line (`skein_link::mav::TextRepeats`).
+//! - `LinkQuality`, at each RADIO_STATUS: `rssi_dbm` the weaker end of a SiK radio (system '3',
+//!   component 68) in dBm, `None` for other radios (device units); `quality_pct` the share of the
+//!   vehicle's frames that arrived since the last report, from gaps in their sequence numbers.
 
 use std::time::Instant;
 
 use skein_link::{
     Command, Link, LinkError, LinkStats, Telemetry,
-    mav::{self, Endpoint, MavMessage, OffboardSequencer, OffboardState, VehicleReport},
+    mav::{
+        self, BatteryStatus, COMP_ID_TELEMETRY_RADIO, Endpoint, MavHeader, MavMessage, OffboardSequencer,
+        OffboardState, RadioStatus, SIK_RADIO_SYSID, StatusTextAssembler, StatusTextChunk, TextRepeats, VehicleReport,
+    },
 };
 
 use crate::MavHub;
 
 /// GCS heartbeat period (ns): MAVLink's 1 Hz.
 const HEARTBEAT_PERIOD_NS: u64 = 1_000_000_000;
+/// After a BATTERY_STATUS with a voltage, SYS_STATUS battery fields are not passed on for this
+/// long (ns).
+const BATTERY_STATUS_PREFERRED_NS: u64 = 5_000_000_000;
+
+/// Frames of the vehicle's autopilot that arrived and that its sequence numbers say were lost.
+#[derive(Debug, Default)]
+struct SequenceGaps {
+    last: Option<u8>,
+    received: u64,
+    lost: u64,
+}
+
+impl SequenceGaps {
+    /// A frame numbered `seq` arrived. A step back (a duplicate or reordered frame, or a
+    /// restarted sender) is not a loss.
+    fn on_frame(&mut self, seq: u8) {
+        if let Some(prev) = self.last {
+            let gap = seq.wrapping_sub(prev).wrapping_sub(1);
+            if gap < 128 {
+                self.lost += u64::from(gap);
+            }
+        }
+        self.last = Some(seq);
+        self.received += 1;
+    }
+
+    /// Share of frames that arrived since the last call (%), then start counting anew.
+    fn take_quality_pct(&mut self) -> Option<f64> {
+        let total = self.received + self.lost;
+        let pct = (total > 0).then(|| self.received as f64 * 100.0 / total as f64);
+        self.received = 0;
+        self.lost = 0;
+        pct
+    }
+}
+
+/// STATUSTEXT chunks to `Telemetry::Text`: joined, then repeats folded.
+#[derive(Debug, Default)]
+struct TextFeed {
+    assembler: StatusTextAssembler,
+    repeats: TextRepeats,
+}
+
+impl TextFeed {
+    fn chunk(&mut self, t_ns: u64, chunk: &StatusTextChunk, out: &mut Vec<Telemetry>) {
+        let mut texts = Vec::new();
+        self.assembler.push(t_ns, chunk, &mut texts);
+        self.pass_on(t_ns, texts, out);
+    }
+
+    fn tick(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) {
+        let mut texts = Vec::new();
+        self.assembler.tick(t_ns, &mut texts);
+        self.pass_on(t_ns, texts, out);
+        let mut lines = Vec::new();
+        self.repeats.tick(t_ns, &mut lines);
+        out.extend(lines.into_iter().map(|(severity, text)| Telemetry::Text { t_ns, severity, text }));
+    }
+
+    fn pass_on(&mut self, t_ns: u64, texts: Vec<mav::StatusText>, out: &mut Vec<Telemetry>) {
+        let mut lines = Vec::new();
+        for s in texts {
+            self.repeats.offer(t_ns, s.severity, s.text, &mut lines);
+        }
+        out.extend(lines.into_iter().map(|(severity, text)| Telemetry::Text { t_ns, severity, text }));
+    }
+}
 
 /// The station's link to one MAVLink vehicle.
 #[derive(Debug)]
@@ -38,6 +120,12 @@ pub struct MavVehicleLink {
     landed: Option<bool>,
     /// The last `(armed, landed)` reported as `Telemetry::Status`.
     last_status: Option<(Option<bool>, Option<bool>)>,
+    /// The lowest BATTERY_STATUS id seen: the battery passed on.
+    battery_id: Option<u8>,
+    /// When a BATTERY_STATUS voltage was last passed on.
+    battery_status_ns: Option<u64>,
+    texts: TextFeed,
+    sequence: SequenceGaps,
 }
 
 impl MavVehicleLink {
@@ -54,6 +142,10 @@ impl MavVehicleLink {
             armed: None,
             landed: None,
             last_status: None,
+            battery_id: None,
+            battery_status_ns: None,
+            texts: TextFeed::default(),
+            sequence: SequenceGaps::default(),
         }
     }
 
@@ -95,13 +187,27 @@ impl MavVehicleLink {
         u32::try_from((t_ns - t0) / 1_000_000).unwrap_or(u32::MAX)
     }
 
-    fn on_report(&mut self, t_ns: u64, report: &VehicleReport, at: Instant, out: &mut Vec<Telemetry>) {
+    fn on_report(
+        &mut self,
+        t_ns: u64,
+        report: &VehicleReport,
+        from: &MavHeader,
+        at: Instant,
+        out: &mut Vec<Telemetry>,
+    ) {
         self.sequencer.on_report(t_ns, report);
         match report {
             VehicleReport::LocalPosition { state, .. } => out.push(Telemetry::State { t_ns, state: *state }),
             VehicleReport::Battery { volts, remaining_pct } => {
-                out.push(Telemetry::Battery { t_ns, volts: *volts, remaining_pct: remaining_pct.map(f64::from) })
+                let preferred =
+                    self.battery_status_ns.is_some_and(|t| t_ns.saturating_sub(t) < BATTERY_STATUS_PREFERRED_NS);
+                if !preferred {
+                    out.push(Telemetry::Battery { t_ns, volts: *volts, remaining_pct: remaining_pct.map(f64::from) });
+                }
             }
+            VehicleReport::BatteryStatus(b) => self.on_battery_status(t_ns, b, out),
+            VehicleReport::StatusText(chunk) => self.texts.chunk(t_ns, chunk, out),
+            VehicleReport::RadioStatus(r) => self.on_radio_status(t_ns, from, r, out),
             VehicleReport::CommandAck { command, .. } => {
                 if let Some((_, when)) = self.pending_ack.take_if(|(c, _)| c == command) {
                     let us = at.saturating_duration_since(when).as_micros();
@@ -127,6 +233,23 @@ impl MavVehicleLink {
                 self.report_status(t_ns, out);
             }
         }
+    }
+
+    /// `Telemetry::Battery` from the lowest battery id, when its voltage is known.
+    fn on_battery_status(&mut self, t_ns: u64, b: &BatteryStatus, out: &mut Vec<Telemetry>) {
+        let primary = self.battery_id.map_or(b.id, |id| id.min(b.id));
+        self.battery_id = Some(primary);
+        if let (true, Some(volts)) = (b.id == primary, b.volts) {
+            out.push(Telemetry::Battery { t_ns, volts, remaining_pct: b.remaining_pct.map(f64::from) });
+            self.battery_status_ns = Some(t_ns);
+        }
+    }
+
+    /// `Telemetry::LinkQuality` at each RADIO_STATUS.
+    fn on_radio_status(&mut self, t_ns: u64, from: &MavHeader, r: &RadioStatus, out: &mut Vec<Telemetry>) {
+        let sik = from.system_id == u32::from(SIK_RADIO_SYSID) && from.component_id == COMP_ID_TELEMETRY_RADIO;
+        let rssi_dbm = if sik { r.sik_weakest_dbm() } else { None };
+        out.push(Telemetry::LinkQuality { t_ns, quality_pct: self.sequence.take_quality_pct(), rssi_dbm });
     }
 
     /// `Telemetry::Status` when the armed flag or the landed state changed.
@@ -183,14 +306,24 @@ impl Link for MavVehicleLink {
             hub.queue(self.target.sysid).map(|q| q.frames.drain(..).collect()).unwrap_or_default()
         };
         for f in frames {
+            if f.from_radio {
+                if let Some(VehicleReport::RadioStatus(r)) = mav::vehicle_report(&f.msg) {
+                    self.on_radio_status(t_ns, &f.header, &r, out);
+                }
+                continue;
+            }
             if f.header.component_id != self.target.compid && f.header.component_id != 0 {
                 continue;
             }
             self.stats.received += 1;
+            if f.header.component_id == self.target.compid {
+                self.sequence.on_frame(f.header.sequence);
+            }
             if let Some(report) = mav::vehicle_report(&f.msg) {
-                self.on_report(t_ns, &report, f.at, out);
+                self.on_report(t_ns, &report, &f.header, f.at, out);
             }
         }
+        self.texts.tick(t_ns, out);
         self.housekeeping(t_ns)
     }
 
