@@ -1,6 +1,7 @@
 //! Real peers fly SITL drones spawned on the floor through the lifecycle, over loopback UDP on
 //! wall time: cflib's own `Crazyflie` (`tests/python/sitl_cflib.py`) and a pymavlink ground
-//! station (`tests/python/sitl_mav.py`). Skipped without the Python peers (`./tests/run.sh`
+//! station (`tests/python/sitl_mav.py`), which also reads the PX4 vehicle's STATUSTEXTs and
+//! BATTERY_STATUS. Skipped without the Python peers (`./tests/run.sh`
 //! installs them into `target/pyenv`; `SKEIN_PYTHON` overrides).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -126,6 +127,51 @@ fn pymavlink_lands_a_px4_vehicle_that_then_disarms_itself() {
     assert!(world.drones()[0].on_floor());
     let model = host.mav_model(0).unwrap();
     assert_eq!((model.armed(), model.auto_disarms()), (false, 1));
+    assert_eq!(
+        texts(&out),
+        [
+            (6, "Armed by external command\t"),
+            (6, "Takeoff detected\t"),
+            (2, "Disarming denied: not landed\t"),
+            (6, "Landing detected\t"),
+            (6, "Disarmed by landing\t"),
+        ],
+        "{out}"
+    );
+    check_texts_numbered_from_zero(&out);
+    check_batteries(&out, world.battery_v(0).unwrap());
+}
+
+/// (severity, text) of every STATUSTEXT pymavlink read.
+fn texts(out: &serde_json::Value) -> Vec<(u64, &str)> {
+    let texts = out["texts"].as_array().unwrap();
+    texts.iter().map(|t| (t["severity"].as_u64().unwrap(), t["text"].as_str().unwrap())).collect()
+}
+
+/// PX4 gives every text an id of its own, counting from 0; each fits one chunk.
+fn check_texts_numbered_from_zero(out: &serde_json::Value) {
+    let texts = out["texts"].as_array().unwrap();
+    for (i, t) in texts.iter().enumerate() {
+        assert_eq!((t["id"].as_u64(), t["chunk_seq"].as_u64()), (Some(i as u64), Some(0)), "{t}");
+    }
+}
+
+/// BATTERY_STATUS as PX4 fills it for a 4S pack: four equal cells from the world's battery, the
+/// other cells unused, charge from PX4's linear estimate, current not measured.
+fn check_batteries(out: &serde_json::Value, cell_v_now: f64) {
+    let batteries = out["batteries"].as_array().unwrap();
+    assert!(batteries.len() >= 5, "1 Hz over the flight: {}", batteries.len());
+    for b in batteries {
+        let v: Vec<u64> = b["voltages"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+        assert!(v[..4].iter().all(|c| *c == v[0]) && v[4..].iter().all(|c| *c == 65535), "{b}");
+        assert!((4000..=4150).contains(&v[0]), "{b}");
+        assert_eq!(b["voltages_ext"], serde_json::json!([0, 0, 0, 0]), "{b}");
+        let pct = skein_sitl::battery::remaining_pct(v[0] as f64 / 1000.0).round() as i64;
+        assert!((b["remaining"].as_i64().unwrap() - pct).abs() <= 1, "{b}");
+        assert_eq!((b["current"].as_i64(), b["id"].as_u64()), (Some(-1), Some(0)), "{b}");
+    }
+    let last = batteries.last().unwrap()["voltages"][0].as_u64().unwrap() as f64 / 1000.0;
+    assert!((last - cell_v_now).abs() < 0.005, "the last report {last} V, the world's cell now {cell_v_now} V");
 }
 
 #[test]
@@ -142,4 +188,10 @@ fn pymavlink_force_disarms_a_px4_vehicle_in_the_air_and_the_fall_is_a_crash() {
     let [c] = world.crashes() else { panic!("{:?}", world.crashes()) };
     assert_eq!(c.cause, CrashCause::Disarmed);
     assert!(c.impact_mps > 3.0, "a fall from 1 m: {}", c.impact_mps);
+    assert_eq!(
+        texts(&out),
+        [(6, "Armed by external command\t"), (6, "Takeoff detected\t"), (6, "Disarmed by external command\t")],
+        "a forced disarm is one by external command: {out}"
+    );
+    check_texts_numbered_from_zero(&out);
 }

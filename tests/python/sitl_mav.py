@@ -6,6 +6,9 @@ switches to offboard, arms, and climbs to 1 m; then, by SCENARIO:
 - "land": a normal disarm in the air (refused), MAV_CMD_NAV_LAND, and waits for
   EXTENDED_SYS_STATE ON_GROUND and the auto-disarm (HEARTBEAT without the armed flag);
 - "kill": a forced disarm in the air (param2 21196; accepted, motors off).
+It sends a GCS HEARTBEAT at 1 Hz (PX4 sends STATUSTEXT only to a connected GCS) and records
+every STATUSTEXT (severity, text as pymavlink decodes it, id, chunk_seq) and BATTERY_STATUS (cell
+voltages, extension cells, remaining, current, id).
 Usage: sitl_mav.py PORT SCENARIO. Prints JSON of what it saw.
 """
 
@@ -26,7 +29,9 @@ class Gcs:
         self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common",
                                             source_system=255, source_component=190)
         self.armed, self.landed_state, self.acks, self.landed_states = None, None, {}, []
+        self.texts, self.batteries = [], []
         self.t0 = time.monotonic()
+        self.next_hb = 0.0
 
     def pump(self, seconds, setpoint_z_ned=None):
         """Read for `seconds`, streaming a position target at 20 Hz if asked."""
@@ -34,6 +39,9 @@ class Gcs:
         next_sp = 0.0
         while time.monotonic() < end:
             now = time.monotonic()
+            if now >= self.next_hb:
+                self.next_hb = now + 1.0
+                self.m.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
             if setpoint_z_ned is not None and now >= next_sp:
                 next_sp = now + 0.05
                 self.m.mav.set_position_target_local_ned_send(
@@ -51,6 +59,13 @@ class Gcs:
                     self.landed_states.append(msg.landed_state)
             elif kind == "COMMAND_ACK":
                 self.acks.setdefault(msg.command, []).append(msg.result)
+            elif kind == "STATUSTEXT":
+                self.texts.append({"severity": msg.severity, "text": msg.text, "id": msg.id,
+                                   "chunk_seq": msg.chunk_seq})
+            elif kind == "BATTERY_STATUS":
+                self.batteries.append({"voltages": list(msg.voltages), "voltages_ext": list(msg.voltages_ext),
+                                       "remaining": msg.battery_remaining, "current": msg.current_battery,
+                                       "id": msg.id})
 
     def command(self, cmd, *params):
         p = list(params) + [0.0] * (7 - len(params))
@@ -81,6 +96,7 @@ def main():
     out["armed_at_end"], out["landed_state_at_end"] = gcs.armed, gcs.landed_state
     out["landed_states"] = gcs.landed_states
     out["acks"] = {str(k): v for k, v in gcs.acks.items()}
+    out["texts"], out["batteries"] = gcs.texts, gcs.batteries
     print(json.dumps(out))
 
 

@@ -1,7 +1,8 @@
 //! A simulated PX4 or ArduPilot vehicle behind a UDP socket speaking MAVLink 2: it sends its
-//! heartbeat, SYS_STATUS (a 4S pack) and EXTENDED_SYS_STATE, and LOCAL_POSITION_NED, to the
-//! station's address (as PX4 SITL sends to 14540), answers commands, and flies streamed
-//! setpoints only in offboard/GUIDED mode. Disarmed, its motors are off; a vehicle spawned
+//! heartbeat, SYS_STATUS and BATTERY_STATUS (a 4S pack, from the world's battery), and
+//! EXTENDED_SYS_STATE, LOCAL_POSITION_NED and its STATUSTEXTs, to the station's address (as PX4
+//! SITL sends to 14540), answers commands, and flies streamed setpoints only in offboard/GUIDED
+//! mode. Texts said while the link is down wait (and go stale after 5 s, `px4::news`). Disarmed, its motors are off; a vehicle spawned
 //! hovering is held at its spawn point until it is first armed (so the station can arm it
 //! there). Inside its `link_faults` windows datagrams are dropped both ways.
 
@@ -16,7 +17,7 @@ use skein_types::{Setpoint, State, Vec3};
 
 use crate::{Drive, SitlWorld, px4::Px4Model};
 
-/// Heartbeat and SYS_STATUS period (ns).
+/// Heartbeat, SYS_STATUS and BATTERY_STATUS period (ns).
 const SLOW_PERIOD_NS: u64 = 1_000_000_000;
 /// EXTENDED_SYS_STATE period (ns): 5 Hz.
 const EXTENDED_PERIOD_NS: u64 = 200_000_000;
@@ -186,8 +187,16 @@ impl MavPort {
             self.next_slow_ns = t + SLOW_PERIOD_NS;
             let hb = self.model.heartbeat();
             self.send(&hb);
-            let status = self.model.sys_status(world.battery_v(self.index).unwrap_or(f64::NAN));
+            let cell_v = world.battery_v(self.index).unwrap_or(f64::NAN);
+            let status = self.model.sys_status(cell_v);
             self.send(&status);
+            let battery = self.model.battery_status(cell_v);
+            self.send(&battery);
+        }
+        if self.link_up {
+            for text in self.model.status_texts(t) {
+                self.send(&text);
+            }
         }
         if t >= self.next_extended_ns {
             self.next_extended_ns = t + EXTENDED_PERIOD_NS;

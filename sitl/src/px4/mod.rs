@@ -35,6 +35,10 @@
 //!   at `LAND_SPEED` = 0.5 m/s disarming as soon as landed.
 //! - EXTENDED_SYS_STATE: ON_GROUND when landed, LANDING in a land mode, TAKEOFF during
 //!   ArduCopter's NAV_TAKEOFF, else IN_AIR.
+//! - STATUSTEXT when it arms, disarms (and why), refuses a disarm, takes off, lands and loses the
+//!   offboard stream, in the autopilot's words ([`news`], with the sources read);
+//!   BATTERY_STATUS of a 4S pack (PX4 `mavlink/streams/BATTERY_STATUS.hpp`: cells in
+//!   `voltages`, unused ones UINT16_MAX, `voltages_ext` 0, id 0 for the first battery).
 //!
 //! Read in the sources: PX4's land detector stages and `LNDMC_*` defaults, `Commander::disarm`
 //! (landed or maybe landed unless forced) and the ARM_DISARM handler (21196, denial answered
@@ -52,9 +56,12 @@ use skein_link::mav::{
     self, ARDUCOPTER_MODE_GUIDED, ARDUCOPTER_MODE_LAND, ARDUCOPTER_MODE_LOITER, ARDUCOPTER_MODE_STABILIZE, Autopilot,
     Endpoint, MavCmd, MavHeader, MavMessage, MavResult, Message, PX4_MAIN_MODE_MANUAL, PX4_MAIN_MODE_OFFBOARD,
     PX4_MAIN_MODE_POSCTL,
-    common::{EXTENDED_SYS_STATE_DATA, MavLandedState, MavVtolState},
+    common::{EXTENDED_SYS_STATE_DATA, MavLandedState, MavType, MavVtolState},
 };
 use skein_types::{Setpoint, State, Vec3};
+
+pub mod news;
+use news::{DisarmReason, News, Outbox};
 
 /// PX4 `COM_OF_LOSS_T`: offboard setpoint loss timeout (ns).
 pub const COM_OF_LOSS_T_NS: u64 = 1_000_000_000;
@@ -118,6 +125,7 @@ pub struct Px4Model {
     airborne: bool,
     ground: Ground,
     land_from: Option<(u64, Vec3)>,
+    outbox: Outbox,
 }
 
 /// The land detector and auto-disarm's memory.
@@ -153,7 +161,23 @@ impl Px4Model {
             airborne: false,
             ground: Ground { landed: true, ..Ground::default() },
             land_from: None,
+            outbox: Outbox::default(),
         }
+    }
+
+    /// Everything the vehicle has said so far (`t_ns`, what), whether sent yet or not.
+    pub fn news(&self) -> &[(u64, News)] {
+        self.outbox.said()
+    }
+
+    /// STATUSTEXT frames to send now: what was said and not yet sent, once a ground station has
+    /// been heard (PX4: a GCS HEARTBEAT; ArduPilot: any frame), texts older than 5 s dropped.
+    pub fn status_texts(&mut self, t_ns: u64) -> Vec<MavMessage> {
+        self.outbox.take(t_ns, self.autopilot)
+    }
+
+    fn say(&mut self, t_ns: u64, news: News) {
+        self.outbox.say(t_ns, self.autopilot, news);
     }
 
     /// The land detector's verdict: on the ground (always when disarmed).
@@ -217,6 +241,10 @@ impl Px4Model {
     pub fn on_message(&mut self, t_ns: u64, from: &MavHeader, msg: &MavMessage) -> Vec<MavMessage> {
         if !self.for_me(msg) {
             return Vec::new();
+        }
+        let gcs = matches!(msg, MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS);
+        if gcs || self.autopilot == Autopilot::ArduPilot {
+            self.outbox.connect();
         }
         match msg {
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => {
@@ -289,6 +317,7 @@ impl Px4Model {
                     return MavResult::MAV_RESULT_DENIED;
                 }
                 if !self.armed {
+                    self.say(t_ns, News::Armed);
                     self.armed = true;
                     self.home_z = self.state.map(|s| s.pos_world.z);
                     self.takeoff = None;
@@ -301,10 +330,14 @@ impl Px4Model {
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if p[0] == 0.0 => {
                 let forced = p[1].round() == FORCE_DISARM_MAGIC;
                 if !forced && self.armed && !(self.ground.landed || self.ground.on_floor) {
+                    self.say(t_ns, News::DisarmDenied);
                     return match self.autopilot {
                         Autopilot::ArduPilot => MavResult::MAV_RESULT_FAILED,
                         _ => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
                     };
+                }
+                if self.armed {
+                    self.say(t_ns, News::Disarmed(DisarmReason::Command));
                 }
                 self.disarm();
                 MavResult::MAV_RESULT_ACCEPTED
@@ -357,9 +390,18 @@ impl Px4Model {
         if self.mode == FlightMode::Offboard && lost {
             self.mode = FlightMode::Hold;
             self.offboard_losses += 1;
+            if self.armed {
+                self.say(t_ns, News::OffboardLost);
+            }
         }
+        let was_landed = self.ground.landed;
         self.detect_land(t_ns);
+        if self.armed && self.ground.landed != was_landed {
+            self.say(t_ns, if self.ground.landed { News::Landing } else { News::Takeoff });
+        }
         if self.armed && self.auto_disarm_due(t_ns) {
+            let why = if self.ground.taken_off { DisarmReason::Landing } else { DisarmReason::Preflight };
+            self.say(t_ns, News::Disarmed(why));
             self.disarm();
             self.ground.auto_disarms += 1;
         }
@@ -466,8 +508,17 @@ impl Px4Model {
     /// SYS_STATUS of a 4S pack of cells at `cell_v` (V): pack voltage and remaining charge
     /// (PX4's linear estimate, [`crate::battery::remaining_pct`]).
     pub fn sys_status(&self, cell_v: f64) -> MavMessage {
-        let pct = crate::battery::remaining_pct(cell_v).round() as u8;
-        mav::sys_status(PACK_CELLS * cell_v, Some(pct))
+        mav::sys_status(PACK_CELLS * cell_v, Self::remaining(cell_v))
+    }
+
+    /// BATTERY_STATUS of the same 4S pack: battery 0, four cells at `cell_v` (V; the world's
+    /// battery model drains them alike), the same remaining charge, current not measured.
+    pub fn battery_status(&self, cell_v: f64) -> MavMessage {
+        mav::battery_status(0, &[cell_v; PACK_CELLS as usize], Self::remaining(cell_v), None)
+    }
+
+    fn remaining(cell_v: f64) -> Option<u8> {
+        cell_v.is_finite().then(|| crate::battery::remaining_pct(cell_v).round() as u8)
     }
 }
 

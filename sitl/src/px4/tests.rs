@@ -300,3 +300,121 @@ fn sys_status_reports_a_4s_pack_and_its_charge() {
     let MavMessage::SYS_STATUS(s) = m.sys_status(3.775) else { panic!() };
     assert_eq!((s.voltage_battery, s.battery_remaining), (15100, 50));
 }
+
+/// The STATUSTEXTs `m` sends at `t`, decoded and joined as the station does: (severity, id of
+/// the first chunk, text).
+fn texts(m: &mut Px4Model, t: u64) -> Vec<(u8, u16, String)> {
+    let mut assembler = skein_link::mav::StatusTextAssembler::new();
+    let mut out = Vec::new();
+    let mut ids = Vec::new();
+    for msg in m.status_texts(t) {
+        let Some(VehicleReport::StatusText(chunk)) = vehicle_report(&msg) else { panic!("{msg:?}") };
+        ids.push(chunk.id);
+        assembler.push(t, &chunk, &mut out);
+    }
+    assert!(!assembler.is_open());
+    out.into_iter().zip(ids).map(|(s, id)| (s.severity, id, s.text)).collect()
+}
+
+fn gcs_heartbeat(m: &mut Px4Model, t: u64) {
+    assert!(m.on_message(t, &GCS, &mav::heartbeat_gcs()).is_empty());
+}
+
+#[test]
+fn px4_says_armed_takeoff_landing_and_disarmed_by_landing_once_a_gcs_is_there() {
+    let mut m = armed(Autopilot::Px4, true);
+    assert!(m.status_texts(0).is_empty(), "no GCS heartbeat yet: PX4 keeps its texts");
+    gcs_heartbeat(&mut m, 10 * MS);
+    assert_eq!(texts(&mut m, 10 * MS), [(6, 0, "Armed by external command".to_string())]);
+    assert!(texts(&mut m, 20 * MS).is_empty(), "sent once");
+    m.set_on_floor(false);
+    m.tick(100 * MS);
+    m.set_on_floor(true);
+    m.tick(1000 * MS);
+    m.tick(2000 * MS);
+    m.tick(4000 * MS);
+    assert!(!m.armed());
+    assert_eq!(
+        texts(&mut m, 4000 * MS),
+        [
+            (6, 1, "Takeoff detected".to_string()),
+            (6, 2, "Landing detected".to_string()),
+            (6, 3, "Disarmed by landing".to_string())
+        ],
+        "PX4 numbers every text"
+    );
+    let said: Vec<News> = m.news().iter().map(|(_, n)| *n).collect();
+    assert_eq!(said, [News::Armed, News::Takeoff, News::Landing, News::Disarmed(news::DisarmReason::Landing)]);
+}
+
+#[test]
+fn px4_texts_on_the_wire_end_with_a_tab_and_go_stale_after_five_seconds() {
+    let mut m = armed(Autopilot::Px4, true);
+    gcs_heartbeat(&mut m, 0);
+    let [MavMessage::STATUSTEXT(s)] = &m.status_texts(0)[..] else { panic!() };
+    assert_eq!(s.text.to_str().unwrap(), "Armed by external command\t");
+    assert_eq!(command(&mut m, 100 * MS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, DISARM), MavResult::MAV_RESULT_ACCEPTED);
+    assert!(m.status_texts(100 * MS + news::STALE_TEXT_NS).is_empty(), "5 s old: dropped");
+}
+
+#[test]
+fn px4_says_why_it_refused_or_forced_a_disarm_and_when_offboard_was_lost() {
+    let mut m = Px4Model::new(Autopilot::Px4, Endpoint::autopilot(1));
+    gcs_heartbeat(&mut m, 0);
+    m.set_state(&State::at_rest(Vec3::new(0.0, 0.0, 1.0)));
+    for t in (0..=1000).step_by(100) {
+        send_sp(&mut m, t * MS, 1.0);
+    }
+    command(&mut m, 1000 * MS, MavCmd::MAV_CMD_DO_SET_MODE, OFFBOARD);
+    command(&mut m, 1000 * MS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ARM);
+    m.tick(1000 * MS);
+    command(&mut m, 1100 * MS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, DISARM);
+    m.tick(2000 * MS);
+    command(&mut m, 2100 * MS, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, FORCE_DISARM);
+    let said: Vec<(u8, String)> = texts(&mut m, 2100 * MS).into_iter().map(|(s, _, t)| (s, t)).collect();
+    assert_eq!(
+        said,
+        [
+            (6, "Armed by external command".to_string()),
+            (6, "Takeoff detected".to_string()),
+            (2, "Disarming denied: not landed".to_string()),
+            (2, "Failsafe enabled: no offboard".to_string()),
+            (6, "Disarmed by external command".to_string()),
+        ]
+    );
+}
+
+#[test]
+fn px4_says_auto_preflight_disarming_when_it_never_took_off() {
+    let mut m = armed(Autopilot::Px4, true);
+    gcs_heartbeat(&mut m, 0);
+    assert_eq!(texts(&mut m, 0).len(), 1);
+    m.tick(10_000 * MS);
+    assert_eq!(texts(&mut m, 10_000 * MS), [(6, 1, "Disarmed by auto preflight disarming".to_string())]);
+}
+
+#[test]
+fn arducopter_says_arming_and_disarming_motors_with_id_zero() {
+    let mut m = Px4Model::new(Autopilot::ArduPilot, Endpoint::autopilot(1));
+    ardu_ready(&mut m);
+    command(&mut m, 0, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, DISARM);
+    assert_eq!(
+        texts(&mut m, 0),
+        [(6, 0, "Arming motors".to_string()), (6, 0, "Disarming motors".to_string())],
+        "any frame connects ArduPilot's channel; one-chunk texts have id 0"
+    );
+}
+
+#[test]
+fn battery_status_reports_four_cells_and_the_charge() {
+    let m = Px4Model::new(Autopilot::Px4, Endpoint::autopilot(1));
+    let MavMessage::BATTERY_STATUS(b) = m.battery_status(3.775) else { panic!() };
+    assert_eq!(
+        (&b.voltages[..5], b.voltages_ext, b.battery_remaining, b.id),
+        (&[3775, 3775, 3775, 3775, u16::MAX][..], [0; 4], 50, 0)
+    );
+    let Some(VehicleReport::BatteryStatus(r)) = vehicle_report(&m.battery_status(4.0)) else { panic!() };
+    assert_eq!((r.volts, r.cells, r.current_a), (Some(16.0), 4, None));
+    let MavMessage::SYS_STATUS(s) = m.sys_status(f64::NAN) else { panic!() };
+    assert_eq!((s.voltage_battery, s.battery_remaining), (u16::MAX, -1), "no battery: unknown, not 0 %");
+}
