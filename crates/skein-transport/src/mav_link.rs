@@ -408,4 +408,29 @@ mod tests {
         }
         assert_eq!(commands(&vehicle, &mut codec), vec![mav::MavCmd::MAV_CMD_DO_SET_MODE]);
     }
+
+    #[test]
+    fn a_radio_status_from_the_vehicles_address_is_passed_on_but_not_counted_as_the_vehicle() {
+        let (mut link, vehicle, mut codec) = rig();
+        let hb = mav::heartbeat_vehicle(Autopilot::Px4, false, px4_custom_mode(3, 0));
+        vehicle.send(&codec.encode(&hb, 1).unwrap()).unwrap();
+        let mut radio =
+            MavCodec::new(Endpoint { sysid: mav::SIK_RADIO_SYSID, compid: mav::COMP_ID_TELEMETRY_RADIO }, None);
+        let status = mav::radio_status(Some(150), Some(140), None, None, 0, 0);
+        // A radio elsewhere (another address) says nothing about this vehicle's path.
+        let elsewhere = UdpSocket::bind("127.0.0.1:0").unwrap();
+        elsewhere.send_to(&radio.encode(&status, 1).unwrap(), link.hub.local_addr().unwrap()).unwrap();
+        vehicle.send(&radio.encode(&status, 2).unwrap()).unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let mut heard = Vec::new();
+        link.poll(0, &mut heard).unwrap();
+        let quality: Vec<_> = heard.iter().filter(|t| matches!(t, Telemetry::LinkQuality { .. })).collect();
+        assert_eq!(
+            quality,
+            [&Telemetry::LinkQuality { t_ns: 0, quality_pct: Some(100.0), rssi_dbm: Some(mav::sik_rssi_dbm(140)) }]
+        );
+        assert_eq!(link.stats().received, 1, "the heartbeat only");
+        let hub = link.hub.stats();
+        assert_eq!((hub.radio, hub.unknown_sysid, hub.routed), (1, 1, 1), "{hub:?}");
+    }
 }
