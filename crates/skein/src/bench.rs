@@ -191,9 +191,8 @@ fn console(config: &Path, json: Option<&Path>) -> Result<()> {
     let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
     let options = skein_station::SimOptions { realtime: true, ..skein_station::SimOptions::default() };
     let quiet = tracing::subscriber::NoSubscriber::default();
-    let plain = tracing::subscriber::with_default(quiet, || {
-        skein_station::run_sim_watched(&cfg, 1, &options, None, None)
-    })?;
+    let plain =
+        tracing::subscriber::with_default(quiet, || skein_station::run_sim_watched(&cfg, 1, &options, None, None))?;
     let feed = crate::watch::feed_of(&cfg);
     let stop = AtomicBool::new(false);
     let (with, frames) = std::thread::scope(|s| {

@@ -107,7 +107,21 @@ fn text(out: &Output) -> (String, String) {
 
 const LANDED: &str = "landing (mission_complete) > landed (touchdown) > stopped (motors_stopped)";
 
-fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) {
+/// What the drones told the station, from the flight's log: every status text from a drone in
+/// `/events`, and how many battery reports each drone logged.
+fn told(log: &Path) -> (Vec<String>, Vec<usize>) {
+    use skein_log::{LogReader, foxglove, records::TelemetryRecord, topics};
+    let reader = LogReader::open(log).unwrap();
+    let events: Vec<foxglove::Log> = reader.decode_all(topics::EVENTS).unwrap();
+    let texts = events.into_iter().filter(|e| e.name.starts_with('d')).map(|e| e.message).collect();
+    let batteries = ["d1", "d2"]
+        .iter()
+        .map(|d| reader.decode_all::<TelemetryRecord>(&topics::telemetry(d, "battery")).unwrap().len())
+        .collect();
+    (texts, batteries)
+}
+
+fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, Vec<usize>) {
     let cfg = config(&format!("{name}.toml"), uris);
     let sitl = host(&cfg);
     let log = scratch(&format!("{name}.mcap"));
@@ -134,6 +148,7 @@ fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) {
     let (rtext, rerr) = text(&report);
     assert!(report.status.success(), "{rerr}");
     assert!(rtext.contains("from the station's mocap estimates"), "{rtext}");
+    told(&log)
 }
 
 #[test]
@@ -143,7 +158,12 @@ fn fly_takes_crazyflies_hosted_by_sitl_from_the_floor_and_lands_them() {
 
 #[test]
 fn fly_takes_px4_vehicles_hosted_by_sitl_from_the_floor_lands_and_disarms_them() {
-    fly_from_the_floor_and_back("px4", px4s());
+    let (texts, batteries) = fly_from_the_floor_and_back("px4", px4s());
+    // PX4's own words reach the operator: STATUSTEXT on the wire, an event from the drone.
+    for said in ["Armed by external command", "Takeoff detected", "Landing detected"] {
+        assert!(texts.iter().filter(|t| t.contains(said)).count() >= 2, "{said}: {texts:?}");
+    }
+    assert!(batteries.iter().all(|&n| n >= 5), "BATTERY_STATUS at 1 Hz: {batteries:?}");
 }
 
 /// `skein fly CONFIG` in the background; Ctrl-C `times` times once the swarm flies its mission.
