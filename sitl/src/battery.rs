@@ -31,24 +31,24 @@ impl Default for BatterySim {
 }
 
 impl BatterySim {
-    /// Check the settings; the error names the key.
+    /// Check the settings; the first problem is returned, naming its key.
     pub fn validate(&self) -> Result<(), (String, String)> {
-        let range = |v: f64| v.is_finite() && (2.5..=4.4).contains(&v);
-        if !(range(self.min_v) && self.min_v < 4.2) {
-            return Err(("min_v".into(), format!("must be in [2.5, 4.2), got {}", self.min_v)));
-        }
-        if !(range(self.start_v) && self.start_v >= self.min_v) {
-            return Err(("start_v".into(), format!("must be in [min_v, 4.4], got {}", self.start_v)));
-        }
-        if !(self.drain_v_per_s.is_finite() && self.drain_v_per_s >= 0.0) {
-            return Err(("drain_v_per_s".into(), format!("must be >= 0, got {}", self.drain_v_per_s)));
-        }
+        let mut c = skein_types::checks::Checks::new();
+        self.check(&mut c);
+        c.first().map_err(|p| (p.key, p.reason))
+    }
+
+    /// Check every key against its documented range (keys as in `[sitl.battery]`).
+    pub fn check(&self, c: &mut skein_types::checks::Checks) {
+        c.range("min_v", self.min_v, 2.5, 4.2);
+        c.range("start_v", self.start_v, 2.5, 4.4);
+        c.require("start_v", self.start_v >= self.min_v, "must be >= min_v");
+        c.range("drain_v_per_s", self.drain_v_per_s, 0.0, 1.0);
         for (body, v) in &self.start_v_by_body {
-            if !(range(*v) && *v >= self.min_v) {
-                return Err((format!("start_v_by_body.{body}"), format!("must be in [min_v, 4.4], got {v}")));
-            }
+            let key = format!("start_v_by_body.{body}");
+            c.range(&key, *v, 2.5, 4.4);
+            c.require(&key, *v >= self.min_v, "must be >= min_v");
         }
-        Ok(())
     }
 
     /// The battery of the drone with rigid body `body`.

@@ -56,17 +56,21 @@ impl Default for MocapDelivery {
 }
 
 impl MocapDelivery {
-    /// Check the settings; the error names the key (under `mocap_delivery`).
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let check = |name: &'static str, ok: bool, why: &str| if ok { Ok(()) } else { Err((name, why.to_string())) };
-        let burst_ok = (1..=MAX_BURST).contains(&self.burst_frames);
-        check("mocap_delivery.burst_frames", burst_ok, "must be in [1, 1000]")?;
-        let prob = |p: f64| (0.0..=1.0).contains(&p);
-        check("mocap_delivery.reorder_prob", prob(self.reorder_prob), "must be in [0, 1]")?;
-        check("mocap_delivery.duplicate_prob", prob(self.duplicate_prob), "must be in [0, 1]")?;
-        let offset_ok = (0.0..=MAX_OFFSET_S).contains(&self.source_clock_offset_s);
-        check("mocap_delivery.source_clock_offset_s", offset_ok, "must be in [0, 1e9]")?;
-        check("mocap_delivery.jitter_s", (0.0..=MAX_JITTER_S).contains(&self.jitter_s), "must be in [0, 1]")
+    /// Check the settings; the first problem is returned, naming its key (under
+    /// `mocap_delivery`).
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let mut c = skein_types::checks::Checks::new();
+        c.section("mocap_delivery", |c| self.check(c));
+        c.first().map_err(|p| (p.key, p.reason))
+    }
+
+    /// Check every key against its documented range (keys as in `[sitl.mocap_delivery]`).
+    pub fn check(&self, c: &mut skein_types::checks::Checks) {
+        c.count("burst_frames", u64::from(self.burst_frames), 1, u64::from(MAX_BURST));
+        c.range("reorder_prob", self.reorder_prob, 0.0, 1.0);
+        c.range("duplicate_prob", self.duplicate_prob, 0.0, 1.0);
+        c.range("source_clock_offset_s", self.source_clock_offset_s, 0.0, MAX_OFFSET_S);
+        c.range("jitter_s", self.jitter_s, 0.0, MAX_JITTER_S);
     }
 }
 

@@ -58,23 +58,23 @@ impl MocapFault {
 
     /// Check times and offsets; the error says what is wrong.
     pub fn validate(&self) -> Result<(), String> {
+        let mut c = skein_types::checks::Checks::new();
+        self.check(&mut c);
+        c.first().map_err(|p| p.to_string())
+    }
+
+    /// Check every key against its documented range.
+    pub fn check(&self, c: &mut skein_types::checks::Checks) {
         let (Self::Dropout { at_s, duration_s, .. }
         | Self::Swap { at_s, duration_s, .. }
         | Self::Jump { at_s, duration_s, .. }) = self;
-        if !(at_s.is_finite() && *at_s >= 0.0 && duration_s.is_finite() && *duration_s > 0.0) {
-            return Err(format!("at_s must be >= 0 and duration_s > 0, got {at_s} and {duration_s}"));
+        check_window(c, *at_s, *duration_s);
+        if let Self::Jump { offset_m, .. } = self {
+            c.range3("offset_m", *offset_m, -100.0, 100.0);
         }
-        if let Self::Jump { offset_m, .. } = self
-            && !offset_m.iter().all(|v| v.is_finite())
-        {
-            return Err("offset_m must be finite".into());
+        if let Self::Swap { a, b, .. } = self {
+            c.require("b", a != b, format!("a swap needs two bodies, got `{a}` twice"));
         }
-        if let Self::Swap { a, b, .. } = self
-            && a == b
-        {
-            return Err(format!("a swap needs two bodies, got `{a}` twice"));
-        }
-        Ok(())
     }
 }
 
@@ -99,11 +99,14 @@ impl LinkFault {
 
     /// Check the times; the error says what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let (at_s, duration_s) = (self.at_s, self.duration_s);
-        if !(at_s.is_finite() && at_s >= 0.0 && duration_s.is_finite() && duration_s > 0.0) {
-            return Err(format!("at_s must be >= 0 and duration_s > 0, got {at_s} and {duration_s}"));
-        }
-        Ok(())
+        let mut c = skein_types::checks::Checks::new();
+        self.check(&mut c);
+        c.first().map_err(|p| p.to_string())
+    }
+
+    /// Check every key against its documented range.
+    pub fn check(&self, c: &mut skein_types::checks::Checks) {
+        check_window(c, self.at_s, self.duration_s);
     }
 }
 
@@ -133,13 +136,20 @@ impl PushFault {
 
     /// Check times and force; the error says what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let (at_s, duration_s) = (self.at_s, self.duration_s);
-        if !(at_s.is_finite() && at_s >= 0.0 && duration_s.is_finite() && duration_s > 0.0) {
-            return Err(format!("at_s must be >= 0 and duration_s > 0, got {at_s} and {duration_s}"));
-        }
-        if !self.force_n.iter().all(|f| f.is_finite() && f.abs() <= 10.0) {
-            return Err("force_n must be finite, at most 10 N a component".into());
-        }
-        Ok(())
+        let mut c = skein_types::checks::Checks::new();
+        self.check(&mut c);
+        c.first().map_err(|p| p.to_string())
     }
+
+    /// Check every key against its documented range.
+    pub fn check(&self, c: &mut skein_types::checks::Checks) {
+        check_window(c, self.at_s, self.duration_s);
+        c.range3("force_n", self.force_n, -10.0, 10.0);
+    }
+}
+
+/// A fault's window: starts within the first hour, lasts up to an hour.
+fn check_window(c: &mut skein_types::checks::Checks, at_s: f64, duration_s: f64) {
+    c.range("at_s", at_s, 0.0, 3600.0);
+    c.above("duration_s", duration_s, 0.0, 3600.0);
 }

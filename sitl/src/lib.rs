@@ -95,30 +95,36 @@ impl Default for SitlConfig {
 }
 
 impl SitlConfig {
-    /// Check the settings; the error names the field.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let check = |name: &'static str, ok: bool, why: &str| if ok { Ok(()) } else { Err((name, why.to_string())) };
-        check("physics_hz", self.physics_hz.is_finite() && self.physics_hz >= 500.0, "must be >= 500")?;
+    /// Check the settings; the first problem is returned, naming its key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let mut c = skein_types::checks::Checks::new();
+        self.check(&mut c);
+        c.first().map_err(|p| (p.key, p.reason))
+    }
+
+    /// Check every key against its documented range (keys as in `[sitl]`).
+    pub fn check(&self, c: &mut skein_types::checks::Checks) {
+        c.range("physics_hz", self.physics_hz, 500.0, 10_000.0);
+        c.range("truth_hz", self.truth_hz, 50.0, 10_000.0);
         let ratio = self.physics_hz / self.truth_hz;
         let divides = ratio.is_finite() && ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9;
-        check("truth_hz", self.truth_hz >= 50.0 && divides, "must be >= 50 and divide physics_hz")?;
-        check("gust_n", self.gust_n.is_finite() && self.gust_n >= 0.0, "must be >= 0")?;
-        check("gust_tau_s", self.gust_tau_s.is_finite() && self.gust_tau_s > 0.0, "must be > 0")?;
-        check("tilt_max_deg", self.tilt_max_deg > 0.0 && self.tilt_max_deg < 60.0, "must be in (0, 60)")?;
-        check("mocap_latency_s", (0.0..=0.5).contains(&self.mocap_latency_s), "must be in [0, 0.5]")?;
-        check("mocap_dropout_prob", (0.0..=1.0).contains(&self.mocap_dropout_prob), "must be in [0, 1]")?;
-        self.mocap_delivery.validate()?;
-        for f in &self.mocap_faults {
-            f.validate().map_err(|why| ("mocap_faults", why))?;
+        c.require("truth_hz", divides, "must divide physics_hz");
+        c.range("gust_n", self.gust_n, 0.0, 1.0);
+        c.above("gust_tau_s", self.gust_tau_s, 0.0, 100.0);
+        c.above("tilt_max_deg", self.tilt_max_deg, 0.0, 59.0);
+        c.range("mocap_latency_s", self.mocap_latency_s, 0.0, 0.5);
+        c.range("mocap_dropout_prob", self.mocap_dropout_prob, 0.0, 1.0);
+        c.section("mocap_delivery", |c| self.mocap_delivery.check(c));
+        for (k, f) in self.mocap_faults.iter().enumerate() {
+            c.section(&format!("mocap_faults[{k}]"), |c| f.check(c));
         }
-        for f in &self.push_faults {
-            f.validate().map_err(|why| ("push_faults", why))?;
+        for (k, f) in self.push_faults.iter().enumerate() {
+            c.section(&format!("push_faults[{k}]"), |c| f.check(c));
         }
-        for f in &self.link_faults {
-            f.validate().map_err(|why| ("link_faults", why))?;
+        for (k, f) in self.link_faults.iter().enumerate() {
+            c.section(&format!("link_faults[{k}]"), |c| f.check(c));
         }
-        self.battery.validate().map_err(|(key, why)| ("battery", format!("{key}: {why}")))?;
-        Ok(())
+        c.section("battery", |c| self.battery.check(c));
     }
 
     /// Every rigid-body name the settings refer to, with its key (`mocap_faults[0]`,
@@ -149,10 +155,10 @@ mod tests {
             link_faults: vec![LinkFault { body: "cf2".into(), at_s: 1.0, duration_s: 0.0 }],
             ..SitlConfig::default()
         };
-        assert_eq!(bad.validate().unwrap_err().0, "link_faults");
+        assert_eq!(bad.validate().unwrap_err().0, "link_faults[0].duration_s");
         let bad = SitlConfig { battery: BatterySim { min_v: 5.0, ..BatterySim::default() }, ..SitlConfig::default() };
         let (key, why) = bad.validate().unwrap_err();
-        assert!(key == "battery" && why.starts_with("min_v:"), "{key}: {why}");
+        assert!(key == "battery.min_v" && why.starts_with("must be in"), "{key}: {why}");
         let ok = SitlConfig {
             link_faults: vec![LinkFault { body: "cf2".into(), at_s: 1.0, duration_s: 2.0 }],
             ..SitlConfig::default()

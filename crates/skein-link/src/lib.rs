@@ -9,7 +9,7 @@ pub mod crtp;
 pub mod mav;
 mod uri;
 
-pub use uri::{LinkUri, UriError};
+pub use uri::{LinkUri, RadioRate, UriError};
 
 use skein_types::Setpoint;
 

@@ -26,7 +26,8 @@ pub enum RadioRate {
 }
 
 impl RadioRate {
-    fn as_str(self) -> &'static str {
+    /// As written in a URI (`250K`, `1M`, `2M`).
+    pub fn as_str(self) -> &'static str {
         match self {
             Self::R250K => "250K",
             Self::R1M => "1M",

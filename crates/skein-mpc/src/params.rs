@@ -1,7 +1,7 @@
 //! Tuning parameters of the point-to-point DMPC (poster Table 1 plus the safety choices).
 
 use serde::{Deserialize, Serialize};
-use skein_types::Vec3;
+use skein_types::{Vec3, checks::Checks};
 
 /// Parameters of [`crate::DmpcController`]. Defaults are the poster's Table 1 where it has
 /// a value, and the documented choices of `docs/dmpc.md` where it does not.
@@ -177,22 +177,10 @@ mod vec3 {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{field}: {reason}")]
 pub struct ParamError {
-    /// Field name as in the config (`mpc.<field>`).
-    pub field: &'static str,
+    /// Field name as in the config (`<field>` of `[mpc]`, or `workspace`).
+    pub field: String,
     /// What is wrong.
     pub reason: String,
-}
-
-fn err(field: &'static str, reason: impl Into<String>) -> ParamError {
-    ParamError { field, reason: reason.into() }
-}
-
-fn positive(field: &'static str, v: f64) -> Result<(), ParamError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and > 0, got {v}"))) }
-}
-
-fn non_negative(field: &'static str, v: f64) -> Result<(), ParamError> {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and >= 0, got {v}"))) }
 }
 
 impl DmpcParams {
@@ -208,60 +196,60 @@ impl DmpcParams {
 
     /// Check every parameter; the first problem found is returned.
     pub fn validate(&self) -> Result<(), ParamError> {
-        positive("h_s", self.h_s)?;
-        if self.horizon_steps == 0 {
-            return Err(err("horizon_steps", "must be >= 1"));
-        }
-        if self.degree < 2 {
-            return Err(err("degree", "must be >= 2: the input is the second derivative"));
-        }
-        if self.n_ctrl < self.degree + 1 {
-            return Err(err("n_ctrl", format!("must be >= degree + 1 = {}", self.degree + 1)));
-        }
-        for (field, v) in [("q_pos", self.q_pos), ("r_acc", self.r_acc)] {
-            v.iter().try_for_each(|x| non_negative(field, *x))?;
-        }
-        if self.r_acc.iter().all(|&x| x == 0.0) && self.q_pos.iter().all(|&x| x == 0.0) {
-            return Err(err("q_pos", "q_pos and r_acc are all zero: nothing to optimise"));
-        }
-        non_negative("q_acc", self.q_acc)?;
-        non_negative("q_vel_end", self.q_vel_end)?;
-        positive("eta", self.eta)?;
-        non_negative("slack_linear", self.slack_linear)?;
-        non_negative("slack_near_s", self.slack_near_s)?;
-        positive("slack_near_weight", self.slack_near_weight)?;
-        if !(0.0..=90.0).contains(&self.normal_turn_max_deg) {
-            return Err(err("normal_turn_max_deg", "must be within [0, 90] degrees"));
-        }
-        positive("r_min_m", self.r_min_m)?;
-        non_negative("margin_m", self.margin_m)?;
-        non_negative("detect_margin_m", self.detect_margin_m)?;
-        positive("z_scale", self.z_scale)?;
-        self.acc_max_mps2.iter().try_for_each(|x| positive("acc_max_mps2", *x))?;
-        self.vel_max_mps.iter().try_for_each(|x| positive("vel_max_mps", *x))?;
-        non_negative("workspace_margin_m", self.workspace_margin_m)?;
+        let mut c = Checks::new();
+        self.check(&mut c);
+        self.check_workspace(&mut c);
+        c.first().map_err(|p| ParamError { field: p.key, reason: p.reason })
+    }
+
+    /// Check every parameter of `[mpc]` against its documented range.
+    pub fn check(&self, c: &mut Checks) {
+        c.range("h_s", self.h_s, 0.01, 2.0);
+        c.count("horizon_steps", self.horizon_steps as u64, 1, 100);
+        c.count("degree", self.degree as u64, 2, 9);
+        c.count("n_ctrl", self.n_ctrl as u64, self.degree as u64 + 1, 64);
+        c.range3("q_pos", self.q_pos.into(), 0.0, 1e6);
+        c.range3("r_acc", self.r_acc.into(), 0.0, 1e6);
+        let nothing = self.r_acc.iter().all(|&x| x == 0.0) && self.q_pos.iter().all(|&x| x == 0.0);
+        c.require("q_pos", !nothing, "q_pos and r_acc are all zero: nothing to optimise");
+        c.range("q_acc", self.q_acc, 0.0, 1e6);
+        c.range("q_vel_end", self.q_vel_end, 0.0, 1e6);
+        c.above("eta", self.eta, 0.0, 1e9);
+        c.range("slack_linear", self.slack_linear, 0.0, 1e9);
+        c.range("slack_near_s", self.slack_near_s, 0.0, 60.0);
+        c.above("slack_near_weight", self.slack_near_weight, 0.0, 1e6);
+        c.range("normal_turn_max_deg", self.normal_turn_max_deg, 0.0, 90.0);
+        c.above("r_min_m", self.r_min_m, 0.0, 10.0);
+        c.range("margin_m", self.margin_m, 0.0, 5.0);
+        c.range("detect_margin_m", self.detect_margin_m, 0.0, 10.0);
+        c.above("z_scale", self.z_scale, 0.0, 10.0);
+        c.above3("acc_max_mps2", self.acc_max_mps2.into(), 0.0, 50.0);
+        c.above3("vel_max_mps", self.vel_max_mps.into(), 0.0, 50.0);
+        c.range("workspace_margin_m", self.workspace_margin_m, 0.0, 10.0);
+        c.range("right_hand_deg", self.right_hand_deg, -59.0, 59.0);
+        c.range("deadlock_speed_mps", self.deadlock_speed_mps, 0.0, 10.0);
+        c.range("deadlock_dist_m", self.deadlock_dist_m, 0.0, 100.0);
+        c.count("deadlock_rounds", u64::from(self.deadlock_rounds), 0, 1000);
+        c.range("deadlock_offset_m", self.deadlock_offset_m, 0.0, 10.0);
+        c.range("give_way_hold_s", self.give_way_hold_s, 0.0, 60.0);
+        c.range("give_way_clearance_m", self.give_way_clearance_m, 0.0, 10.0);
+        c.range("give_way_near_m", self.give_way_near_m, 0.0, 100.0);
+        c.above("replan_pos_m", self.replan_pos_m, 0.0, 10.0);
+        c.above("replan_vel_mps", self.replan_vel_mps, 0.0, 10.0);
+        c.section("solver", |c| {
+            c.above("tol", self.solver.tol, 0.0, 1e-2);
+            c.count("max_iter", u64::from(self.solver.max_iter), 1, 10_000);
+        });
+    }
+
+    /// Check the workspace corners (key `workspace`): within 10 km, room for the margins.
+    pub fn check_workspace(&self, c: &mut Checks) {
         for d in 0..3 {
             let (lo, hi) = (self.workspace_min[d], self.workspace_max[d]);
-            if !(lo.is_finite() && hi.is_finite() && hi - lo > 2.0 * self.workspace_margin_m) {
-                return Err(err("workspace", format!("axis {d}: need min + 2 margin < max, got [{lo}, {hi}]")));
-            }
+            let finite = lo.abs() <= 1e4 && hi.abs() <= 1e4;
+            let why = format!("axis {d}: need |corner| <= 10 km and min + 2 margin < max, got [{lo}, {hi}]");
+            c.require("workspace", finite && hi - lo > 2.0 * self.workspace_margin_m, why);
         }
-        if !(self.right_hand_deg.is_finite() && self.right_hand_deg.abs() < 60.0) {
-            return Err(err("right_hand_deg", "must be within (-60, 60) degrees"));
-        }
-        non_negative("deadlock_speed_mps", self.deadlock_speed_mps)?;
-        non_negative("deadlock_dist_m", self.deadlock_dist_m)?;
-        non_negative("deadlock_offset_m", self.deadlock_offset_m)?;
-        non_negative("give_way_hold_s", self.give_way_hold_s)?;
-        non_negative("give_way_clearance_m", self.give_way_clearance_m)?;
-        non_negative("give_way_near_m", self.give_way_near_m)?;
-        positive("replan_pos_m", self.replan_pos_m)?;
-        positive("replan_vel_mps", self.replan_vel_mps)?;
-        positive("solver.tol", self.solver.tol)?;
-        if self.solver.max_iter == 0 {
-            return Err(err("solver.max_iter", "must be >= 1"));
-        }
-        Ok(())
     }
 }
 

@@ -57,6 +57,9 @@ impl ConfigKind {
     }
 }
 
+/// Most steps a formation flight may have (an hour at 0.05 s is 72,000).
+pub const MAX_STEPS: usize = 200_000;
+
 /// True if the file at `path` is a formation config.
 pub fn is_formation_config(path: &Path) -> bool {
     ConfigKind::of_file(path) == ConfigKind::Formation
@@ -65,7 +68,7 @@ pub fn is_formation_config(path: &Path) -> bool {
 /// Read and validate a scenario file on its own (`skein validate` of `configs/formation/scenario-*.toml`).
 pub fn load_scenario(path: &Path) -> Result<(ScenarioSpec, Scenario), ConfigError> {
     let file = path.display().to_string();
-    let err = |key: &str, reason: String| ConfigError { file: file.clone(), key: key.into(), line_col: None, reason };
+    let err = |key: &str, reason: String| ConfigError::new(&file, key, reason);
     let text = std::fs::read_to_string(path).map_err(|e| err("", format!("cannot read: {e}")))?;
     let spec: ScenarioSpec = parse_toml(&text, &file)?;
     if !(spec.dt_s.is_finite() && spec.dt_s > 0.0) {
@@ -104,8 +107,7 @@ impl FormationConfig {
     /// Parse and validate config text; `file` names it in errors, `dir` is where
     /// `scenario_file` is looked for, `name` is the config's name.
     pub fn parse(text: &str, file: &str, dir: &Path, name: &str) -> Result<Self, ConfigError> {
-        let err =
-            |key: &str, reason: String| ConfigError { file: file.into(), key: key.into(), line_col: None, reason };
+        let err = |key: &str, reason: String| ConfigError::new(file, key, reason);
         let spec: FormationFlightSpec = parse_toml(text, file)?;
         spec.validate().map_err(|e| match e {
             FlightSpecError::Mode(m) => {
@@ -133,20 +135,24 @@ impl FormationConfig {
 
     /// Everything the closed loop would refuse, named by file and key.
     fn check(&self, file: &str) -> Result<(), ConfigError> {
-        let at = |file: &str, key: &str, reason: String| ConfigError {
-            file: file.into(),
-            key: key.into(),
-            line_col: None,
-            reason,
-        };
+        let at = |file: &str, key: &str, reason: String| ConfigError::new(file, key, reason);
         // Scenario problems are in the scenario file, or under `scenario.` inline.
         let (sfile, prefix) = match &self.scenario_path {
             Some(p) => (p.display().to_string(), ""),
             None => (file.to_string(), "scenario."),
         };
         let s = &self.scenario;
-        if !(s.dt_s.is_finite() && s.dt_s > 0.0) {
-            return Err(at(&sfile, &format!("{prefix}dt_s"), ScenarioError::TimeStep.to_string()));
+        if !(s.dt_s.is_finite() && (1e-3..=1.0).contains(&s.dt_s)) {
+            let why = format!("{} (in [0.001, 1] s)", ScenarioError::TimeStep);
+            return Err(at(&sfile, &format!("{prefix}dt_s"), why));
+        }
+        if self.spec.duration_s.is_some_and(|d| d > 3600.0) {
+            return Err(at(file, "duration_s", "must be in (0, 3600] s".into()));
+        }
+        match self.steps() {
+            Ok(n) if n <= MAX_STEPS => {}
+            Ok(n) => return Err(at(&sfile, &format!("{prefix}trajectory"), format!("{n} steps: at most {MAX_STEPS}"))),
+            Err(e) => return Err(at(&sfile, &format!("{prefix}trajectory"), e.to_string())),
         }
         match &self.spec.formation {
             Some(f) => Formation::from_spec(f).map(drop).map_err(|e| at(file, "formation", e.to_string()))?,
@@ -179,12 +185,10 @@ impl FormationConfig {
 
     /// The closed-loop experiment, recording every step.
     pub fn closed_loop(&self) -> Result<ClosedLoopConfig, ConfigError> {
-        let mut cfg = self.spec.closed_loop(self.scenario.clone()).map_err(|e| ConfigError {
-            file: self.name.clone(),
-            key: String::new(),
-            line_col: None,
-            reason: e.to_string(),
-        })?;
+        let mut cfg = self
+            .spec
+            .closed_loop(self.scenario.clone())
+            .map_err(|e| ConfigError::new(&self.name, "", e.to_string()))?;
         cfg.record = true;
         Ok(cfg)
     }

@@ -2,6 +2,7 @@
 //! PX4/ArduPilot vehicle its pack voltage and remaining charge (SYS_STATUS).
 
 use serde::{Deserialize, Serialize};
+use skein_types::checks::Checks;
 
 use crate::ConfigError;
 
@@ -68,29 +69,21 @@ impl BatteryThresholds {
         }
     }
 
-    /// Check the ranges (`critical < warn`).
+    /// Check the ranges (`critical < warn`); the first problem is returned.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ok_v = |v: f64| v.is_finite() && (2.5..=4.4).contains(&v);
-        if !(ok_v(self.warn_cell_v) && ok_v(self.critical_cell_v) && self.critical_cell_v < self.warn_cell_v) {
-            return Err(ConfigError {
-                key: "battery.warn_cell_v",
-                reason: format!(
-                    "need 2.5 <= critical_cell_v < warn_cell_v <= 4.4, got {} and {}",
-                    self.critical_cell_v, self.warn_cell_v
-                ),
-            });
-        }
-        let ok_p = |p: f64| p.is_finite() && (0.0..=100.0).contains(&p);
-        if !(ok_p(self.warn_pct) && ok_p(self.critical_pct) && self.critical_pct < self.warn_pct) {
-            return Err(ConfigError {
-                key: "battery.warn_pct",
-                reason: format!(
-                    "need 0 <= critical_pct < warn_pct <= 100, got {} and {}",
-                    self.critical_pct, self.warn_pct
-                ),
-            });
-        }
-        Ok(())
+        let mut c = Checks::new();
+        c.section("battery", |c| self.check(c));
+        c.first().map_err(|p| ConfigError { key: p.key, reason: p.reason })
+    }
+
+    /// Check every key against its documented range (keys as in `battery`).
+    pub fn check(&self, c: &mut Checks) {
+        c.range("warn_cell_v", self.warn_cell_v, 2.5, 4.4);
+        c.range("critical_cell_v", self.critical_cell_v, 2.5, 4.4);
+        c.require("warn_cell_v", self.critical_cell_v < self.warn_cell_v, "must be above critical_cell_v");
+        c.range("warn_pct", self.warn_pct, 0.0, 100.0);
+        c.range("critical_pct", self.critical_pct, 0.0, 100.0);
+        c.require("warn_pct", self.critical_pct < self.warn_pct, "must be above critical_pct");
     }
 }
 

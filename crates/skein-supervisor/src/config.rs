@@ -1,6 +1,7 @@
 //! `[safety]`: the thresholds of the safety ladder.
 
 use serde::{Deserialize, Serialize};
+use skein_types::checks::Checks;
 
 use crate::BatteryThresholds;
 
@@ -78,38 +79,41 @@ impl Default for SafetyConfig {
 #[error("{key}: {reason}")]
 pub struct ConfigError {
     /// The key (`mocap_land_s`).
-    pub key: &'static str,
+    pub key: String,
     /// Why.
     pub reason: String,
 }
 
 impl SafetyConfig {
-    /// Check every key's documented range.
+    /// Check every key's documented range; the first problem is returned.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let check = |key: &'static str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(ConfigError { key, reason: format!("must be in [{lo}, {hi}], got {v}") })
-            }
-        };
-        check("mocap_hold_s", self.mocap_hold_s, 0.01, 5.0)?;
-        check("mocap_land_s", self.mocap_land_s, self.mocap_hold_s, 10.0)?;
-        check("estimate_speed_max_mps", self.estimate_speed_max_mps, 0.5, 50.0)?;
-        check("link_timeout_s", self.link_timeout_s, 0.05, 10.0)?;
-        check("geofence_margin_m", self.geofence_margin_m, 0.0, 10.0)?;
-        check("hard_fence_margin_m", self.hard_fence_margin_m, self.geofence_margin_m, 20.0)?;
-        check("solver_hold_rounds", f64::from(self.solver_hold_rounds), 1.0, 1000.0)?;
-        check("solver_land_s", self.solver_land_s, 0.0, 60.0)?;
-        check("takeoff_tol_m", self.takeoff_tol_m, 0.01, 2.0)?;
-        check("takeoff_timeout_s", self.takeoff_timeout_s, 0.0, 60.0)?;
-        check("touchdown_height_m", self.touchdown_height_m, 0.0, 1.0)?;
-        check("touchdown_speed_mps", self.touchdown_speed_mps, 0.0, 2.0)?;
-        check("landing_time_limit_s", self.landing_time_limit_s, 0.0, 60.0)?;
-        check("stop_timeout_s", self.stop_timeout_s, 0.1, 60.0)?;
-        check("lost_margin_m", self.lost_margin_m, 0.0, 5.0)?;
-        check("drift_accel_mps2", self.drift_accel_mps2, 0.0, 20.0)?;
-        check("drift_radius_max_m", self.drift_radius_max_m, 0.0, 10.0)?;
-        self.battery.validate()
+        let mut c = Checks::new();
+        self.check(&mut c);
+        c.first().map_err(|p| ConfigError { key: p.key, reason: p.reason })
+    }
+
+    /// Check every key against its documented range (keys as in `[safety]`).
+    pub fn check(&self, c: &mut Checks) {
+        c.range("mocap_hold_s", self.mocap_hold_s, 0.01, 5.0);
+        c.range("mocap_land_s", self.mocap_land_s, 0.01, 10.0);
+        c.require("mocap_land_s", self.mocap_land_s >= self.mocap_hold_s, "must be >= mocap_hold_s");
+        c.range("estimate_speed_max_mps", self.estimate_speed_max_mps, 0.5, 50.0);
+        c.range("link_timeout_s", self.link_timeout_s, 0.05, 10.0);
+        c.range("geofence_margin_m", self.geofence_margin_m, 0.0, 10.0);
+        c.range("hard_fence_margin_m", self.hard_fence_margin_m, 0.0, 20.0);
+        let fences = self.hard_fence_margin_m >= self.geofence_margin_m;
+        c.require("hard_fence_margin_m", fences, "must be >= geofence_margin_m");
+        c.count("solver_hold_rounds", u64::from(self.solver_hold_rounds), 1, 1000);
+        c.range("solver_land_s", self.solver_land_s, 0.0, 60.0);
+        c.range("takeoff_tol_m", self.takeoff_tol_m, 0.01, 2.0);
+        c.range("takeoff_timeout_s", self.takeoff_timeout_s, 0.0, 60.0);
+        c.range("touchdown_height_m", self.touchdown_height_m, 0.0, 1.0);
+        c.range("touchdown_speed_mps", self.touchdown_speed_mps, 0.0, 2.0);
+        c.range("landing_time_limit_s", self.landing_time_limit_s, 0.0, 60.0);
+        c.range("stop_timeout_s", self.stop_timeout_s, 0.1, 60.0);
+        c.range("lost_margin_m", self.lost_margin_m, 0.0, 5.0);
+        c.range("drift_accel_mps2", self.drift_accel_mps2, 0.0, 20.0);
+        c.range("drift_radius_max_m", self.drift_radius_max_m, 0.0, 10.0);
+        c.section("battery", |c| self.battery.check(c));
     }
 }

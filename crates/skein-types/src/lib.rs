@@ -3,6 +3,8 @@
 //! Frames: the world frame is z-up ENU (metres); `_world` fields are expressed in it.
 //! Time: `u64` nanoseconds (`t_ns`) on the station's clock, wall or simulated.
 
+pub mod checks;
+
 use std::{fmt, future::Future, pin::Pin};
 
 pub use nalgebra::{UnitQuaternion, Vector3};

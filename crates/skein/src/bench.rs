@@ -7,12 +7,9 @@ use std::{
 
 use anyhow::{Context, Result, bail};
 use clap::Subcommand;
-use skein_station::{
-    FlightConfig,
-    bench::{SizeResult, TransitionSpec, run_transitions},
-};
+use skein_station::bench::{SizeResult, TransitionSpec, run_transitions};
 
-use crate::{BENCH_CONFIG, DEFAULT_CONFIG, write_json};
+use crate::{BENCH_CONFIG, DEFAULT_CONFIG, LAB_CONFIG, shipped, write_json};
 
 #[derive(Subcommand)]
 pub(crate) enum BenchCmd {
@@ -30,7 +27,7 @@ pub(crate) enum BenchCmd {
     /// per rung of the safety ladder, over onsets sweeping the link tick's phase.
     Faults {
         /// The lab config flown (its mocap is made in-process).
-        #[arg(long, default_value = "configs/sim/lab-4.toml")]
+        #[arg(long, default_value = LAB_CONFIG)]
         config: PathBuf,
         /// Flights per fault.
         #[arg(long, default_value_t = 20)]
@@ -188,7 +185,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
 
 fn console(config: &Path, json: Option<&Path>) -> Result<()> {
     use std::sync::atomic::{AtomicBool, Ordering};
-    let cfg = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let cfg = shipped::load(config).map_err(anyhow::Error::msg)?;
     let options = skein_station::SimOptions { realtime: true, ..skein_station::SimOptions::default() };
     let quiet = tracing::subscriber::NoSubscriber::default();
     let plain =
@@ -246,7 +243,7 @@ fn faults(config: &Path, onsets: usize, json: Option<&Path>) -> Result<()> {
     if onsets == 0 {
         bail!("--onsets must be at least 1");
     }
-    let template = FlightConfig::load(config).map_err(anyhow::Error::msg)?;
+    let template = shipped::load(config).map_err(anyhow::Error::msg)?;
     let bar = indicatif::ProgressBar::new((2 * onsets) as u64);
     // The flights' own warnings (every fault is one) would bury the figures.
     let quiet = tracing::subscriber::NoSubscriber::default();
@@ -276,7 +273,7 @@ fn faults(config: &Path, onsets: usize, json: Option<&Path>) -> Result<()> {
 }
 
 fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: Option<&Path>) -> Result<()> {
-    let template = FlightConfig::load_template(config).map_err(anyhow::Error::msg)?;
+    let template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
     let spec = TransitionSpec::default();
     let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
     bar.set_style(
@@ -333,7 +330,7 @@ fn links(drones: usize, seconds: f64, json: Option<&Path>) -> Result<()> {
 }
 
 fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
-    let template = FlightConfig::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
+    let template = shipped::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
     let results = skein_station::bench_logging::run_logging(&template, agents, dir)?;
     say!(
         "{:>6} {:>9} {:>10} {:>10} {:>14} {:>16} {:>14}",

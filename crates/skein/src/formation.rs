@@ -124,12 +124,7 @@ pub(crate) fn validate(path: &Path) -> Result<String, ConfigError> {
         ));
     }
     let cfg = FormationConfig::load(path)?;
-    let steps = cfg.steps().map_err(|e| ConfigError {
-        file: path.display().to_string(),
-        key: "scenario".into(),
-        line_col: None,
-        reason: e.to_string(),
-    })?;
+    let steps = cfg.steps().map_err(|e| ConfigError::new(&path.display().to_string(), "scenario", e.to_string()))?;
     Ok(format!(
         "formation, {}, leader + {} followers, {steps} steps",
         cfg.spec.controller.name(),

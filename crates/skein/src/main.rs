@@ -22,12 +22,11 @@ macro_rules! say {
 mod bench;
 mod bench_formation;
 mod formation;
+mod shipped;
 mod watch;
 
 /// The default flight: the poster's 10-drone transition.
-pub(crate) const DEFAULT_CONFIG: &str = "configs/sim/poster-10.toml";
-/// Template of the transitions benchmark.
-pub(crate) const BENCH_CONFIG: &str = "configs/bench/transitions.toml";
+pub(crate) use shipped::{BENCH_CONFIG, DEFAULT_CONFIG, LAB_CONFIG};
 
 #[derive(Parser)]
 #[command(name = "skein", version, about = "Fly a drone swarm with distributed MPC")]
@@ -134,8 +133,11 @@ enum Cmd {
     /// Check configs and report every problem with file, key and reason.
     Validate {
         /// Config files.
-        #[arg(required = true)]
+        #[arg(required_unless_present = "ranges")]
         configs: Vec<PathBuf>,
+        /// Print every swarm-config key's valid range (as checked) instead.
+        #[arg(long)]
+        ranges: bool,
     },
     /// Benchmarks.
     Bench {
@@ -257,7 +259,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
-        Cmd::Validate { configs } => validate(&configs),
+        Cmd::Validate { ranges: true, .. } => print_ranges(),
+        Cmd::Validate { configs, .. } => validate(&configs),
         Cmd::Bench { bench } => bench::run(bench),
     }
 }
@@ -312,7 +315,7 @@ enum Transport {
 /// A swarm config; a formation config or scenario is refused, naming what to do instead.
 fn load_swarm(config: &Path, command: &str) -> Result<FlightConfig> {
     match ConfigKind::of_file(config) {
-        ConfigKind::Swarm => FlightConfig::load(config).map_err(anyhow::Error::msg),
+        ConfigKind::Swarm => shipped::load(config).map_err(anyhow::Error::msg),
         ConfigKind::Formation => bail!(
             "{} is a formation config: `skein {command}` takes swarm configs; formation flights fly in SITL \
              with `skein sim {}`",
@@ -471,6 +474,16 @@ fn print_summary(s: &Summary, r_min: f64) -> Result<()> {
     Ok(())
 }
 
+/// `skein validate --ranges`: every key and its range, as `validate` checks them.
+fn print_ranges() -> Result<()> {
+    let ranges = FlightConfig::ranges();
+    let width = ranges.iter().map(|r| r.key.len()).max().unwrap_or(0);
+    for r in ranges {
+        say!("{:width$}  {}", r.key, r.range);
+    }
+    Ok(())
+}
+
 fn validate(configs: &[PathBuf]) -> Result<()> {
     let mut bad = 0;
     for path in configs {
@@ -484,7 +497,12 @@ fn validate(configs: &[PathBuf]) -> Result<()> {
             }
             continue;
         }
-        match FlightConfig::load(path) {
+        match shipped::load_template(path) {
+            Ok(cfg) if cfg.drones.is_empty() => say!(
+                "{}: ok as a template ({}, no drones: `skein bench transitions --config` supplies them; `sim` and `fly` need [[drones]])",
+                path.display(),
+                cfg.name
+            ),
             Ok(cfg) => say!("{}: ok ({}, {} drones)", path.display(), cfg.name, cfg.drones.len()),
             Err(e) => {
                 eprintln!("{e}");

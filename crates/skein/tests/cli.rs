@@ -142,10 +142,59 @@ fn validate_names_file_line_key_and_reason() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("bad.toml:9:1: `mpc.speed`: unknown field `speed`"), "{stderr}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("poster-10.toml: ok"));
-    // Fix the first problem: the next one is reported, naming the drone.
-    std::fs::write(&bad, text.replacen("goal = [-1.5, 0.0, 1.0]", "goal = [-1.5, 0.0, 9.0]", 1)).unwrap();
-    let stderr = String::from_utf8_lossy(&skein(&["validate", bad.to_str().unwrap()]).stderr).into_owned();
-    assert!(stderr.contains("`drones[0].goal`") && stderr.contains("outside the workspace"), "{stderr}");
+    // Fix the type error: every range problem is reported, each with its line.
+    let ranges = text
+        .replacen("goal = [-1.5, 0.0, 1.0]", "goal = [-1.5, 0.0, 9.0]", 1)
+        .replacen("max_time_s = 30.0", "max_time_s = 2e10", 1)
+        .replacen("n_ctrl = 5 ", "n_ctrl = 4000000000 ", 1);
+    std::fs::write(&bad, ranges).unwrap();
+    let out = skein(&["validate", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let lines: Vec<_> = stderr.lines().filter(|l| l.contains("bad.toml:")).collect();
+    assert_eq!(lines.len(), 3, "{stderr}");
+    assert!(lines[0].contains(":10:") && lines[0].contains("`mpc.n_ctrl`: must be an integer in [4, 64]"), "{stderr}");
+    assert!(lines[1].contains("`mission.max_time_s`: must be in (0, 3600]"), "{stderr}");
+    assert!(lines[2].contains("`drones[0].goal`") && lines[2].contains("outside the workspace"), "{stderr}");
+}
+
+#[test]
+fn every_shipped_config_validates_and_the_documented_ranges_are_the_checked_ones() {
+    let mut configs: Vec<String> = Vec::new();
+    for dir in ["configs/sim", "configs/sitl", "configs/bench", "configs/formation"] {
+        for e in std::fs::read_dir(root().join(dir)).unwrap() {
+            configs.push(format!("{dir}/{}", e.unwrap().file_name().to_string_lossy()));
+        }
+    }
+    let mut args = vec!["validate"];
+    args.extend(configs.iter().map(String::as_str));
+    let out = skein(&args);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("transitions.toml: ok as a template"), "{stdout}");
+    let ranges = skein(&["validate", "--ranges"]);
+    let printed = String::from_utf8_lossy(&ranges.stdout);
+    let doc = std::fs::read_to_string(root().join("docs/configs.md")).unwrap();
+    let documented =
+        doc.split("<!-- ranges:begin -->\n```\n").nth(1).and_then(|d| d.split("```\n<!-- ranges:end -->").next());
+    assert_eq!(documented, Some(printed.as_ref()), "docs/configs.md is stale: paste `skein validate --ranges`");
+}
+
+#[test]
+fn the_default_flight_runs_from_any_directory() {
+    let elsewhere = scratch("elsewhere");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_skein")).args(["sim", "--no-log"]).current_dir(&elsewhere).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("poster-10 (10 drones") && stdout.contains("reached      10/10"), "{stdout}");
+    let out = Command::new(env!("CARGO_BIN_EXE_skein"))
+        .args(["validate", "configs/sim/poster-10.toml"])
+        .current_dir(&elsewhere)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
 #[test]

@@ -167,12 +167,15 @@ impl Default for DmpcParams {
     }
 }
 
+/// Longest prediction horizon (steps).
+pub const MAX_HORIZON: usize = 200;
+
 impl DmpcParams {
     /// Validate.
     pub fn validate(&self) -> Result<(), ControlError> {
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        if self.horizon == 0 {
-            return Err(ControlError::InvalidParam("horizon"));
+        if !(1..=MAX_HORIZON).contains(&self.horizon) {
+            return Err(ControlError::InvalidParam("horizon (1 to 200 steps)"));
         }
         if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
             return Err(ControlError::InvalidParam("dt_s"));
@@ -188,8 +191,8 @@ impl DmpcParams {
         if !(nonneg(self.tilt_max_rad) && nonneg(lo) && hi.is_finite() && lo < hi) {
             return Err(ControlError::InvalidParam("input bounds"));
         }
-        if self.sqp_iterations == 0 || !self.yaw_ref_rad.is_finite() {
-            return Err(ControlError::InvalidParam("sqp_iterations/yaw_ref_rad"));
+        if !(1..=100).contains(&self.sqp_iterations) || !self.yaw_ref_rad.is_finite() {
+            return Err(ControlError::InvalidParam("sqp_iterations (1 to 100)/yaw_ref_rad"));
         }
         Ok(())
     }

@@ -1,5 +1,6 @@
 //! Flight configs: TOML in, validated [`FlightConfig`] out, or an error naming file, key and reason.
 
+mod locate;
 mod sections;
 
 pub use sections::{BusConfig, FlyConfig, LinkConfig, MissionConfig, MocapConfig, MocapKind, StartOn};
@@ -11,10 +12,15 @@ use serde::Deserialize;
 use skein_link::LinkUri;
 use skein_mpc::DmpcParams;
 use skein_sitl::SitlConfig;
-use skein_types::{Vec3, ellipsoidal_distance};
+use skein_types::{
+    Vec3,
+    checks::{Checks, Problem},
+    ellipsoidal_distance,
+};
 
-/// A config problem: where and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// A config problem: where and why; a file with several problems gives the first (in file
+/// order) with the others in `also`.
+#[derive(Debug, Clone, Default, PartialEq, thiserror::Error)]
 pub struct ConfigError {
     /// File the config came from (or `<string>`).
     pub file: String,
@@ -24,18 +30,54 @@ pub struct ConfigError {
     pub line_col: Option<(usize, usize)>,
     /// What is wrong.
     pub reason: String,
+    /// The file's further problems, in file order (each with an empty `also`).
+    pub also: Vec<ConfigError>,
+}
+
+impl ConfigError {
+    /// A problem at `key` of `file`, no position known.
+    pub fn new(file: &str, key: &str, reason: impl Into<String>) -> Self {
+        Self { file: file.into(), key: key.into(), reason: reason.into(), ..Self::default() }
+    }
+
+    /// Every problem, this one first.
+    pub fn all(&self) -> impl Iterator<Item = &ConfigError> {
+        std::iter::once(self).chain(&self.also)
+    }
+
+    /// Problems of one file, located in `text` and sorted by position (none: `None`).
+    fn gather(text: &str, mut list: Vec<ConfigError>) -> Option<Self> {
+        for e in &mut list {
+            if e.line_col.is_none() && !e.key.is_empty() {
+                e.line_col = locate::locate(text, &e.key);
+            }
+        }
+        list.sort_by_key(|e| e.line_col.unwrap_or((usize::MAX, 0)));
+        if list.is_empty() {
+            return None;
+        }
+        let mut first = list.remove(0);
+        first.also = list;
+        Some(first)
+    }
 }
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.file)?;
-        if let Some((l, c)) = self.line_col {
-            write!(f, ":{l}:{c}")?;
+        for (i, e) in self.all().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{}", e.file)?;
+            if let Some((l, c)) = e.line_col {
+                write!(f, ":{l}:{c}")?;
+            }
+            if !e.key.is_empty() {
+                write!(f, ": `{}`", e.key)?;
+            }
+            write!(f, ": {}", e.reason)?;
         }
-        if !self.key.is_empty() {
-            write!(f, ": `{}`", self.key)?;
-        }
-        write!(f, ": {}", self.reason)
+        Ok(())
     }
 }
 
@@ -154,10 +196,15 @@ impl FlightConfig {
                 rigid_body: Some(d.rigid_body.to_string()),
             })
             .collect();
-        let err = |key: String, reason: String| ConfigError { file: self.name.clone(), key, line_col: None, reason };
-        let drones = validate_drones(&raw, &self.mpc, false).map_err(|(k, r)| err(k, r))?;
+        let mut c = Checks::new();
+        let drones = check_drones(&raw, &self.mpc, false, &mut c);
+        let problems: Vec<_> =
+            c.into_problems().into_iter().map(|p| ConfigError::new(&self.name, &p.key, p.reason)).collect();
+        if let Some(e) = ConfigError::gather("", problems) {
+            return Err(e);
+        }
         let mut cfg = Self { drones, ..self.clone() };
-        cfg.source_toml = cfg.to_toml().map_err(|r| err(String::new(), r))?;
+        cfg.source_toml = cfg.to_toml().map_err(|r| ConfigError::new(&self.name, "", r))?;
         Ok(cfg)
     }
 
@@ -206,12 +253,47 @@ impl FlightConfig {
         Self::parse_inner(text, file, default_name, false)
     }
 
+    /// Parse and validate a template's text (see [`Self::load_template`]).
+    pub fn parse_template(text: &str, file: &str, default_name: &str) -> Result<Self, ConfigError> {
+        Self::parse_inner(text, file, default_name, true)
+    }
+
     fn parse_inner(text: &str, file: &str, default_name: &str, template: bool) -> Result<Self, ConfigError> {
-        let err = |key: String, reason: String| ConfigError { file: file.to_string(), key, line_col: None, reason };
-        let raw: FileConfig = parse_toml(text, file)?;
-        let mut cfg = validate(raw, default_name, template).map_err(|(key, reason)| err(key, reason))?;
-        cfg.source_toml = text.to_string();
-        Ok(cfg)
+        let raw: FileConfig = parse_toml(text, file).map_err(|first| every_type_error(text, file).unwrap_or(first))?;
+        let (cfg, problems) = validate(raw, default_name, template);
+        let problems = problems.into_iter().map(|p| ConfigError::new(file, &p.key, p.reason)).collect();
+        if let Some(e) = ConfigError::gather(text, problems) {
+            return Err(e);
+        }
+        Ok(FlightConfig { source_toml: text.to_string(), ..cfg })
+    }
+
+    /// Every key's documented range, as `validate` checks it (on the defaults, with one drone).
+    pub fn ranges() -> Vec<skein_types::checks::Range> {
+        let raw = FileConfig {
+            name: None,
+            mpc: DmpcParams::default(),
+            workspace: WorkspaceSection { min: [-2.0, -2.0, 0.0], max: [2.0, 2.0, 2.0] },
+            bus: BusConfig::default(),
+            link: LinkConfig::default(),
+            mission: MissionConfig::default(),
+            mocap: MocapConfig::default(),
+            fly: FlyConfig::default(),
+            safety: SafetyConfig::default(),
+            sitl: SitlConfig::default(),
+            drones: Vec::new(),
+        };
+        let mut c = Checks::new();
+        check_sections(
+            &raw,
+            &DmpcParams {
+                workspace_min: Vec3::from(raw.workspace.min),
+                workspace_max: Vec3::from(raw.workspace.max),
+                ..raw.mpc.clone()
+            },
+            &mut c,
+        );
+        c.ranges().to_vec()
     }
 }
 
@@ -229,112 +311,137 @@ fn toml_error(file: &str, text: &str, key: &str, e: &toml::de::Error) -> ConfigE
         let before = &text[..s.start.min(text.len())];
         (before.matches('\n').count() + 1, before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1)
     });
-    ConfigError { file: file.to_string(), key: key.to_string(), line_col, reason: e.message().trim().to_string() }
+    ConfigError { line_col, ..ConfigError::new(file, key, e.message().trim()) }
 }
 
-type Invalid = (String, String);
-
-fn validate(raw: FileConfig, default_name: &str, template: bool) -> Result<FlightConfig, Invalid> {
-    let mpc =
-        DmpcParams { workspace_min: raw.workspace.min.into(), workspace_max: raw.workspace.max.into(), ..raw.mpc };
-    mpc.validate().map_err(|e| {
-        let key = match e.field {
-            "workspace" => "workspace".to_string(),
-            f => format!("mpc.{f}"),
+/// Every section's first type error (each section is read on its own), or `None` when the
+/// text is not TOML or no section has one.
+fn every_type_error(text: &str, file: &str) -> Option<ConfigError> {
+    use locate::type_errors as te;
+    let root = toml::de::DeTable::parse(text).ok()?;
+    let mut list = Vec::new();
+    for (k, v) in root.get_ref() {
+        let key: &str = k.get_ref();
+        let e = match key {
+            "name" => te::<String>(file, text, key, v),
+            "mpc" => te::<DmpcParams>(file, text, key, v),
+            "workspace" => te::<WorkspaceSection>(file, text, key, v),
+            "bus" => te::<BusConfig>(file, text, key, v),
+            "link" => te::<LinkConfig>(file, text, key, v),
+            "mission" => te::<MissionConfig>(file, text, key, v),
+            "mocap" => te::<MocapConfig>(file, text, key, v),
+            "fly" => te::<FlyConfig>(file, text, key, v),
+            "safety" => te::<SafetyConfig>(file, text, key, v),
+            "sitl" => te::<SitlConfig>(file, text, key, v),
+            "drones" => match v.get_ref() {
+                toml::de::DeValue::Array(a) => {
+                    list.extend(
+                        a.iter()
+                            .enumerate()
+                            .filter_map(|(i, d)| te::<DroneSection>(file, text, &format!("drones[{i}]"), d)),
+                    );
+                    None
+                }
+                _ => te::<Vec<DroneSection>>(file, text, key, v),
+            },
+            _ => {
+                let at = locate::line_col(text, k.span().start);
+                Some(ConfigError { line_col: Some(at), ..ConfigError::new(file, key, "unknown section") })
+            }
         };
-        (key, e.reason)
-    })?;
-    let bus = raw.bus;
-    if bus.delay_rounds > 1000 {
-        return Err(("bus.delay_rounds".into(), "must be <= 1000".into()));
+        list.extend(e);
     }
-    if !(0.0..=1.0).contains(&bus.drop_prob) {
-        return Err(("bus.drop_prob".into(), format!("must be in [0, 1], got {}", bus.drop_prob)));
+    if !root.get_ref().contains_key("workspace") {
+        list.push(ConfigError::new(file, "workspace", "missing section `[workspace]` (min and max corners, m)"));
     }
-    let rate = raw.link.setpoint_rate_hz;
-    if !(rate.is_finite() && rate >= 1.0 / mpc.h_s && rate <= 1000.0) {
-        return Err(("link.setpoint_rate_hz".into(), format!("must be in [1/h, 1000] = [{}, 1000]", 1.0 / mpc.h_s)));
-    }
-    validate_mission(&raw.mission)?;
-    let mc = raw.mocap;
-    if !(mc.rate_hz.is_finite() && mc.rate_hz >= 1.0 && mc.rate_hz <= raw.sitl.physics_hz) {
-        return Err(("mocap.rate_hz".into(), format!("must be in [1, sitl.physics_hz = {}]", raw.sitl.physics_hz)));
-    }
-    if !(mc.noise_m.is_finite() && mc.noise_m >= 0.0 && mc.noise_m < 0.1) {
-        return Err(("mocap.noise_m".into(), "must be in [0, 0.1)".into()));
-    }
-    if mc.kind != MocapKind::Sitl {
-        mc.server_addr().map_err(|why| ("mocap.server".to_string(), why))?;
-        mc.local_ip().map_err(|why| ("mocap.local".to_string(), why))?;
-    }
-    raw.fly.validate()?;
-    raw.safety.validate().map_err(|e| (format!("safety.{}", e.key), e.reason))?;
-    raw.sitl.validate().map_err(|(f, why)| (format!("sitl.{f}"), why))?;
-    let drones = validate_drones(&raw.drones, &mpc, template)?;
+    ConfigError::gather(text, list)
+}
+
+/// The config, and every problem found (the config is only meaningful when there are none).
+fn validate(raw: FileConfig, default_name: &str, template: bool) -> (FlightConfig, Vec<Problem>) {
+    let mpc = DmpcParams {
+        workspace_min: raw.workspace.min.into(),
+        workspace_max: raw.workspace.max.into(),
+        ..raw.mpc.clone()
+    };
+    let mut c = Checks::new();
+    check_sections(&raw, &mpc, &mut c);
+    let drones = check_drones(&raw.drones, &mpc, template, &mut c);
     for (key, b) in raw.sitl.named_bodies() {
-        if !drones.iter().any(|d| d.rigid_body.as_ref() == b) {
-            return Err((format!("sitl.{key}"), format!("no drone has rigid body `{b}`")));
+        if !drones.iter().any(|d| d.rigid_body.as_ref() == b) && raw.drones.len() == drones.len() {
+            c.fail(&format!("sitl.{key}"), format!("no drone has rigid body `{b}`"));
         }
     }
-    let name = raw.name.unwrap_or_else(|| default_name.to_string());
-    Ok(FlightConfig {
-        name,
+    let cfg = FlightConfig {
+        name: raw.name.unwrap_or_else(|| default_name.to_string()),
         mpc,
-        bus,
+        bus: raw.bus,
         link: raw.link,
         mission: raw.mission,
-        mocap: mc,
+        mocap: raw.mocap,
         fly: raw.fly,
         safety: raw.safety,
         sitl: raw.sitl,
         drones,
         source_toml: String::new(),
-    })
+    };
+    (cfg, c.into_problems())
 }
 
-fn validate_mission(m: &MissionConfig) -> Result<(), Invalid> {
-    let pos = |v: f64| v.is_finite() && v > 0.0;
-    let checks = [
-        ("mission.max_time_s", pos(m.max_time_s)),
-        ("mission.goal_tol_m", pos(m.goal_tol_m)),
-        ("mission.goal_vel_tol_mps", pos(m.goal_vel_tol_mps)),
-        ("mission.settle_s", m.settle_s.is_finite() && m.settle_s >= 0.0),
-    ];
-    match checks.iter().find(|(_, ok)| !ok) {
-        Some((key, _)) => Err((key.to_string(), "must be finite and positive".into())),
-        None => Ok(()),
-    }
+/// Every section's ranges and consistency.
+fn check_sections(raw: &FileConfig, mpc: &DmpcParams, c: &mut Checks) {
+    c.section("mpc", |c| mpc.check(c));
+    mpc.check_workspace(c);
+    c.section("bus", |c| raw.bus.check(c));
+    c.section("link", |c| raw.link.check(c, mpc.h_s));
+    c.section("mission", |c| raw.mission.check(c));
+    c.section("mocap", |c| raw.mocap.check(c, raw.sitl.physics_hz));
+    c.section("fly", |c| raw.fly.check(c));
+    c.section("safety", |c| raw.safety.check(c));
+    c.section("sitl", |c| raw.sitl.check(c));
 }
 
-fn validate_drones(raw: &[DroneSection], p: &DmpcParams, template: bool) -> Result<Vec<DroneConfig>, Invalid> {
+/// The drones that passed, problems of the others in `c`.
+fn check_drones(raw: &[DroneSection], p: &DmpcParams, template: bool, c: &mut Checks) -> Vec<DroneConfig> {
     if raw.is_empty() && !template {
-        return Err(("drones".into(), "at least one drone is needed".into()));
+        c.fail("drones", "at least one drone is needed");
     }
     let (mut names, mut bodies, mut uris) = (HashSet::new(), HashSet::new(), HashSet::new());
     let mut out: Vec<DroneConfig> = Vec::with_capacity(raw.len());
     for (i, d) in raw.iter().enumerate() {
+        let before = c.problems().len();
         let key = |f: &str| format!("drones[{i}].{f}");
         if d.name.is_empty() || !names.insert(d.name.clone()) {
-            return Err((key("name"), format!("`{}` is empty or used twice", d.name)));
+            c.fail(&key("name"), format!("`{}` is empty or used twice", d.name));
         }
-        let uri: LinkUri = d.uri.parse().map_err(|e: skein_link::UriError| (key("uri"), e.to_string()))?;
-        if !uris.insert(uri.clone()) {
-            return Err((key("uri"), format!("`{uri}` is used by another drone")));
+        let uri = match d.uri.parse::<LinkUri>() {
+            Ok(uri) => Some(uri),
+            Err(e) => {
+                c.fail(&key("uri"), e.to_string());
+                None
+            }
+        };
+        if let Some(uri) = &uri {
+            if !uris.insert(uri.clone()) {
+                c.fail(&key("uri"), format!("`{uri}` is used by another drone"));
+            }
+            if let Some(why) = unflyable(uri) {
+                c.fail(&key("uri"), why);
+            }
         }
         let body: Arc<str> = d.rigid_body.clone().unwrap_or_else(|| d.name.clone()).into();
         if !bodies.insert(body.clone()) {
-            return Err((key("rigid_body"), format!("`{body}` is used by another drone")));
+            c.fail(&key("rigid_body"), format!("`{body}` is used by another drone"));
         }
-        for (field, v) in [("start", d.start), ("goal", d.goal)] {
-            let v = Vec3::from(v);
+        let (start, goal) = (Vec3::from(d.start), Vec3::from(d.goal));
+        for (field, v) in [("start", start), ("goal", goal)] {
             let inside = (0..3).all(|a| v[a].is_finite() && v[a] >= p.workspace_min[a] && v[a] <= p.workspace_max[a]);
             if !inside {
                 let f = |v: Vec3| format!("({:.3}, {:.3}, {:.3})", v.x, v.y, v.z);
                 let why = format!("{} is outside the workspace {} to {}", f(v), f(p.workspace_min), f(p.workspace_max));
-                return Err((key(field), why));
+                c.fail(&key(field), why);
             }
         }
-        let (start, goal) = (Vec3::from(d.start), Vec3::from(d.goal));
         for (j, other) in out.iter().enumerate() {
             // Starts need r_min; goals the planning radius r_min + margin, which the
             // collision constraints keep between any two plans.
@@ -343,13 +450,27 @@ fn validate_drones(raw: &[DroneSection], p: &DmpcParams, template: bool) -> Resu
             {
                 let dist = ellipsoidal_distance(&(a - b), p.z_scale);
                 if dist < need {
-                    return Err((key(field), format!("only {dist:.3} m from drones[{j}] (needs {need} m)")));
+                    c.fail(&key(field), format!("only {dist:.3} m from drones[{j}] (needs {need} m)"));
                 }
             }
         }
-        out.push(DroneConfig { name: d.name.clone(), uri, start_world: start, goal_world: goal, rigid_body: body });
+        if let (Some(uri), true) = (uri, c.problems().len() == before) {
+            out.push(DroneConfig { name: d.name.clone(), uri, start_world: start, goal_world: goal, rigid_body: body });
+        }
     }
-    Ok(out)
+    out
+}
+
+/// Why a URI that parses cannot be flown, if it cannot: the Crazyradio driver (crazyflie-link
+/// 0.5) sets no data rate, so only a Crazyflie at 2 Mbit/s answers.
+fn unflyable(uri: &LinkUri) -> Option<String> {
+    match uri {
+        LinkUri::Radio { rate, .. } if *rate != skein_link::RadioRate::R2M => Some(format!(
+            "rate {} cannot be set by the Crazyradio driver (crazyflie-link 0.5 always uses 2M): set the Crazyflie to 2M and use radio://D/C/2M/ADDRESS",
+            rate.as_str()
+        )),
+        _ => None,
+    }
 }
 
 /// A config file's display name and contents; an unreadable file is a [`ConfigError`] naming it.
@@ -357,7 +478,7 @@ pub(crate) fn read_text(path: &Path) -> Result<(String, String), ConfigError> {
     let file = path.display().to_string();
     match std::fs::read_to_string(path) {
         Ok(text) => Ok((file, text)),
-        Err(e) => Err(ConfigError { file, key: String::new(), line_col: None, reason: format!("cannot read: {e}") }),
+        Err(e) => Err(ConfigError::new(&file, "", format!("cannot read: {e}"))),
     }
 }
 

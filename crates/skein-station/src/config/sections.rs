@@ -1,6 +1,7 @@
 //! The tables of a flight config, each with its defaults.
 
 use serde::{Deserialize, Serialize};
+use skein_types::checks::Checks;
 
 /// `[bus]`: how predictions travel between drone tasks.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -11,6 +12,14 @@ pub struct BusConfig {
     pub delay_rounds: u32,
     /// Probability that a message is lost.
     pub drop_prob: f64,
+}
+
+impl BusConfig {
+    /// Check every key against its documented range.
+    pub fn check(&self, c: &mut Checks) {
+        c.count("delay_rounds", u64::from(self.delay_rounds), 0, 1000);
+        c.range("drop_prob", self.drop_prob, 0.0, 1.0);
+    }
 }
 
 impl Default for BusConfig {
@@ -25,6 +34,13 @@ impl Default for BusConfig {
 pub struct LinkConfig {
     /// Setpoints per second per drone.
     pub setpoint_rate_hz: f64,
+}
+
+impl LinkConfig {
+    /// Check every key against its documented range (at least one setpoint a round of `h_s`).
+    pub fn check(&self, c: &mut Checks, h_s: f64) {
+        c.range("setpoint_rate_hz", self.setpoint_rate_hz, (1.0 / h_s).clamp(0.5, 100.0), 1000.0);
+    }
 }
 
 impl Default for LinkConfig {
@@ -45,6 +61,16 @@ pub struct MissionConfig {
     pub goal_vel_tol_mps: f64,
     /// All drones must stay arrived this long before the flight ends (s).
     pub settle_s: f64,
+}
+
+impl MissionConfig {
+    /// Check every key against its documented range (a flight lasts at most an hour).
+    pub fn check(&self, c: &mut Checks) {
+        c.above("max_time_s", self.max_time_s, 0.0, 3600.0);
+        c.above("goal_tol_m", self.goal_tol_m, 0.0, 1.0);
+        c.above("goal_vel_tol_mps", self.goal_vel_tol_mps, 0.0, 1.0);
+        c.range("settle_s", self.settle_s, 0.0, 60.0);
+    }
 }
 
 impl Default for MissionConfig {
@@ -107,6 +133,21 @@ impl Default for MocapConfig {
 }
 
 impl MocapConfig {
+    /// Check every key against its documented range (the SITL's frame rate is at most its
+    /// physics rate) and the addresses.
+    pub fn check(&self, c: &mut Checks, physics_hz: f64) {
+        c.range("rate_hz", self.rate_hz, 1.0, physics_hz.clamp(1.0, 10_000.0));
+        c.range("noise_m", self.noise_m, 0.0, 0.1);
+        if self.kind != MocapKind::Sitl {
+            if let Err(why) = self.server_addr() {
+                c.fail("server", why);
+            }
+            if let Err(why) = self.local_ip() {
+                c.fail("local", why);
+            }
+        }
+    }
+
     /// The up axis in effect.
     pub fn up_axis(&self) -> skein_mocap::UpAxis {
         self.up.unwrap_or(if self.kind == MocapKind::Natnet { skein_mocap::UpAxis::Y } else { skein_mocap::UpAxis::Z })
@@ -195,22 +236,15 @@ impl Default for FlyConfig {
 }
 
 impl FlyConfig {
-    /// Check every key's range; the error names the key.
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        let check = |key: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err((format!("fly.{key}"), format!("must be in [{lo}, {hi}], got {v}")))
-            }
-        };
-        check("floor_z_m", self.floor_z_m, -100.0, 100.0)?;
-        check("takeoff_speed_mps", self.takeoff_speed_mps, 0.05, 3.0)?;
-        check("landing_speed_mps", self.landing_speed_mps, 0.05, 2.0)?;
-        check("preflight_s", self.preflight_s, 0.1, 60.0)?;
-        check("start_tol_m", self.start_tol_m, 0.01, 5.0)?;
-        check("floor_tol_m", self.floor_tol_m, 0.01, 2.0)?;
-        check("mocap_rate_min", self.mocap_rate_min, 0.0, 1.0)?;
-        check("engage_timeout_s", self.engage_timeout_s, 1.0, 600.0)
+    /// Check every key against its documented range.
+    pub fn check(&self, c: &mut Checks) {
+        c.range("floor_z_m", self.floor_z_m, -100.0, 100.0);
+        c.range("takeoff_speed_mps", self.takeoff_speed_mps, 0.05, 3.0);
+        c.range("landing_speed_mps", self.landing_speed_mps, 0.05, 2.0);
+        c.range("preflight_s", self.preflight_s, 0.1, 60.0);
+        c.range("start_tol_m", self.start_tol_m, 0.01, 5.0);
+        c.range("floor_tol_m", self.floor_tol_m, 0.01, 2.0);
+        c.range("mocap_rate_min", self.mocap_rate_min, 0.0, 1.0);
+        c.range("engage_timeout_s", self.engage_timeout_s, 1.0, 600.0);
     }
 }

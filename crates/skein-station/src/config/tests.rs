@@ -71,14 +71,74 @@ fn semantic_errors_name_the_key() {
             format!(
                 "[sitl]\nmocap_faults = [{{ kind = \"jump\", body = \"cf1\", offset_m = [0.2, 0.0, 0.0], at_s = 1.0, duration_s = -1.0 }}]\n{OK}"
             ),
-            "sitl.mocap_faults",
+            "sitl.mocap_faults[0].duration_s",
         ),
     ];
     for (text, key) in cases {
         let e = parse(&text).unwrap_err();
-        assert_eq!(e.key, key, "{e}");
-        assert!(e.to_string().starts_with("t.toml"), "{e}");
+        assert!(e.all().any(|p| p.key == key), "{key}: {e}");
+        assert!(e.to_string().starts_with("t.toml:"), "{e}");
     }
+}
+
+#[test]
+fn every_problem_of_a_file_is_reported_in_file_order_with_line_and_column() {
+    let text = format!("[mpc]\nh_s = -1.0\nn_ctrl = 4000000000\n[mission]\nmax_time_s = 2e10\n{OK}")
+        .replace("goal = [1.0, 0.0, 1.0]", "goal = [3.0, 0.0, 1.0]");
+    let e = parse(&text).unwrap_err();
+    let got: Vec<_> = e.all().map(|p| (p.key.as_str(), p.line_col.map(|l| l.0))).collect();
+    assert_eq!(
+        got,
+        [("mpc.h_s", Some(2)), ("mpc.n_ctrl", Some(3)), ("mission.max_time_s", Some(5)), ("drones[0].goal", Some(14))],
+        "{e}"
+    );
+    let shown = e.to_string();
+    assert_eq!(shown.lines().count(), 4, "{shown}");
+    assert!(shown.lines().next().unwrap().starts_with("t.toml:2:7: `mpc.h_s`: must be in [0.01, 2]"), "{shown}");
+}
+
+#[test]
+fn every_section_type_error_is_reported() {
+    let text = format!("[mpc]\nh_s = \"fast\"\n[bus]\ndelay_rounds = -1\n[wat]\n{OK}")
+        .replace("start = [1.0, 0.0, 1.0]", "start = 3");
+    let e = parse(&text).unwrap_err();
+    let keys: Vec<_> = e.all().map(|p| p.key.as_str()).collect();
+    assert_eq!(keys, ["mpc.h_s", "bus.delay_rounds", "wat", "drones[1].start"], "{e}");
+    assert!(e.all().all(|p| p.line_col.is_some()), "{e}");
+}
+
+#[test]
+fn values_that_would_overflow_or_exhaust_memory_are_refused() {
+    for (section, key, value) in [
+        ("mission", "max_time_s", "2e10"),
+        ("mpc", "n_ctrl", "4000000000"),
+        ("mpc", "horizon_steps", "1000000"),
+        ("bus", "delay_rounds", "4000000000"),
+        ("sitl", "physics_hz", "1e9"),
+        ("safety", "solver_hold_rounds", "4000000000"),
+    ] {
+        let e = parse(&format!("[{section}]\n{key} = {value}\n{OK}")).unwrap_err();
+        assert_eq!(e.key, format!("{section}.{key}"), "{e}");
+    }
+}
+
+#[test]
+fn a_radio_rate_the_driver_cannot_set_is_refused_at_validation() {
+    let e = parse(&OK.replace("sitl://cf1", "radio://0/80/250K/E7E7E7E7E7")).unwrap_err();
+    assert_eq!(e.key, "drones[0].uri", "{e}");
+    assert!(e.reason.contains("2M"), "{e}");
+    assert!(parse(&OK.replace("sitl://cf1", "radio://0/80/2M/E7E7E7E7E7")).is_ok());
+}
+
+#[test]
+fn every_range_is_documented_from_the_checks() {
+    let ranges = FlightConfig::ranges();
+    let find = |k: &str| ranges.iter().find(|r| r.key == k).map(|r| r.range.as_str());
+    assert_eq!(find("mpc.h_s"), Some("[0.01, 2]"));
+    assert_eq!(find("mission.max_time_s"), Some("(0, 3600]"));
+    assert_eq!(find("safety.battery.warn_cell_v"), Some("[2.5, 4.4]"));
+    assert_eq!(find("sitl.mocap_delivery.burst_frames"), Some("integer in [1, 1000]"));
+    assert!(ranges.len() > 80, "{}", ranges.len());
 }
 
 #[test]
