@@ -1,6 +1,10 @@
 //! The CRTP header byte: `port << 4 | link << 2 | channel` (`crtp.h` in the firmware,
 //! `CRTPPacket._update_header` in cflib's `crtpstack.py`).
 
+/// Port of the parameter subsystem (TOC, read, write, misc).
+pub const PORT_PARAM: u8 = 0x02;
+/// Port of the log subsystem (TOC, block control, data).
+pub const PORT_LOG: u8 = 0x05;
 /// Port of the localization service (external position/pose, legacy emergency stop).
 pub const PORT_LOCALIZATION: u8 = 0x06;
 /// Port of the generic commander (setpoints on channel 0, meta commands on channel 1).

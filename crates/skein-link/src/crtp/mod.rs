@@ -15,24 +15,47 @@
 //! Decoding is strict so that `decode` and `encode` are inverse on valid packets: exact
 //! lengths, booleans only 0 or 1, finite floats, quaternions that some unit quaternion
 //! compresses to. The link bits of the header (bits 3:2) are ignored.
+//!
+//! The log (port 5) and parameter (port 2) subsystems have codecs of their own, one per
+//! direction ([`encode_log_request`], [`decode_log_response`], [`encode_param_request`], ...,
+//! and their tables of contents, [`Toc`]), and [`telemetry::TelemetryClient`] is the pure
+//! state machine that fetches the tables, starts log blocks, sets parameters and turns what
+//! comes back into [`crate::Telemetry`].
 
 mod header;
 mod high_level;
 mod localization;
+mod logging;
+mod param;
 mod quat;
 mod reply;
 mod setpoint;
 mod supervisor;
+pub mod telemetry;
+mod toc;
+mod value;
 mod wire;
 
 pub use header::{
-    NULL_PACKET, PORT_COMMANDER_GENERIC, PORT_HIGH_LEVEL, PORT_LINK, PORT_LOCALIZATION, PORT_PLATFORM, PORT_SUPERVISOR,
-    channel_of, header, is_null, port_of,
+    NULL_PACKET, PORT_COMMANDER_GENERIC, PORT_HIGH_LEVEL, PORT_LINK, PORT_LOCALIZATION, PORT_LOG, PORT_PARAM,
+    PORT_PLATFORM, PORT_SUPERVISOR, channel_of, header, is_null, port_of,
 };
 pub use localization::{MAX_PACKED_POSES, MAX_PACKED_POSITIONS, pack_poses, pack_positions};
+pub use logging::{
+    LOG_CMD_APPEND_V2, LOG_CMD_CREATE_V2, LOG_CMD_DELETE, LOG_CMD_RESET, LOG_CMD_START, LOG_CMD_START_MS, LOG_CMD_STOP,
+    LOG_MAX_DATA, LOG_MAX_VARS_PER_PACKET, LOG_TIMESTAMP_MAX_MS, LogData, LogRequest, LogResponse, LogVarSetting,
+    decode_log_request, decode_log_response, decode_log_values, encode_log_request, encode_log_response,
+    encode_log_values,
+};
+pub use param::{
+    PARAM_ENOENT, PARAM_EXTENDED_PERSISTENT, ParamRequest, ParamResponse, decode_param_request, decode_param_response,
+    encode_param_request, encode_param_response,
+};
 pub use quat::{compress_quat, decompress_quat};
 pub use reply::{Reply, reply};
 pub use setpoint::full_state;
+pub use toc::{PARAM_FLAG_CORE, PARAM_FLAG_EXTENDED, PARAM_FLAG_READ_ONLY, Toc, TocCache, TocError, TocItem, TocKind};
+pub use value::{Value, ValueType, f32_from_fp16, fp16_from_f32};
 
 use skein_types::{UnitQuaternion, Vec3};
 
@@ -265,6 +288,28 @@ pub enum CrtpError {
     BadQuaternion {
         /// The field.
         field: &'static str,
+    },
+    /// A name that cannot travel: a NUL or a character beyond ISO-8859-1 to encode, a missing
+    /// terminator or an extra string to decode.
+    #[error("invalid text in {field}")]
+    BadText {
+        /// The field.
+        field: &'static str,
+    },
+    /// More items (log variables) than one packet carries.
+    #[error("{got} items in one packet (at most {max})")]
+    TooManyItems {
+        /// Items that fit.
+        max: usize,
+        /// Items given.
+        got: usize,
+    },
+    /// Something the firmware has that this codec does not implement (memory log variables,
+    /// logging a 64-bit value).
+    #[error("not supported: {what}")]
+    Unsupported {
+        /// What.
+        what: &'static str,
     },
     /// [`encode_for_protocol`] cannot target this protocol version.
     #[error("CRTP protocol version {version} is not supported (at least {MIN_PROTOCOL_VERSION})")]
