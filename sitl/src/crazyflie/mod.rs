@@ -24,16 +24,22 @@
 //!   motors off (a null setpoint at high-level priority), so a landing ends with the motors
 //!   off and a notify-setpoints-stop with nothing planned drops the drone.
 //!
+//! - `pm_stm32f4.c` ([`power`]): the power state from the battery; the parameters a drone
+//!   serves and which of them take effect; [`tables`]: the log and parameter TOCs.
+//!
 //! The high-level commander and supervisor run every physics step (the firmware: 100 Hz).
 
 pub mod planner;
 pub mod supervisor;
+pub mod tables;
 
 mod control;
+mod power;
 #[cfg(test)]
 mod tests;
 
 pub use control::OnboardGains;
+pub use power::{CRITICAL_LOW_VOLTAGE_V, LOW_TIMEOUT_NS, LOW_VOLTAGE_V, ParamRefused, PmState};
 
 use skein_dynamics::{Quadrotor, QuadrotorParams, QuadrotorState};
 use skein_types::{NonFinite, Setpoint, Vec3};
@@ -159,6 +165,8 @@ pub struct CrazyflieSim {
     ignored_setpoints: u64,
     ext_poses: u64,
     battery: Battery,
+    power: power::Power,
+    params: Vec<skein_link::crtp::Value>,
 }
 
 /// A crash the drone had at one step: it met the floor (see [`crate::Crash`]).
@@ -220,6 +228,8 @@ impl CrazyflieSim {
             ignored_setpoints: 0,
             ext_poses: 0,
             battery: Battery::default(),
+            power: power::Power::default(),
+            params: power::boot_params(),
         })
     }
 
@@ -522,6 +532,7 @@ impl CrazyflieSim {
             self.battery.drain(dt_s);
         }
         self.thrust_n = u.thrust_n;
+        self.power.update(t_ns, self.battery.cell_v());
         let before = self.state.pos_world;
         self.plant.step(&mut self.state, &u, f_ext_world, dt_s);
         let touching = self.state.pos_world.z <= self.floor_z_m;

@@ -4,9 +4,18 @@
 //!
 //! Every packet received is answered, as the Crazyradio's ack channel would carry the drone's
 //! answer or an empty ack: with the firmware's reply where it has one (supervisor arming and
-//! info, high-level commander results, the services of [`super::crtp_services`]), else with a
-//! null packet `[0xFF]`. Inside the drone's `link_faults` windows datagrams are dropped both
-//! ways, unanswered.
+//! info, high-level commander results, the log and parameter subsystems of
+//! [`super::crtp_log`] and [`super::crtp_param`], the services of [`super::crtp_services`]),
+//! else with a null packet `[0xFF]`. Started log blocks send their data on their own, at their
+//! period, to the last address heard from. Inside the drone's `link_faults` windows datagrams
+//! are dropped both ways, unanswered, and no log data goes out; once the drone has heard
+//! nothing for the radio's activity timeout (1 s) its logging is reset, as the firmware does
+//! (`logRunBlock` when `crtpIsConnected` fails). Over UDP only a link fault can cause that:
+//! cflib's UDP driver sends nothing while it has nothing to say, so silence alone is not
+//! taken for a lost link.
+//!
+//! `radio.rssi` is modelled as a radio at the world origin: -40 dBm at 1 m, falling off as
+//! free space (20 dB a decade), at least 0.1 m away.
 
 use std::{
     io::ErrorKind,
@@ -16,8 +25,12 @@ use std::{
 use skein_link::{crtp, crtp::CrtpMessage};
 use skein_types::{Setpoint, Vec3};
 
-use super::crtp_services::{self, packet};
-use crate::{CrazyflieSim, HlError, SitlWorld};
+use super::{
+    crtp_log::LogService,
+    crtp_param,
+    crtp_services::{self, packet},
+};
+use crate::{CrazyflieSim, HlError, SitlWorld, crazyflie::tables::LogInputs};
 
 /// Counters of one simulated Crazyflie's socket.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -36,6 +49,10 @@ pub struct CrtpPortStats {
     pub answered: u64,
     /// Datagrams dropped by a link fault.
     pub dropped: u64,
+    /// Log data packets sent.
+    pub log_packets: u64,
+    /// Parameter writes answered (applied, or an unknown id).
+    pub param_writes: u64,
 }
 
 /// Drone `index` of the world, listening on one UDP socket.
@@ -46,7 +63,21 @@ pub struct CrtpPort {
     peer: Option<SocketAddr>,
     buf: [u8; 64],
     stats: CrtpPortStats,
+    radio: Box<Radio>,
 }
+
+/// The log subsystem and what the radio knows of the link.
+#[derive(Debug, Default)]
+struct Radio {
+    log: LogService,
+    /// When a datagram last arrived (world time, ns).
+    last_heard_ns: Option<u64>,
+    /// Since when a link fault cuts the drone off (world time, ns).
+    cut_since_ns: Option<u64>,
+}
+
+/// The radio's activity timeout (`RADIO_ACTIVITY_TIMEOUT_MS`, ns).
+const ACTIVITY_TIMEOUT_NS: u64 = 1_000_000_000;
 
 /// The supervisor port and its channels (`crtp_supervisor.h`); answers set bit 7 of the command.
 const PORT_SUPERVISOR: u8 = 9;
@@ -60,7 +91,7 @@ impl CrtpPort {
     pub fn bind(index: usize, addr: SocketAddr) -> std::io::Result<Self> {
         let socket = UdpSocket::bind(addr)?;
         socket.set_nonblocking(true)?;
-        Ok(Self { index, socket, peer: None, buf: [0; 64], stats: CrtpPortStats::default() })
+        Ok(Self { index, socket, peer: None, buf: [0; 64], stats: CrtpPortStats::default(), radio: Box::default() })
     }
 
     /// The address the drone listens on.
@@ -73,8 +104,14 @@ impl CrtpPort {
         self.stats
     }
 
-    /// Apply every datagram that has arrived to the world, at the world's current time.
+    /// Apply every datagram that has arrived to the world, at the world's current time, then
+    /// send the log data that is due.
     pub fn pump(&mut self, world: &mut SitlWorld) {
+        self.receive(world);
+        self.send_logs(world);
+    }
+
+    fn receive(&mut self, world: &mut SitlWorld) {
         loop {
             let (n, from) = match self.socket.recv_from(&mut self.buf) {
                 Ok(r) => r,
@@ -91,6 +128,7 @@ impl CrtpPort {
             }
             self.stats.received += 1;
             self.peer = Some(from);
+            self.radio.last_heard_ns = Some(world.t_ns());
             let request = self.buf[..n].to_vec();
             let answer = self.answer(world, &request).unwrap_or_else(|| crtp::NULL_PACKET.to_vec());
             if self.socket.send_to(&answer, from).is_ok() {
@@ -109,6 +147,15 @@ impl CrtpPort {
         }
         let t = world.t_ns();
         let cf = world.drone_mut(self.index)?;
+        match crtp::port_of(request[0]) {
+            crtp::PORT_LOG => return self.radio.log.answer(t, request),
+            crtp::PORT_PARAM => {
+                let reply = crtp_param::answer(cf, request);
+                self.stats.param_writes += u64::from(crtp::channel_of(request[0]) == 2 && reply.is_some());
+                return reply;
+            }
+            _ => {}
+        }
         if let Some(reply) = supervisor_info(cf, request) {
             return Some(reply);
         }
@@ -203,6 +250,40 @@ impl CrtpPort {
         answer[3] = result.err().map_or(0, HlError::code);
         Some(answer)
     }
+}
+
+impl CrtpPort {
+    /// Send the log data due now to the last address heard from; reset logging once a link
+    /// fault has cut the drone off for the radio's activity timeout.
+    fn send_logs(&mut self, world: &SitlWorld) {
+        let t = world.t_ns();
+        if !world.link_up(self.index) {
+            let since = *self.radio.cut_since_ns.get_or_insert(t);
+            if t.saturating_sub(since) >= ACTIVITY_TIMEOUT_NS {
+                self.radio.log.reset();
+            }
+            return;
+        }
+        self.radio.cut_since_ns = None;
+        let (Some(peer), Some(cf)) = (self.peer, world.drones().get(self.index)) else { return };
+        let connected = self.radio.last_heard_ns.is_some_and(|h| t.saturating_sub(h) < ACTIVITY_TIMEOUT_NS);
+        let inputs = LogInputs { cf, rssi: rssi_at(&cf.state.pos_world), connected };
+        for p in self.radio.log.due(t, &inputs) {
+            if self.socket.send_to(&p, peer).is_ok() {
+                self.stats.log_packets += 1;
+            }
+        }
+    }
+}
+
+/// `radio.rssi` (-dBm) of a drone at `pos_world` from a radio at the origin: 40 at 1 m, 20 dB
+/// more a decade farther, at least 0.1 m away.
+fn rssi_at(pos_world: &Vec3) -> u8 {
+    let d = pos_world.norm().max(0.1);
+    let rssi = (40.0 + 20.0 * d.log10()).round().clamp(0.0, 255.0);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // rounded, within u8
+    let rssi = rssi as u8;
+    rssi
 }
 
 /// The supervisor's info channel (9/0): the state bitfield (`0x0C`) or one bit (`0x01..=0x0B`).

@@ -1,7 +1,8 @@
 //! The answers a Crazyflie's firmware gives on CRTP that do not touch flight: enough of the
-//! link, platform, log, memory and parameter services for cflib's `Crazyflie.open_link` (and
-//! so `SyncCrazyflie`) to connect to a simulated drone that has no log variables, parameters
-//! or memories. Pure: bytes in, bytes out.
+//! link, platform and memory services for cflib's `Crazyflie.open_link` (and so
+//! `SyncCrazyflie`) to connect to a simulated drone that has no memories. The log and
+//! parameter subsystems are [`super::crtp_log`] and [`super::crtp_param`]. Pure: bytes in,
+//! bytes out.
 //!
 //! Sources (bitcraze/crazyflie-firmware `src/modules/src/`, cflib 0.1.34 `cflib/crazyflie/`):
 //! - `crtpservice.c`: link port 15, channel 0 echoes; channel 1 ("source") answers 30 bytes
@@ -9,11 +10,6 @@
 //!   the protocol version).
 //! - `platformservice.c`: port 13 channel 1, command 0 answers the protocol version as a
 //!   32-bit integer (`CRTP_PROTOCOL_VERSION` 12, `crtp.h`).
-//! - `log.c` / cflib `log.py`, `toc.py`: port 5 channel 1 command 5 (reset) answers
-//!   `[5, id, 0]`; port 5 channel 0 command 3 (TOC info v2) answers `[3, u16 count, u32 crc,
-//!   max blocks, max ops]`: here zero variables.
-//! - `param_logic.c` / cflib `param.py`: port 2 channel 0 command 3 answers `[3, u16 count,
-//!   u32 crc]`: zero parameters.
 //! - `mem.c` / cflib `mem/__init__.py`: port 4 channel 0 command 1 answers `[1, count]`: zero.
 
 use skein_link::crtp;
@@ -21,9 +17,7 @@ use skein_link::crtp;
 /// The CRTP protocol version the simulated firmware reports (`CRTP_PROTOCOL_VERSION`).
 pub const PROTOCOL_VERSION: u8 = 12;
 
-const PORT_PARAM: u8 = 2;
 const PORT_MEM: u8 = 4;
-const PORT_LOG: u8 = 5;
 const PORT_PLATFORM: u8 = 13;
 const PORT_LINK: u8 = 15;
 
@@ -48,9 +42,6 @@ pub fn reply(request: &[u8]) -> Option<Vec<u8>> {
             Some(packet(PORT_LINK, 1, &magic))
         }
         (PORT_PLATFORM, 1, Some(0)) => Some(packet(PORT_PLATFORM, 1, &[0, PROTOCOL_VERSION, 0, 0, 0])),
-        (PORT_LOG, 1, Some(5)) => Some(packet(PORT_LOG, 1, &[5, 0, 0])),
-        (PORT_LOG, 0, Some(3)) => Some(packet(PORT_LOG, 0, &[3, 0, 0, 0, 0, 0, 0, 16, 128])),
-        (PORT_PARAM, 0, Some(3)) => Some(packet(PORT_PARAM, 0, &[3, 0, 0, 0, 0, 0, 0])),
         (PORT_MEM, 0, Some(1)) => Some(packet(PORT_MEM, 0, &[1, 0])),
         _ => None,
     }
@@ -65,9 +56,7 @@ mod tests {
         let source = reply(&[crtp::header(15, 1), 0]).unwrap();
         assert_eq!((source.len(), &source[1..19]), (31, &b"Bitcraze Crazyflie"[..]));
         assert_eq!(reply(&[crtp::header(13, 1), 0]).unwrap()[1..], [0, 12, 0, 0, 0]);
-        assert_eq!(reply(&[crtp::header(5, 1), 5]).unwrap()[1..4], [5, 0, 0]);
-        assert_eq!(reply(&[crtp::header(5, 0), 3]).unwrap()[1..4], [3, 0, 0], "no log variables");
-        assert_eq!(reply(&[crtp::header(2, 0), 3]).unwrap()[1..4], [3, 0, 0], "no parameters");
+        assert_eq!(reply(&[crtp::header(5, 1), 5]), None, "the log subsystem is crtp_log's");
         assert_eq!(reply(&[crtp::header(4, 0), 1]).unwrap()[1..], [1, 0], "no memories");
         let echo = [crtp::header(15, 0), 1, 2, 3];
         assert_eq!(reply(&echo).unwrap(), echo);

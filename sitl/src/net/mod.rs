@@ -8,6 +8,8 @@
 //! On simulated time ([`NetClock`]) the station sends, then sleeps, and the sleep delivers, so a
 //! flight is as reproducible as in-process; on wall time (`skein sitl`) it runs live.
 
+pub mod crtp_log;
+pub mod crtp_param;
 mod crtp_port;
 pub mod crtp_services;
 mod mav_port;
