@@ -89,7 +89,7 @@ fn engage_autopilot(
     seconds: f64,
 ) -> Engaged {
     let uri = LinkUri::MavlinkUdp { addr: ([127, 0, 0, 1], 0).into(), sysid: 1, compid: 1, connect: false };
-    let mut transports = Transports::new(TransportOptions { mavlink_key: station_key });
+    let mut transports = Transports::new(TransportOptions { mavlink_key: station_key, ..TransportOptions::default() });
     let mut link = transports.open(&uri).unwrap();
     let station = transports.mavlink_local_addr(&uri).unwrap();
     let vehicles = [

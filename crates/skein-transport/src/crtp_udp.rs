@@ -4,13 +4,23 @@
 //! Liveness: when nothing has been sent for [`KEEPALIVE_NS`], `poll` sends a null packet
 //! (`[0xFF]`, cflib's scan probe), which a Crazyflie (or the SITL) answers, so `received` keeps
 //! growing on the ground too; a link whose `received` is still 0 has no drone answering.
+//!
+//! Telemetry: unless told otherwise, the link runs a
+//! [`skein_link::crtp::telemetry::TelemetryClient`] in `poll` (log blocks for the state
+//! estimate, battery, power and supervisor state, RSSI; parameters set at connection), whose
+//! requests go out after what arrived has been read; setpoints and commands never wait for it.
 
 use std::{
     io::ErrorKind,
     net::{SocketAddr, UdpSocket},
 };
 
-use skein_link::{Command, Link, LinkError, LinkStats, Telemetry, crtp};
+use skein_link::{
+    Command, Link, LinkError, LinkStats, Telemetry,
+    crtp::{self, telemetry::Incoming},
+};
+
+use crate::crtp_telemetry::{LinkTelemetry, TocStore};
 
 /// How long the last setpoint stays valid after a notify-setpoint-stop (ms), before the
 /// onboard high-level commander takes over.
@@ -31,17 +41,46 @@ pub struct CrtpUdpLink {
     buf: Vec<u8>,
     /// When the last packet left (station time, ns).
     last_sent_ns: Option<u64>,
+    telemetry: LinkTelemetry,
 }
 
 impl CrtpUdpLink {
-    /// Open a non-blocking socket on an ephemeral port, connected to `addr`.
+    /// Open a non-blocking socket on an ephemeral port, connected to `addr`, with the default
+    /// telemetry and a table cache of its own.
     pub fn connect(addr: SocketAddr) -> std::io::Result<Self> {
+        Self::connect_with(addr, Some(crtp::telemetry::TelemetryConfig::default()), TocStore::in_memory())
+    }
+
+    /// Open a link to `addr` that runs `telemetry` (none for `None`), knowing the tables in
+    /// `store` and adding those it fetches.
+    ///
+    /// # Errors
+    /// The socket could not be bound or connected; `InvalidInput` for a telemetry
+    /// configuration the firmware cannot run (a log period that is not a multiple of 10 ms).
+    pub fn connect_with(
+        addr: SocketAddr,
+        telemetry: Option<crtp::telemetry::TelemetryConfig>,
+        store: TocStore,
+    ) -> std::io::Result<Self> {
+        let telemetry = LinkTelemetry::new(telemetry, store)
+            .map_err(|e| std::io::Error::new(ErrorKind::InvalidInput, e.to_string()))?;
         let local: SocketAddr =
             if addr.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { "[::]:0".parse().map_err(std::io::Error::other)? };
         let socket = UdpSocket::bind(local)?;
         socket.connect(addr)?;
         socket.set_nonblocking(true)?;
-        Ok(Self { socket, stats: LinkStats::default(), buf: vec![0; 64], last_sent_ns: None })
+        Ok(Self { socket, stats: LinkStats::default(), buf: vec![0; 64], last_sent_ns: None, telemetry })
+    }
+
+    /// The telemetry client, if the link runs one (its statistics, tables, parameter values).
+    pub fn telemetry(&self) -> Option<&crtp::telemetry::TelemetryClient> {
+        self.telemetry.client()
+    }
+
+    /// Set parameter `name` (`group.name`) to `value` once the parameter table is known
+    /// (written, read back, reported as a [`Telemetry::Text`]); false without telemetry.
+    pub fn set_param(&mut self, name: &str, value: f64) -> bool {
+        self.telemetry.client_mut().map(|c| c.set_param(name, value)).is_some()
     }
 
     /// The socket's local address.
@@ -156,15 +195,32 @@ impl Link for CrtpUdpLink {
         Ok(())
     }
 
-    /// Send a null packet if nothing went out for [`KEEPALIVE_NS`], then drain the socket. The
-    /// Crazyflie's downlink (null answers, console, log blocks) is counted, not decoded: the
-    /// station's state comes from mocap. Replies to our commands are read (a high-level command
-    /// the firmware refused is reported as a mode message); other packets on ports we speak that
-    /// fail to decode are counted as rejected.
+    /// Drain the socket, then send the telemetry client's requests, then a null packet if
+    /// nothing went out for [`KEEPALIVE_NS`]. Every packet counts as received. Log and
+    /// parameter packets go to the telemetry client (state, battery, status, link quality,
+    /// texts); replies to our commands are read (a high-level command the firmware refused is
+    /// reported as a mode message); other packets on ports we speak that fail to decode, and
+    /// log or parameter packets that do not, are counted as rejected.
     fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+        self.drain(t_ns, out)?;
+        let packets: Vec<Vec<u8>> = self.telemetry.outgoing(t_ns, out).collect();
+        for p in &packets {
+            self.send_bytes(t_ns, p)?;
+        }
         if self.last_sent_ns.is_none_or(|l| t_ns.saturating_sub(l) >= KEEPALIVE_NS) {
             self.send_bytes(t_ns, &crtp::NULL_PACKET)?;
         }
+        Ok(())
+    }
+
+    fn stats(&self) -> LinkStats {
+        self.stats
+    }
+}
+
+impl CrtpUdpLink {
+    /// Read every datagram that has arrived.
+    fn drain(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
         loop {
             match self.socket.recv(&mut self.buf) {
                 Ok(n) => {
@@ -172,6 +228,14 @@ impl Link for CrtpUdpLink {
                     let packet = &self.buf[..n];
                     if crtp::is_null(packet) {
                         continue;
+                    }
+                    match self.telemetry.incoming(t_ns, packet, out) {
+                        Incoming::Used => continue,
+                        Incoming::Rejected => {
+                            self.stats.rejected += 1;
+                            continue;
+                        }
+                        Incoming::Other => {}
                     }
                     match crtp::reply(packet) {
                         Some(crtp::Reply::HighLevel { command, result }) if result != 0 => {
@@ -193,10 +257,6 @@ impl Link for CrtpUdpLink {
                 Err(e) => return Err(LinkError::Transport(e.to_string())),
             }
         }
-    }
-
-    fn stats(&self) -> LinkStats {
-        self.stats
     }
 }
 
@@ -261,11 +321,11 @@ mod tests {
         assert!(command_packets(&Command::Takeoff { height_m: 0.5, duration_s: 1e300 }).is_err());
     }
 
-    /// A link and the socket it talks to.
+    /// A link without telemetry and the socket it talks to.
     fn pair() -> (CrtpUdpLink, UdpSocket) {
         let drone = UdpSocket::bind("127.0.0.1:0").unwrap();
         drone.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
-        (CrtpUdpLink::connect(drone.local_addr().unwrap()).unwrap(), drone)
+        (CrtpUdpLink::connect_with(drone.local_addr().unwrap(), None, TocStore::in_memory()).unwrap(), drone)
     }
 
     fn recv(drone: &UdpSocket) -> Option<Vec<u8>> {
@@ -300,6 +360,29 @@ mod tests {
         link.poll(230 * MS, &mut Vec::new()).unwrap();
         let s = link.stats();
         assert_eq!((s.sent, s.received, s.rejected, s.lost), (3, 1, 0, 0));
+    }
+
+    #[test]
+    fn telemetry_requests_go_out_in_poll_and_probes_still_follow_silence() {
+        const MS: u64 = 1_000_000;
+        let drone = UdpSocket::bind("127.0.0.1:0").unwrap();
+        drone.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+        let mut link = CrtpUdpLink::connect(drone.local_addr().unwrap()).unwrap();
+        let sp = Command::Setpoint(Setpoint::hover(Vec3::new(0.0, 0.0, 1.0)).unwrap());
+        link.send(0, &sp).unwrap();
+        assert!(recv(&drone).is_some_and(|p| port_of(p[0]) == crtp::PORT_COMMANDER_GENERIC), "send never waits");
+        link.poll(MS, &mut Vec::new()).unwrap();
+        assert_eq!(recv(&drone), Some(vec![0x5D, 5]), "the log reset, as cflib starts");
+        link.poll(101 * MS, &mut Vec::new()).unwrap();
+        assert_eq!(recv(&drone), Some(crtp::NULL_PACKET.to_vec()), "unanswered: the link still probes");
+        link.poll(201 * MS, &mut Vec::new()).unwrap();
+        assert_eq!(recv(&drone), Some(vec![0x5D, 5]), "and asks again");
+        assert!(link.set_param("stabilizer.estimator", 2.0));
+        let off = CrtpUdpLink::connect_with(drone.local_addr().unwrap(), None, TocStore::in_memory()).unwrap();
+        assert!(off.telemetry().is_none());
+        let bad = crtp::telemetry::TelemetryConfig { status_period_ms: 5, ..Default::default() };
+        let refused = CrtpUdpLink::connect_with(drone.local_addr().unwrap(), Some(bad), TocStore::in_memory());
+        assert_eq!(refused.unwrap_err().kind(), ErrorKind::InvalidInput);
     }
 
     #[test]

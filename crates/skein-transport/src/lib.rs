@@ -12,6 +12,7 @@
 //! loop is the only scheduler. The codecs are the pure ones of [`skein_link::crtp`] and
 //! [`skein_link::mav`]; this crate only moves their bytes.
 
+mod crtp_telemetry;
 mod crtp_udp;
 mod mav_hub;
 mod mav_link;
@@ -19,6 +20,7 @@ pub mod mocap;
 mod radio;
 mod serial;
 
+pub use crtp_telemetry::{CrtpOptions, TocStore};
 pub use crtp_udp::CrtpUdpLink;
 pub use mav_hub::{HubStats, MavHub};
 pub use mav_link::MavVehicleLink;
@@ -71,16 +73,21 @@ pub enum TransportError {
 }
 
 /// Options shared by every link of a flight.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct TransportOptions {
     /// MAVLink 2 signing key (32 bytes); with one, unsigned and MAVLink 1 frames are refused.
     pub mavlink_key: Option<[u8; 32]>,
+    /// Crazyflie telemetry (log blocks, parameters set at connection) and where its tables
+    /// of contents are kept.
+    pub crtp: CrtpOptions,
 }
 
-/// Opens the links of a flight, sharing one [`MavHub`] per socket or serial port.
+/// Opens the links of a flight, sharing one [`MavHub`] per socket or serial port, and one
+/// [`TocStore`] among its Crazyflies.
 #[derive(Debug, Default)]
 pub struct Transports {
     options: TransportOptions,
+    tocs: TocStore,
     udp_hubs: HashMap<(SocketAddr, bool), MavHub>,
     serial_hubs: HashMap<String, MavHub>,
     #[cfg(feature = "radio")]
@@ -88,9 +95,16 @@ pub struct Transports {
 }
 
 impl Transports {
-    /// No links open yet.
+    /// No links open yet. With `options.crtp.toc_cache_dir`, the tables already kept there
+    /// are loaded.
     pub fn new(options: TransportOptions) -> Self {
-        Self { options, ..Self::default() }
+        let tocs = options.crtp.toc_cache_dir.as_ref().map_or_else(TocStore::in_memory, TocStore::persistent);
+        Self { options, tocs, ..Self::default() }
+    }
+
+    /// The tables of contents its Crazyflie links share.
+    pub fn toc_store(&self) -> &TocStore {
+        &self.tocs
     }
 
     /// Open the link a URI names. `sitl://` is not a transport (the SITL rig makes those links).
@@ -99,8 +113,9 @@ impl Transports {
         let key = self.options.mavlink_key;
         match uri {
             LinkUri::CrtpUdp { addr } => {
-                let link =
-                    CrtpUdpLink::connect(*addr).map_err(|source| TransportError::Socket { uri: name, source })?;
+                let telemetry = self.options.crtp.telemetry.clone();
+                let link = CrtpUdpLink::connect_with(*addr, telemetry, self.tocs.clone())
+                    .map_err(|source| TransportError::Socket { uri: name, source })?;
                 Ok(Box::new(link))
             }
             LinkUri::MavlinkUdp { addr, sysid, compid, connect } => {
@@ -138,7 +153,11 @@ impl Transports {
     /// Open a Crazyflie over a Crazyradio, sharing the dongle with the drones already on it.
     #[cfg(feature = "radio")]
     fn open_radio(&mut self, uri: &LinkUri, name: String) -> Result<Box<dyn Link>, TransportError> {
-        let link = self.radios.open(uri).map_err(|source| TransportError::Radio { uri: name, source })?;
+        let telemetry = self.options.crtp.telemetry.clone();
+        let link = self
+            .radios
+            .open(uri, telemetry, self.tocs.clone())
+            .map_err(|source| TransportError::Radio { uri: name, source })?;
         Ok(Box::new(link))
     }
 

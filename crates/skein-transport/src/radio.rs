@@ -33,7 +33,7 @@ pub(crate) use hub::RadioHubs;
 pub use link::RadioLink;
 
 use skein_link::{
-    Command, LinkUri,
+    Command, LinkUri, Telemetry,
     crtp::{self, CrtpError, CrtpMessage, PackedPose},
 };
 use skein_types::{UnitQuaternion, Vec3};
@@ -209,6 +209,37 @@ pub(crate) fn is_rejected(packet: &[u8]) -> bool {
     ours && !crtp::is_null(packet) && crtp::decode(packet).is_err() && crtp::reply(packet).is_none()
 }
 
+/// The radio's own view of the link: crazyflie-link's statistics over its last second.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct AckStats {
+    /// Share of packets the Crazyflie acknowledged (0 to 1).
+    pub quality: f32,
+    /// RSSI the dongle measured on the acks (dBm), where the dongle measures it.
+    pub rssi_dbm: Option<f32>,
+}
+
+/// Complete the link quality reported since `from` in `out`: the drone's own reports
+/// (`radio.rssi`, through the telemetry client) get the radio's ack rate; a fresh `stats`
+/// becomes a report of its own (ack rate and the dongle's RSSI) when the drone reports no RSSI.
+pub(crate) fn merge_link_quality(
+    t_ns: u64,
+    out: &mut Vec<Telemetry>,
+    from: usize,
+    stats: Option<AckStats>,
+    fresh: bool,
+    drone_reports_rssi: bool,
+) {
+    let pct = stats.map(|s| f64::from(s.quality) * 100.0);
+    for tm in out.iter_mut().skip(from) {
+        if let Telemetry::LinkQuality { quality_pct, .. } = tm {
+            *quality_pct = quality_pct.or(pct);
+        }
+    }
+    if let (Some(s), true, false) = (stats, fresh, drone_reports_rssi) {
+        out.push(Telemetry::LinkQuality { t_ns, quality_pct: pct, rssi_dbm: s.rssi_dbm.map(f64::from) });
+    }
+}
+
 /// A link-echo probe sent at `sent_us` (µs on the radio thread's clock). The Crazyflie returns
 /// port 15 channel 0 packets as they came, so the reply carries its own send time.
 pub(crate) fn echo_request(sent_us: u64) -> Vec<u8> {
@@ -345,6 +376,25 @@ mod tests {
             Err(other) => panic!("expected Unsupported, got {other}"),
             Ok(_) => panic!("opened a radio without the feature"),
         }
+    }
+
+    #[test]
+    fn the_ack_rate_completes_the_drones_rssi_or_stands_alone() {
+        let stats = Some(AckStats { quality: 0.75, rssi_dbm: Some(-52.0) });
+        let mut out = vec![
+            Telemetry::Battery { t_ns: 1, volts: 3.9, remaining_pct: None },
+            Telemetry::LinkQuality { t_ns: 1, quality_pct: None, rssi_dbm: Some(-40.0) },
+        ];
+        merge_link_quality(2, &mut out, 0, stats, true, true);
+        assert_eq!(out[1], Telemetry::LinkQuality { t_ns: 1, quality_pct: Some(75.0), rssi_dbm: Some(-40.0) });
+        assert_eq!(out.len(), 2, "the drone reports RSSI: no report of the radio's own");
+        let mut out = Vec::new();
+        merge_link_quality(3, &mut out, 0, stats, true, false);
+        assert_eq!(out, [Telemetry::LinkQuality { t_ns: 3, quality_pct: Some(75.0), rssi_dbm: Some(-52.0) }]);
+        merge_link_quality(4, &mut out, 1, stats, false, false);
+        assert_eq!(out.len(), 1, "only fresh statistics make a report");
+        merge_link_quality(5, &mut out, 0, None, true, false);
+        assert_eq!(out.len(), 1);
     }
 
     #[test]

@@ -15,7 +15,7 @@ use crazyflie_link::{
     LinkContext, SharedCrazyradio,
     crazyradio::{self, Channel},
 };
-use skein_link::{LinkUri, crtp};
+use skein_link::{LinkUri, crtp, crtp::telemetry::TelemetryConfig};
 use tokio::sync::{mpsc, oneshot};
 
 use super::{
@@ -24,6 +24,7 @@ use super::{
     check_rate,
     link::{self, Broadcast, RadioLink, Shared},
 };
+use crate::{TocStore, crtp_telemetry::LinkTelemetry};
 
 /// Crazyradio's USB vendor and product ids.
 const CRAZYRADIO_VID: u16 = 0x1915;
@@ -113,7 +114,13 @@ impl std::fmt::Debug for RadioHubs {
 impl RadioHubs {
     /// Open the Crazyflie `uri` names: the dongle (once per DEVICE), then crazyflie-link's
     /// connection. Waits for both (at most [`OPEN_TIMEOUT`]); never waits afterwards.
-    pub fn open(&mut self, uri: &LinkUri) -> Result<RadioLink, RadioError> {
+    pub fn open(
+        &mut self,
+        uri: &LinkUri,
+        telemetry: Option<TelemetryConfig>,
+        tocs: TocStore,
+    ) -> Result<RadioLink, RadioError> {
+        let telemetry = LinkTelemetry::new(telemetry, tocs).map_err(|e| RadioError::Link(e.to_string()))?;
         let LinkUri::Radio { device, channel, address, .. } = uri else {
             return Err(RadioError::Link(format!("{uri}: not a radio:// URI")));
         };
@@ -165,6 +172,7 @@ impl RadioHubs {
             downlink,
             shared,
             id,
+            telemetry,
             rt.keep,
         ))
     }
@@ -293,10 +301,10 @@ mod tests {
     fn a_rate_crazyflie_link_cannot_set_is_refused_before_any_usb() {
         let mut hubs = RadioHubs::default();
         let uri: LinkUri = "radio://0/80/250K/E7E7E7E7E7".parse().unwrap();
-        assert_eq!(hubs.open(&uri).unwrap_err(), RadioError::Rate("250K"));
+        assert_eq!(hubs.open(&uri, None, TocStore::in_memory()).unwrap_err(), RadioError::Rate("250K"));
         assert!(hubs.runtime.is_none(), "no radio thread for a refused URI");
         let udp: LinkUri = "udp://127.0.0.1:19850".parse().unwrap();
-        assert!(matches!(hubs.open(&udp), Err(RadioError::Link(_))));
+        assert!(matches!(hubs.open(&udp, None, TocStore::in_memory()), Err(RadioError::Link(_))));
     }
 
     /// Run by hand on a machine without a Crazyradio: `cargo test -p skein-transport --features
@@ -306,7 +314,7 @@ mod tests {
     fn no_dongle_is_a_typed_error_at_open() {
         let mut hubs = RadioHubs::default();
         let uri: LinkUri = "radio://7/80/2M/E7E7E7E7E7".parse().unwrap();
-        let err = hubs.open(&uri).unwrap_err();
+        let err = hubs.open(&uri, None, TocStore::in_memory()).unwrap_err();
         println!("{err}");
         assert!(matches!(err, RadioError::NoDongle { device: 7 } | RadioError::Usb { device: 7, .. }), "{err:?}");
         assert!(hubs.runtime.is_none(), "no radio thread without a dongle");

@@ -10,14 +10,17 @@ use std::{
 };
 
 use crazyflie_link::{Connection, ConnectionStatus, Packet, SharedCrazyradio};
-use skein_link::{Command, Link, LinkError, LinkStats, Telemetry, crtp};
+use skein_link::{
+    Command, Link, LinkError, LinkStats, Telemetry,
+    crtp::{self, telemetry::Incoming},
+};
 use tokio::sync::mpsc::{self, error::TrySendError};
 
 use super::{
-    Backlog, MIN_BROADCAST_DRONES, Offer, echo_request, echo_rtt_us, hub::KeepAlive, is_rejected, must_arrive,
-    packed_pose,
+    AckStats, Backlog, MIN_BROADCAST_DRONES, Offer, echo_request, echo_rtt_us, hub::KeepAlive, is_rejected,
+    merge_link_quality, must_arrive, packed_pose,
 };
-use crate::crtp_udp::command_packets;
+use crate::{crtp_telemetry::LinkTelemetry, crtp_udp::command_packets};
 
 /// Packets queued from the station to one connection (a few ticks' worth).
 pub(crate) const UPLINK_QUEUE: usize = 32;
@@ -29,6 +32,8 @@ pub(crate) const DOWNLINK_QUEUE: usize = 256;
 const ECHO_PERIOD: Duration = Duration::from_millis(100);
 /// `rtt_us` before the first echo reply.
 const NO_RTT: u32 = u32::MAX;
+/// How often crazyflie-link's link statistics (ack rate, dongle RSSI) are read: its window.
+const STATS_PERIOD: Duration = Duration::from_secs(1);
 
 /// What reaches a channel's broadcaster.
 pub(crate) enum Broadcast {
@@ -53,6 +58,11 @@ pub(crate) struct Shared {
     received: AtomicU64,
     rtt_us: AtomicU32,
     failure: OnceLock<String>,
+    /// crazyflie-link's ack rate (f32 bits) and dongle RSSI (f32 bits, NaN: none), and how
+    /// many times they were read.
+    ack_quality: AtomicU32,
+    ack_rssi: AtomicU32,
+    ack_reads: AtomicU64,
 }
 
 impl Default for Shared {
@@ -63,6 +73,9 @@ impl Default for Shared {
             received: AtomicU64::new(0),
             rtt_us: AtomicU32::new(NO_RTT),
             failure: OnceLock::new(),
+            ack_quality: AtomicU32::new(0),
+            ack_rssi: AtomicU32::new(f32::NAN.to_bits()),
+            ack_reads: AtomicU64::new(0),
         }
     }
 }
@@ -75,6 +88,24 @@ impl Shared {
 
     fn fail(&self, why: String) {
         let _ = self.failure.set(why);
+    }
+
+    /// Keep crazyflie-link's latest statistics.
+    fn store_ack_stats(&self, stats: AckStats) {
+        self.ack_quality.store(stats.quality.to_bits(), Relaxed);
+        self.ack_rssi.store(stats.rssi_dbm.unwrap_or(f32::NAN).to_bits(), Relaxed);
+        self.ack_reads.fetch_add(1, Relaxed);
+    }
+
+    /// The latest statistics and how many reads there were.
+    fn ack_stats(&self) -> (u64, Option<AckStats>) {
+        let reads = self.ack_reads.load(Relaxed);
+        let rssi = f32::from_bits(self.ack_rssi.load(Relaxed));
+        let stats = AckStats {
+            quality: f32::from_bits(self.ack_quality.load(Relaxed)),
+            rssi_dbm: (!rssi.is_nan()).then_some(rssi),
+        };
+        (reads, (reads > 0).then_some(stats))
     }
 }
 
@@ -113,6 +144,12 @@ pub(crate) struct Uplinks {
 /// (setpoints and poses), connection closed, backlog overflow, or a broadcast that could not be
 /// sent; `received`, packets from the drone (echo replies included); `rtt_us`, the last
 /// link-echo round trip (port 15, every 100 ms).
+///
+/// Telemetry: the link runs a [`skein_link::crtp::telemetry::TelemetryClient`] in `poll`, as
+/// over UDP; its requests go to the uplink queue only when no command waits in the backlog
+/// (else they count as lost and the client asks again). Link quality carries crazyflie-link's
+/// ack rate over its last second, with the drone's `radio.rssi`, or the dongle's RSSI when the
+/// drone does not log it.
 pub struct RadioLink {
     uplinks: Uplinks,
     downlink: mpsc::Receiver<Vec<u8>>,
@@ -122,6 +159,8 @@ pub struct RadioLink {
     lost: u64,
     rejected: u64,
     backlog: Backlog,
+    telemetry: LinkTelemetry,
+    ack_reads_seen: u64,
     _keep: Arc<KeepAlive>,
 }
 
@@ -137,9 +176,33 @@ impl RadioLink {
         downlink: mpsc::Receiver<Vec<u8>>,
         shared: Arc<Shared>,
         id: u8,
+        telemetry: LinkTelemetry,
         keep: Arc<KeepAlive>,
     ) -> Self {
-        Self { uplinks, downlink, shared, id, sent: 0, lost: 0, rejected: 0, backlog: Backlog::default(), _keep: keep }
+        Self {
+            uplinks,
+            downlink,
+            shared,
+            id,
+            sent: 0,
+            lost: 0,
+            rejected: 0,
+            backlog: Backlog::default(),
+            telemetry,
+            ack_reads_seen: 0,
+            _keep: keep,
+        }
+    }
+
+    /// The telemetry client, if the link runs one.
+    pub fn telemetry(&self) -> Option<&crtp::telemetry::TelemetryClient> {
+        self.telemetry.client()
+    }
+
+    /// Set parameter `name` to `value` once the parameter table is known; false without
+    /// telemetry.
+    pub fn set_param(&mut self, name: &str, value: f64) -> bool {
+        self.telemetry.client_mut().map(|c| c.set_param(name, value)).is_some()
     }
 
     /// The drone's id in packed mocap broadcasts: the last byte of its radio address.
@@ -208,14 +271,32 @@ impl Link for RadioLink {
         Ok(())
     }
 
-    /// Queue waiting commands, then drain what the drone sent. As over UDP, the downlink
-    /// (console, log blocks) is counted, not decoded; packets on ports we speak that fail to
-    /// decode count as rejected.
-    fn poll(&mut self, _t_ns: u64, _out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
+    /// Queue waiting commands, drain what the drone sent (log and parameter packets to the
+    /// telemetry client; packets on ports we speak that fail to decode count as rejected),
+    /// then queue the client's requests.
+    fn poll(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) -> Result<(), LinkError> {
         self.flush_backlog();
+        let from = out.len();
         while let Ok(packet) = self.downlink.try_recv() {
-            if is_rejected(&packet) {
-                self.rejected += 1;
+            match self.telemetry.incoming(t_ns, &packet, out) {
+                Incoming::Rejected => self.rejected += 1,
+                Incoming::Used => {}
+                Incoming::Other if is_rejected(&packet) => self.rejected += 1,
+                Incoming::Other => {}
+            }
+        }
+        let (reads, stats) = self.shared.ack_stats();
+        let fresh = reads != self.ack_reads_seen;
+        self.ack_reads_seen = reads;
+        let drone_rssi = self.telemetry.client().is_some_and(|c| c.logs_rssi());
+        merge_link_quality(t_ns, out, from, stats, fresh, drone_rssi);
+        let packets: Vec<Vec<u8>> = self.telemetry.outgoing(t_ns, out).collect();
+        for packet in packets {
+            if self.backlog.is_empty() {
+                let queued = self.uplinks.own.try_send(packet);
+                self.count(queued);
+            } else {
+                self.lost += 1;
             }
         }
         Ok(())
@@ -267,6 +348,8 @@ async fn pump_up(
 ) {
     let mut echo = tokio::time::interval(ECHO_PERIOD);
     echo.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut statistics = tokio::time::interval(STATS_PERIOD);
+    statistics.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
         tokio::select! {
             packet = uplink.recv() => match packet {
@@ -280,6 +363,11 @@ async fn pump_up(
             _ = echo.tick() => {
                 if shared.failure.get().is_none() {
                     hand_over(&connection, &echo_request(micros_since(epoch))).await;
+                }
+            }
+            _ = statistics.tick() => {
+                if let Some(s) = connection.link_statistics().await {
+                    shared.store_ack_stats(AckStats { quality: s.link_quality, rssi_dbm: s.rssi });
                 }
             }
         }
@@ -339,7 +427,15 @@ mod tests {
         let drones = Arc::new(AtomicUsize::new(drones));
         let (stop, _) = oneshot::channel();
         let uplinks = Uplinks { own: own_tx, poses: poses_tx, drones: drones.clone() };
-        let link = RadioLink::new(uplinks, down_rx, Arc::new(Shared::default()), 0x07, Arc::new(KeepAlive::new(stop)));
+        let telemetry = LinkTelemetry::new(None, crate::TocStore::in_memory()).unwrap();
+        let link = RadioLink::new(
+            uplinks,
+            down_rx,
+            Arc::new(Shared::default()),
+            0x07,
+            telemetry,
+            Arc::new(KeepAlive::new(stop)),
+        );
         Rig { link, own, poses, down, drones }
     }
 

@@ -40,6 +40,19 @@ impl Fake {
         Self { log, params, blocks: Vec::new(), drop: Vec::new(), received: 0, deaf: false, t_ms: 0 }
     }
 
+    /// With `log` and `param` more entries, as many as a whole firmware has.
+    fn with_extra(mut self, log: usize, param: usize) -> Self {
+        for i in 0..log {
+            let id = u16::try_from(self.log.len()).unwrap();
+            self.log.push(item(id, 7, &format!("extra{}.v{i}", i / 10)));
+        }
+        for i in 0..param {
+            let id = u16::try_from(self.params.len()).unwrap();
+            self.params.push((item(id, 0x08, &format!("extra{}.p{i}", i / 10)), Value::U8(0)));
+        }
+        self
+    }
+
     fn value(&self, id: u16) -> Value {
         match self.log[usize::from(id)].name.as_str() {
             "vbat" => Value::F32(3.9),
@@ -95,7 +108,9 @@ impl Fake {
 
     fn param_answer(&mut self, req: ParamRequest) -> Option<Vec<u8>> {
         let resp = match req {
-            ParamRequest::TocInfo => ParamResponse::TocInfo { count: 3, crc: 0xBEEF },
+            ParamRequest::TocInfo => {
+                ParamResponse::TocInfo { count: u16::try_from(self.params.len()).unwrap(), crc: 0xBEEF }
+            }
             ParamRequest::TocItem { id } => ParamResponse::TocItem(self.params.get(usize::from(id))?.0.clone()),
             ParamRequest::Read { id } => {
                 ParamResponse::Read { id, value: Ok(self.params[usize::from(id)].1.to_bytes()) }
@@ -146,9 +161,14 @@ const FULL: [(&str, u8); 10] = [
 /// Run `client` against `fake` for `ms` of 10 ms ticks: requests go, answers come back at the
 /// next tick, as over a link polled every 10 ms.
 fn run(client: &mut TelemetryClient, fake: &mut Fake, from_ms: u64, ms: u64) -> Vec<Telemetry> {
+    run_ticks(client, fake, from_ms, ms, 10)
+}
+
+/// [`run`] with a link tick of `tick_ms`.
+fn run_ticks(client: &mut TelemetryClient, fake: &mut Fake, from_ms: u64, ms: u64, tick_ms: usize) -> Vec<Telemetry> {
     let mut telemetry = Vec::new();
     let mut answers: Vec<Vec<u8>> = Vec::new();
-    for t in (from_ms..from_ms + ms).step_by(10) {
+    for t in (from_ms..from_ms + ms).step_by(tick_ms) {
         for a in answers.drain(..) {
             assert_ne!(client.handle(t * MS, &a, &mut telemetry), Incoming::Rejected);
         }
@@ -279,4 +299,24 @@ fn a_silent_drone_is_asked_again_and_again_and_that_is_told_once() {
     assert!(client.stats().packets_sent >= 15, "{:?}", client.stats());
     assert!(client.stats().packets_sent <= 20, "at most one reset a second: {:?}", client.stats());
     assert!(!client.is_ready());
+}
+
+#[test]
+fn a_firmware_sized_table_takes_seconds_to_fetch_and_a_tick_from_the_cache() {
+    // bitcraze/crazyflie-firmware declares 626 log variables and 405 parameters in all (a
+    // build has most of them); at the station's 20 ms link tick, 8 requests a tick.
+    let fake = || Fake::new(&FULL).with_extra(616, 402);
+    let mut first = TelemetryClient::new(TelemetryConfig::default(), TocCache::new()).unwrap();
+    run_ticks(&mut first, &mut fake(), 0, 5_000, 20);
+    let mut second = TelemetryClient::new(TelemetryConfig::default(), first.cache().clone()).unwrap();
+    run_ticks(&mut second, &mut fake(), 0, 1_000, 20);
+    let (a, b) = (first.stats(), second.stats());
+    let ready_ms = |s: TelemetryStats| s.ready_ns.map(|r| r / MS);
+    assert_eq!((a.toc_packets_sent, b.toc_packets_sent), (2 + 626 + 405, 2));
+    let (ra, rb) = (ready_ms(a).unwrap(), ready_ms(b).unwrap());
+    eprintln!(
+        "firmware-sized TOCs: {} TOC packets, ready after {ra} ms; cached: {} packets, {rb} ms",
+        a.toc_packets_sent, b.toc_packets_sent
+    );
+    assert!((2_400..=2_800).contains(&ra) && rb <= 200, "ready after {ra} ms, then {rb} ms");
 }
