@@ -7,7 +7,6 @@ use super::{
     blocks::{self, Stage, Var},
     fetch::{Fetch, Progress, TocFetch},
     inflight::Key,
-    period_10ms,
     status::severity,
 };
 use crate::{
@@ -62,6 +61,7 @@ impl TelemetryClient {
                     Self::text(t_ns, severity::ERROR, format!("{why}: no log telemetry"), out);
                 }
                 self.log_stage = LogStage::Off;
+                self.begin_params();
             }
             Progress::Done { cached } => {
                 let Some(toc) = f.toc().cloned() else { return };
@@ -85,9 +85,7 @@ impl TelemetryClient {
     /// Plan the blocks from the log TOC and send their create requests.
     fn begin_blocks(&mut self, t_ns: u64, out: &mut Vec<Telemetry>) {
         let Some(toc) = self.log_toc.clone() else { return };
-        let state = period_10ms("", self.cfg.state_period_ms).unwrap_or(1);
-        let status = period_10ms("", self.cfg.status_period_ms).unwrap_or(1);
-        let (planned, missing) = blocks::plan(&toc, state, status);
+        let (planned, missing) = blocks::plan(&toc, self.periods_10ms.0, self.periods_10ms.1);
         if !missing.is_empty() && !self.told_missing {
             self.told_missing = true;
             let text = format!("log variables not in this firmware's TOC, skipped: {}", missing.join(", "));
@@ -102,10 +100,14 @@ impl TelemetryClient {
             );
             Self::text(t_ns, severity::ERROR, text, out);
             self.log_stage = LogStage::Off;
+            self.begin_params();
             return;
         }
         self.blocks = planned;
         self.log_stage = if self.blocks.is_empty() { LogStage::Off } else { LogStage::Blocks };
+        if self.blocks.is_empty() {
+            self.begin_params();
+        }
         for i in 0..self.blocks.len() {
             self.push_block_request(i);
         }

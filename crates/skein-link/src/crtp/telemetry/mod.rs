@@ -162,6 +162,8 @@ enum ParamStage {
 #[derive(Debug)]
 pub struct TelemetryClient {
     cfg: TelemetryConfig,
+    /// The state and status periods, 10 ms units.
+    periods_10ms: (u8, u8),
     cache: TocCache,
     new_tocs: Vec<Arc<Toc>>,
     inflight: InFlight,
@@ -202,10 +204,13 @@ impl TelemetryClient {
     /// # Errors
     /// [`TelemetryError::Period`] for a period the firmware cannot run.
     pub fn new(cfg: TelemetryConfig, cache: TocCache) -> Result<Self, TelemetryError> {
-        period_10ms("state_period_ms", cfg.state_period_ms)?;
-        period_10ms("status_period_ms", cfg.status_period_ms)?;
+        let periods_10ms = (
+            period_10ms("state_period_ms", cfg.state_period_ms)?,
+            period_10ms("status_period_ms", cfg.status_period_ms)?,
+        );
         let requests = cfg.params.iter().map(|(n, v)| (n.clone(), Some(*v))).collect();
         Ok(Self {
+            periods_10ms,
             inflight: InFlight::new(cfg.window, cfg.retry_ns),
             cfg,
             cache,

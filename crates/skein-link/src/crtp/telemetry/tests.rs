@@ -320,3 +320,14 @@ fn a_firmware_sized_table_takes_seconds_to_fetch_and_a_tick_from_the_cache() {
     );
     assert!((2_400..=2_800).contains(&ra) && rb <= 200, "ready after {ra} ms, then {rb} ms");
 }
+
+#[test]
+fn parameters_are_set_even_when_nothing_can_be_logged() {
+    let cfg = TelemetryConfig { params: vec![("stabilizer.estimator".into(), 2.0)], ..TelemetryConfig::default() };
+    let mut client = TelemetryClient::new(cfg, TocCache::new()).unwrap();
+    let mut fake = Fake::new(&[("other.thing", 1)]);
+    let t = run(&mut client, &mut fake, 0, 1_000);
+    assert!(client.is_ready());
+    assert_eq!(fake.params[1].1, Value::U8(2));
+    assert!(texts(&t).iter().any(|x| x.contains("skipped: stateEstimate.x")));
+}
