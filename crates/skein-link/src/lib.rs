@@ -105,9 +105,10 @@ pub enum Telemetry {
     Status {
         /// Time the report was received (ns).
         t_ns: u64,
-        /// Motors armed (MAVLink HEARTBEAT's safety-armed flag).
+        /// Motors armed (MAVLink HEARTBEAT's safety-armed flag; Crazyflie `supervisor.info` bit 1).
         armed: Option<bool>,
-        /// On the ground (MAVLink EXTENDED_SYS_STATE landed state).
+        /// On the ground (MAVLink EXTENDED_SYS_STATE landed state; a Crazyflie reports none
+        /// unless its telemetry is told to, see `crtp::telemetry::TelemetryConfig::report_landed`).
         landed: Option<bool>,
     },
 }
