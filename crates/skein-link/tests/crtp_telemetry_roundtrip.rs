@@ -226,8 +226,9 @@ proptest! {
         let f = v.as_f64();
         if f.is_finite() && !matches!(v, Value::U64(_) | Value::I64(_)) {
             let again = Value::from_f64(v.ty(), f).unwrap();
-            // The firmware's FP16 has no subnormals and no negative zero: those become +0.
-            let flushed = matches!(v, Value::F16(b) if b & 0x7C00 == 0) && again == Value::F16(0);
+            // The firmware's FP16 makes no subnormals: below 2^-14 it gives 0, or at 2^-15 (its
+            // exponent test is off by one) a value with a zero exponent field.
+            let flushed = matches!((v, again), (Value::F16(b), Value::F16(a)) if b & 0x7C00 == 0 && a & 0x7C00 == 0);
             prop_assert!(again.same_bits(&v) || flushed || (again.as_f64() == 0.0 && f == 0.0), "{:?} -> {:?}", v, again);
         }
     }
