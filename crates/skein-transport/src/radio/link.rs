@@ -500,8 +500,8 @@ mod tests {
             want.extend(command_packets(cmd).unwrap());
         }
         assert_eq!(got, want);
-        assert_eq!(r.link.stats().sent, 7);
-        assert_eq!(crtp::decode(&got[6]), Ok(crtp::CrtpMessage::Arm(false)), "stop ends with the disarm");
+        assert_eq!(r.link.stats().sent, want.len() as u64);
+        assert_eq!(crtp::decode(got.last().unwrap()), Ok(crtp::CrtpMessage::Arm(false)), "stop ends with the disarm");
     }
 
     #[test]
@@ -512,6 +512,25 @@ mod tests {
         assert_eq!(r.link.stats().lost, 1);
         assert!(!r.link.ready());
         assert!(r.link.failure().is_some_and(|why| why.contains("stopped")));
+    }
+
+    #[test]
+    fn the_telemetry_client_runs_in_poll_and_the_ack_rate_becomes_link_quality() {
+        let mut r = rig(1);
+        r.link.telemetry = LinkTelemetry::new(Some(Default::default()), crate::TocStore::in_memory()).unwrap();
+        let mut out = Vec::new();
+        r.link.poll(0, &mut out).unwrap();
+        assert_eq!(r.own.try_recv().unwrap(), vec![0x5D, 5], "the log reset goes to the connection");
+        r.down.try_send(vec![0x5D, 5, 0, 0]).unwrap();
+        r.down.try_send(vec![0x5E, 1]).unwrap();
+        r.link.shared.store_ack_stats(AckStats { quality: 0.5, rssi_dbm: None });
+        r.link.poll(20, &mut out).unwrap();
+        assert_eq!(r.own.try_recv().unwrap(), vec![0x5C, 3], "answered: the log TOC info next");
+        assert_eq!(r.link.stats().rejected, 1, "a log data packet too short to be one");
+        assert_eq!(out, [Telemetry::LinkQuality { t_ns: 20, quality_pct: Some(50.0), rssi_dbm: None }]);
+        r.link.poll(40, &mut out).unwrap();
+        assert_eq!(out.len(), 1, "the same statistics are not told twice");
+        assert!(r.link.set_param("stabilizer.estimator", 2.0));
     }
 
     #[test]
