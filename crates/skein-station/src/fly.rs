@@ -12,7 +12,7 @@ use skein_mocap::MocapSource;
 use skein_mpc::Plan;
 use skein_supervisor::Transition;
 use skein_transport::{
-    TransportOptions, Transports,
+    Transports,
     mocap::{
         natnet::{NatNetConfig, NatNetSource},
         qualisys::QualisysSource,
@@ -69,7 +69,7 @@ pub struct FlyOutcome {
 
 /// Open every drone's link; `sitl://` drones cannot fly for real.
 fn open_links(cfg: &FlightConfig) -> Result<Vec<Box<dyn Link>>, FlyError> {
-    let mut transports = Transports::new(TransportOptions::default());
+    let mut transports = Transports::new(cfg.transport_options(skein_transport::TocStore::default_dir()));
     cfg.drones.iter().map(|d| transports.open(&d.uri).map_err(|e| FlyError::Link(d.name.clone(), e))).collect()
 }
 

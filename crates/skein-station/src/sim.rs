@@ -229,7 +229,7 @@ impl SitlRig {
         }
         let sitl = Sitl::new(world);
         let n = cfg.drones.len();
-        let (links, host) = open_links(&sitl, n, transport)?;
+        let (links, host) = open_links(&sitl, n, transport, cfg.transport_options(None))?;
         let natnet = match cfg.mocap.kind {
             MocapKind::Sitl => None,
             MocapKind::Natnet => Some(natnet_server(cfg, true)?),
@@ -315,9 +315,9 @@ impl SitlRig {
 type SimLinks = (Vec<Box<dyn Link>>, Option<NetSitl>);
 
 /// Open the links of `transport` to the `n` drones of `sitl`.
-fn open_links(sitl: &Sitl, n: usize, transport: SimTransport) -> Result<SimLinks, SimError> {
+fn open_links(sitl: &Sitl, n: usize, transport: SimTransport, options: TransportOptions) -> Result<SimLinks, SimError> {
     let setup = |e: std::io::Error| SimError::Setup(format!("SITL sockets: {e}"));
-    let mut transports = Transports::new(TransportOptions::default());
+    let mut transports = Transports::new(options);
     match transport {
         SimTransport::InProcess => Ok(((0..n).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect(), None)),
         SimTransport::Udp => {

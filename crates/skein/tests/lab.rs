@@ -41,7 +41,8 @@ fn config(name: &str, uris: [String; 2]) -> PathBuf {
     std::fs::write(
         &path,
         format!(
-            "[mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n\
+            "[link]\ncrazyflie_params = {{ \"stabilizer.estimator\" = 2 }}\n\
+             [mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n\
              [workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
              [[drones]]\nname = \"d1\"\nuri = \"{}\"\nstart = [0.6, 0.5, 1.0]\ngoal = [-0.6, 0.5, 1.0]\n\
              [[drones]]\nname = \"d2\"\nuri = \"{}\"\nstart = [-0.6, -0.5, 1.0]\ngoal = [0.6, -0.5, 1.0]\n",
@@ -108,20 +109,23 @@ fn text(out: &Output) -> (String, String) {
 const LANDED: &str = "landing (mission_complete) > landed (touchdown) > stopped (motors_stopped)";
 
 /// What the drones told the station, from the flight's log: every status text from a drone in
-/// `/events`, and how many battery reports each drone logged.
-fn told(log: &Path) -> (Vec<String>, Vec<usize>) {
+/// `/events`, and how many battery reports and own state estimates each drone logged.
+fn told(log: &Path) -> (Vec<String>, Vec<(usize, usize)>) {
     use skein_log::{LogReader, foxglove, records::TelemetryRecord, topics};
     let reader = LogReader::open(log).unwrap();
     let events: Vec<foxglove::Log> = reader.decode_all(topics::EVENTS).unwrap();
     let texts = events.into_iter().filter(|e| e.name.starts_with('d')).map(|e| e.message).collect();
     let batteries = ["d1", "d2"]
         .iter()
-        .map(|d| reader.decode_all::<TelemetryRecord>(&topics::telemetry(d, "battery")).unwrap().len())
+        .map(|d| {
+            let n = |kind| reader.decode_all::<TelemetryRecord>(&topics::telemetry(d, kind)).unwrap().len();
+            (n("battery"), n("onboard"))
+        })
         .collect();
     (texts, batteries)
 }
 
-fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, Vec<usize>) {
+fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, Vec<(usize, usize)>) {
     let cfg = config(&format!("{name}.toml"), uris);
     let sitl = host(&cfg);
     let log = scratch(&format!("{name}.mcap"));
@@ -153,7 +157,17 @@ fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, V
 
 #[test]
 fn fly_takes_crazyflies_hosted_by_sitl_from_the_floor_and_lands_them() {
-    fly_from_the_floor_and_back("crazyflies", crazyflies());
+    let (texts, reports) = fly_from_the_floor_and_back("crazyflies", crazyflies());
+    // CRTP telemetry: the parameters the config asks for (and the high-level commander the
+    // on-board take-off needs) are set and read back; log blocks bring battery and state.
+    for said in ["param stabilizer.estimator = 2 (set, read back)", "param commander.enHighLevel = 1 (set, read back)"]
+    {
+        assert_eq!(texts.iter().filter(|t| t.contains(said)).count(), 2, "{said}: {texts:?}");
+    }
+    assert!(
+        reports.iter().all(|&(battery, onboard)| battery >= 20 && onboard >= 100),
+        "5 Hz and 20 Hz blocks: {reports:?}"
+    );
 }
 
 #[test]
@@ -163,7 +177,7 @@ fn fly_takes_px4_vehicles_hosted_by_sitl_from_the_floor_lands_and_disarms_them()
     for said in ["Armed by external command", "Takeoff detected", "Landing detected"] {
         assert!(texts.iter().filter(|t| t.contains(said)).count() >= 2, "{said}: {texts:?}");
     }
-    assert!(batteries.iter().all(|&n| n >= 5), "BATTERY_STATUS at 1 Hz: {batteries:?}");
+    assert!(batteries.iter().all(|&(n, _)| n >= 5), "BATTERY_STATUS at 1 Hz: {batteries:?}");
 }
 
 /// `skein fly CONFIG` in the background; Ctrl-C `times` times once the swarm flies its mission.

@@ -208,6 +208,23 @@ impl FlightConfig {
         Ok(cfg)
     }
 
+    /// What the transports of this flight ask of the drones: Crazyflie telemetry and
+    /// parameters (`[link]`), tables cached in `toc_cache_dir` (`None`: in memory).
+    pub fn transport_options(&self, toc_cache_dir: Option<std::path::PathBuf>) -> skein_transport::TransportOptions {
+        let mut params = self.link.crazyflie_params.clone();
+        if self.fly.onboard_takeoff {
+            params.entry("commander.enHighLevel".into()).or_insert(1.0);
+        }
+        let telemetry = self.link.crazyflie_telemetry.then(|| skein_link::crtp::telemetry::TelemetryConfig {
+            params: params.into_iter().collect(),
+            ..Default::default()
+        });
+        skein_transport::TransportOptions {
+            crtp: skein_transport::CrtpOptions { telemetry, toc_cache_dir },
+            ..Default::default()
+        }
+    }
+
     /// This config as TOML text (what a generated flight's log keeps), parsing back to it.
     pub fn to_toml(&self) -> Result<String, String> {
         let e = |e: toml::ser::Error| e.to_string();
@@ -216,7 +233,7 @@ impl FlightConfig {
         let sections: [(&str, toml::Table); 8] = [
             ("mpc", toml::Table::try_from(&self.mpc).map_err(e)?),
             ("bus", toml::Table::try_from(self.bus).map_err(e)?),
-            ("link", toml::Table::try_from(self.link).map_err(e)?),
+            ("link", toml::Table::try_from(&self.link).map_err(e)?),
             ("mission", toml::Table::try_from(self.mission).map_err(e)?),
             ("mocap", toml::Table::try_from(&self.mocap).map_err(e)?),
             ("fly", toml::Table::try_from(self.fly).map_err(e)?),
@@ -376,7 +393,7 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> (FlightConfi
         name: raw.name.unwrap_or_else(|| default_name.to_string()),
         mpc,
         bus: raw.bus,
-        link: raw.link,
+        link: raw.link.clone(),
         mission: raw.mission,
         mocap: raw.mocap,
         fly: raw.fly,

@@ -28,24 +28,39 @@ impl Default for BusConfig {
     }
 }
 
-/// `[link]`: setpoint streaming.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// `[link]`: setpoint streaming, and what the links ask of the drones.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkConfig {
     /// Setpoints per second per drone.
     pub setpoint_rate_hz: f64,
+    /// Crazyflies (`udp://`, `radio://`): read their log blocks (state estimate, battery,
+    /// supervisor, RSSI) and set `crazyflie_params` over CRTP's log and parameter ports.
+    pub crazyflie_telemetry: bool,
+    /// Crazyflie parameters set at connection and read back, by full name
+    /// (`{ "stabilizer.estimator" = 2 }`). `commander.enHighLevel = 1` is added when
+    /// `fly.onboard_takeoff` is on, unless given here.
+    pub crazyflie_params: std::collections::BTreeMap<String, f64>,
 }
 
 impl LinkConfig {
     /// Check every key against its documented range (at least one setpoint a round of `h_s`).
     pub fn check(&self, c: &mut Checks, h_s: f64) {
         c.range("setpoint_rate_hz", self.setpoint_rate_hz, (1.0 / h_s).clamp(0.5, 100.0), 1000.0);
+        c.count("crazyflie_params", self.crazyflie_params.len() as u64, 0, 64);
+        for (name, v) in &self.crazyflie_params {
+            let key = format!("crazyflie_params.\"{name}\"");
+            let parts: Vec<&str> = name.split('.').collect();
+            let named = parts.len() == 2 && parts.iter().all(|p| !p.is_empty() && p.len() <= 30 && p.is_ascii());
+            c.require(&key, named, "a parameter is named `group.name` (ASCII, as in the firmware's TOC)");
+            c.require(&key, v.is_finite(), "must be a finite number");
+        }
     }
 }
 
 impl Default for LinkConfig {
     fn default() -> Self {
-        Self { setpoint_rate_hz: 50.0 }
+        Self { setpoint_rate_hz: 50.0, crazyflie_telemetry: true, crazyflie_params: Default::default() }
     }
 }
 
