@@ -195,6 +195,11 @@ fn bad_formation_configs_name_the_problem() {
     let e = err(&edited("sc-graph", |t| t, Some(&bad_graph)));
     assert!(e.file.ends_with("scenario-1.toml") && e.key == "formation", "{e}");
     assert!(e.reason.contains("neighbour"), "{e}");
+    // Values that would exhaust memory are refused by validation.
+    let e = err(&edited("sc-dt", |t| t, Some(&sc.replace("dt_s = 0.05", "dt_s = 1e-9"))));
+    assert!(e.file.ends_with("scenario-1.toml") && e.key == "dt_s", "{e}");
+    let e = err(&edited("duration", |t| format!("duration_s = 1e9\n{t}"), None));
+    assert_eq!(e.key, "duration_s", "{e}");
     // A swarm config is not a formation config, and the shipped formation configs are.
     assert!(!formation_sim::is_formation_config(&root().join("configs/sim/poster-10.toml")));
     assert!(formation_sim::is_formation_config(&shipped("pso.toml")));

@@ -149,11 +149,6 @@ impl FormationConfig {
         if self.spec.duration_s.is_some_and(|d| d > 3600.0) {
             return Err(at(file, "duration_s", "must be in (0, 3600] s".into()));
         }
-        match self.steps() {
-            Ok(n) if n <= MAX_STEPS => {}
-            Ok(n) => return Err(at(&sfile, &format!("{prefix}trajectory"), format!("{n} steps: at most {MAX_STEPS}"))),
-            Err(e) => return Err(at(&sfile, &format!("{prefix}trajectory"), e.to_string())),
-        }
         match &self.spec.formation {
             Some(f) => Formation::from_spec(f).map(drop).map_err(|e| at(file, "formation", e.to_string()))?,
             None => Formation::from_spec(&s.formation)
@@ -169,7 +164,11 @@ impl FormationConfig {
         if self.spec.controller == ControllerKind::Pso {
             PsoMpc::leader(mpc, self.spec.pso, model, 0).map_err(|e| at(file, "pso", e.to_string()))?;
         }
-        Ok(())
+        match self.steps() {
+            Ok(n) if n <= MAX_STEPS => Ok(()),
+            Ok(n) => Err(at(&sfile, &format!("{prefix}trajectory"), format!("{n} steps: at most {MAX_STEPS}"))),
+            Err(e) => Err(at(&sfile, prefix.trim_end_matches('.'), e.to_string())),
+        }
     }
 
     /// The formation flown: `[formation]` of the config if it has one, else the scenario's.
