@@ -37,6 +37,20 @@ pub enum ReplayError {
         /// The drone index.
         drone: u32,
     },
+    /// The config flies other drones than the log recorded.
+    #[error(
+        "the log recorded {logged} drones ({log_names}), the config has {configured} ({config_names}): a replay needs the same drones, in the same order"
+    )]
+    OtherDrones {
+        /// Drones in the log.
+        logged: usize,
+        /// Their names.
+        log_names: String,
+        /// Drones in the config.
+        configured: usize,
+        /// Their names.
+        config_names: String,
+    },
     /// The log refers to a plan it does not contain.
     #[error("round {round}: drone {drone} had a plan of drone {of} from t = {t0_ns} ns that the log lacks")]
     MissingPlan {
@@ -54,6 +68,17 @@ pub enum ReplayError {
 /// Replay every round of `flight` with the controllers of `cfg` (the logged config, or an
 /// override). `Ok(None)`: every plan reproduced; `Ok(Some(d))`: the first divergence.
 pub fn check(flight: &LoggedFlight, cfg: &FlightConfig) -> Result<(u64, Option<Divergence>), ReplayError> {
+    fn names(c: &FlightConfig) -> Vec<&str> {
+        c.drones.iter().map(|d| d.name.as_str()).collect()
+    }
+    if names(cfg) != names(&flight.cfg) {
+        return Err(ReplayError::OtherDrones {
+            logged: flight.cfg.drones.len(),
+            log_names: names(&flight.cfg).join(", "),
+            configured: cfg.drones.len(),
+            config_names: names(cfg).join(", "),
+        });
+    }
     let start: StartRecord =
         flight.log.topic(topics::START).next().ok_or_else(|| LogError::Missing("/start record".into()))?.decode()?;
     let mut ctrls = cfg

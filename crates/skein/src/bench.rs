@@ -39,10 +39,10 @@ pub(crate) enum BenchCmd {
     /// Mocap ingest-to-forward latency: NatNet in, tracker, external pose out.
     Mocap {
         /// Frame rates (Hz).
-        #[arg(long, value_delimiter = ',', default_values_t = vec![100.0, 360.0])]
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![100.0, 360.0])]
         rates: Vec<f64>,
         /// Bodies per frame.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![10, 50])]
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![10, 50])]
         bodies: Vec<usize>,
         /// Wall time per case (s).
         #[arg(long, default_value_t = 2.0)]
@@ -66,7 +66,7 @@ pub(crate) enum BenchCmd {
     /// What a flight log costs: MB per drone-minute, recorder time per round.
     Logging {
         /// Swarm sizes.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![10, 100])]
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![10, 100])]
         agents: Vec<usize>,
         /// Where the logs go (kept for inspection).
         #[arg(long, default_value = "runs/bench-logging")]
@@ -78,7 +78,7 @@ pub(crate) enum BenchCmd {
     /// Random point-to-point transitions (Luis & Schoellig, RA-L 2019).
     Transitions {
         /// Swarm sizes.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![4, 8, 12, 16, 20, 30])]
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![4, 8, 12, 16, 20, 30])]
         agents: Vec<usize>,
         /// Trials per size.
         #[arg(long, default_value_t = 20)]
@@ -98,19 +98,19 @@ pub(crate) enum BenchCmd {
     /// with `--release`.
     Formation {
         /// Constant delays of Table 4.2 (steps), scenario 1.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![0, 3, 5, 7, 10, 13, 15])]
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![0, 3, 5, 7, 10, 13, 15])]
         delays: Vec<u32>,
         /// Gaussian delay means of Table 4.3 (steps; sigma 1 step, rounded, clamped at 0).
-        #[arg(long, value_delimiter = ',', default_values_t = vec![0.0, 3.0, 10.0])]
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![0.0, 3.0, 10.0])]
         gaussian: Vec<f64>,
         /// Seeds per cell: 1..=N.
         #[arg(long, default_value_t = 5)]
         seeds: u64,
         /// Controllers of Table 4.2 and of the plots [default: all].
-        #[arg(long, value_delimiter = ',')]
+        #[arg(long, value_delimiter = ',', num_args = 1..)]
         controllers: Option<Vec<String>>,
         /// Controllers of Table 4.3.
-        #[arg(long, value_delimiter = ',', default_values = ["velocity_sharing", "decentralized"])]
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values = ["velocity_sharing", "decentralized"])]
         gaussian_controllers: Vec<String>,
         /// Reference of Table 4.3: scenario 1 (MATLAB) or 2 (Webots, the report's).
         #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]

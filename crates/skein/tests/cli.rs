@@ -96,6 +96,24 @@ fn report_and_replay_reproduce_a_flight_from_its_log() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("replay diverges at round 0 (cf1): control point"), "{err}");
+    // A config with other drones is named as such.
+    let lab = root().join("configs/sim/lab-4.toml");
+    let out = skein(&["replay", log.to_str().unwrap(), "--check", "--config", lab.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the log recorded 10 drones (cf1, cf2,") && err.contains("the config has 4"), "{err}");
+}
+
+#[test]
+fn list_options_take_spaces_or_commas_as_their_help_shows() {
+    for args in [["--rates", "100", "360"], ["--rates", "100,360", "--"]] {
+        let mut all = vec!["bench", "mocap", "--bodies", "2", "--seconds", "0.1"];
+        all.extend(args.iter().filter(|a| **a != "--"));
+        let out = skein(&all);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+        let rows = stdout.lines().filter(|l| l.trim_start().starts_with("100 ") || l.trim_start().starts_with("360 "));
+        assert_eq!(rows.count(), 2, "{stdout}");
+    }
 }
 
 #[test]
