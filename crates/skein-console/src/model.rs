@@ -1,5 +1,6 @@
 //! What the console shows, and the flight observer that keeps it up to date.
 
+use std::io::Write as _;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use skein_metrics::percentile;
@@ -319,7 +320,8 @@ impl FlightObserver for PlainEvents {
             return;
         }
         if let Some(line) = self.log.push(t_ns, level(lvl), source, message) {
-            eprintln!("{:8.2} s  {line}", t_ns.saturating_sub(t0) as f64 * 1e-9);
+            // Never panics: standard error may be a closed pipe.
+            let _ = writeln!(std::io::stderr(), "{:8.2} s  {line}", t_ns.saturating_sub(t0) as f64 * 1e-9);
         }
     }
 }

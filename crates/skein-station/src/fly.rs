@@ -213,7 +213,8 @@ pub async fn forward_signals(tx: std::sync::mpsc::Sender<OperatorCommand>) {
         } else {
             (Request::EmergencyStop, "emergency stop: cutting every motor")
         };
-        eprintln!("skein: interrupted: {what}");
+        // Never panics: standard error may be a closed pipe.
+        let _ = std::io::Write::write_fmt(&mut std::io::stderr(), format_args!("skein: interrupted: {what}\n"));
         if tx.send(OperatorCommand { drone: None, request, reason: Reason::Shutdown }).is_err() {
             return;
         }

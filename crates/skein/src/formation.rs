@@ -61,7 +61,7 @@ pub(crate) fn sim(
     print_summary(&out.summary)?;
     match &out.log {
         Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
-        Some((path, Err(e))) => eprintln!("warning: flight log {} incomplete: {e}", path.display()),
+        Some((path, Err(e))) => tell!("warning: flight log {} incomplete: {e}", path.display()),
         None => {}
     }
     if let Some(path) = summary_json {
@@ -82,10 +82,10 @@ pub(crate) fn report(flight: &LoggedFormation, log: &Path, json: Option<&Path>, 
         );
     }
     if let Some(why) = &flight.truncated {
-        eprintln!("warning: {} ends early ({why}); reporting what it holds", log.display());
+        tell!("warning: {} ends early ({why}); reporting what it holds", log.display());
     }
     if flight.end.is_none() {
-        eprintln!("warning: {} has no /formation/summary: message counters and wall time read 0", log.display());
+        tell!("warning: {} has no /formation/summary: message counters and wall time read 0", log.display());
     }
     let s = flight.summary();
     say!(

@@ -11,12 +11,54 @@ use skein_station::{
     report::{AnyLog, LoggedFlight, open_any},
 };
 
-/// `println!` that returns the write error instead of panicking (a closed pipe is not a bug).
+/// `println!` that never panics nor stops the command: a reader that went away (`| head`) or
+/// a full disk must not change what a flight does or its exit code; the first failure is kept
+/// for the end (see [`output_failure`]).
 macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::say_line(format_args!($($arg)*))
+    };
+}
+
+/// `eprintln!` that never panics (standard error may be a closed pipe too).
+macro_rules! tell {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        writeln!(std::io::stdout(), $($arg)*)?
+        let _ = writeln!(std::io::stderr(), $($arg)*);
     }};
+}
+
+/// A writer that drops what it cannot write: log lines to a closed standard error are lost,
+/// never a panic (tracing-subscriber reports a failed write with `eprintln!`).
+struct Lossy<W>(W);
+
+impl<W: std::io::Write> std::io::Write for Lossy<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        Ok(self.0.write(buf).unwrap_or(buf.len()))
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        let _ = self.0.flush();
+        Ok(())
+    }
+}
+
+/// The first failure to write standard output, if any.
+static OUTPUT_FAILURE: std::sync::Mutex<Option<std::io::Error>> = std::sync::Mutex::new(None);
+
+/// Write one line to standard output, keeping the first failure.
+pub(crate) fn say_line(args: std::fmt::Arguments<'_>) {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(args).and_then(|()| out.write_all(b"\n")) {
+        OUTPUT_FAILURE.lock().unwrap_or_else(std::sync::PoisonError::into_inner).get_or_insert(e);
+    }
+}
+
+/// Why standard output could not be written, unless its reader just went away.
+fn output_failure() -> Option<std::io::Error> {
+    let failure = OUTPUT_FAILURE.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take();
+    failure.filter(|e| e.kind() != std::io::ErrorKind::BrokenPipe)
 }
 
 mod bench;
@@ -147,15 +189,20 @@ enum Cmd {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Cli::parse()) {
+    let result = run(Cli::parse());
+    if let (Ok(()), Some(e)) = (&result, output_failure()) {
+        tell!("error: writing standard output: {e}");
+        return std::process::ExitCode::FAILURE;
+    }
+    match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) if is_broken_pipe(&e) => std::process::ExitCode::SUCCESS,
         Err(e) if e.downcast_ref::<Unclean>().is_some() => {
-            eprintln!("error: {e:#}");
+            tell!("error: {e:#}");
             std::process::ExitCode::from(2)
         }
         Err(e) => {
-            eprintln!("error: {e:#}");
+            tell!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }
@@ -214,7 +261,7 @@ fn run(cli: Cli) -> Result<()> {
         .with_writer(|| -> Box<dyn std::io::Write> {
             match LOG_SINK.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
                 Some(feed) => Box::new(feed.log_writer()),
-                None => Box::new(std::io::stderr()),
+                None => Box::new(Lossy(std::io::stderr())),
             }
         })
         .init();
@@ -379,7 +426,7 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
     }
     match &out.log {
         Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
-        Some((path, Err(e))) => eprintln!("warning: flight log {} incomplete: {e}", path.display()),
+        Some((path, Err(e))) => tell!("warning: flight log {} incomplete: {e}", path.display()),
         None => {}
     }
     if let Some(path) = summary_json {
@@ -413,7 +460,7 @@ fn report(log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
         AnyLog::Swarm(f) => f,
     };
     if let Some(why) = &flight.log.truncated {
-        eprintln!("warning: {} ends early ({why}); reporting what it holds", log.display());
+        tell!("warning: {} ends early ({why}); reporting what it holds", log.display());
     }
     let summary = flight.summary().with_context(|| format!("summarising {}", log.display()))?;
     say!("skein report: {} ({} drones)", flight.cfg.name, flight.cfg.drones.len());
@@ -491,7 +538,7 @@ fn validate(configs: &[PathBuf]) -> Result<()> {
             match formation::validate(path) {
                 Ok(what) => say!("{}: ok ({what})", path.display()),
                 Err(e) => {
-                    eprintln!("{e}");
+                    tell!("{e}");
                     bad += 1;
                 }
             }
@@ -505,7 +552,7 @@ fn validate(configs: &[PathBuf]) -> Result<()> {
             ),
             Ok(cfg) => say!("{}: ok ({}, {} drones)", path.display(), cfg.name, cfg.drones.len()),
             Err(e) => {
-                eprintln!("{e}");
+                tell!("{e}");
                 bad += 1;
             }
         }
@@ -618,7 +665,7 @@ fn stop_on_signal(stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {
 
 /// A status line on stderr (stdout carries results).
 fn say_err(line: &str) {
-    eprintln!("{line}");
+    tell!("{line}");
 }
 
 pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {

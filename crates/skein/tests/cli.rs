@@ -412,3 +412,33 @@ fn formation_configs_refuse_what_they_cannot_do_and_validate() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("is a formation scenario, not a flight config"));
 }
+
+#[test]
+fn a_reader_that_goes_away_changes_nothing() {
+    use std::process::Stdio;
+    // `skein -v sim ... 2>&1 | head -1`: the reader leaves at once, while the flight prints
+    // its events to stderr as plain lines and its summary to stdout.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_skein"))
+        .args(["-v", "sim", "configs/sim/lab-4.toml", "--realtime", "--no-console", "--no-log"])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(0), "no panic (101): the flight's own verdict");
+    // Output to a full disk is an error, said on stderr, after the flight.
+    if Path::new("/dev/full").exists() {
+        let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_skein"))
+            .args(["sim", "--no-log"])
+            .current_dir(root())
+            .stdout(full)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("writing standard output"));
+    }
+}
