@@ -11,60 +11,13 @@ use skein_station::{
     report::{AnyLog, LoggedFlight, open_any},
 };
 
-/// `println!` that never panics nor stops the command: a reader that went away (`| head`) or
-/// a full disk must not change what a flight does or its exit code; the first failure is kept
-/// for the end (see [`output_failure`]).
-macro_rules! say {
-    ($($arg:tt)*) => {
-        $crate::say_line(format_args!($($arg)*))
-    };
-}
-
-/// `eprintln!` that never panics (standard error may be a closed pipe too).
-macro_rules! tell {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($arg)*);
-    }};
-}
-
-/// A writer that drops what it cannot write: log lines to a closed standard error are lost,
-/// never a panic (tracing-subscriber reports a failed write with `eprintln!`).
-struct Lossy<W>(W);
-
-impl<W: std::io::Write> std::io::Write for Lossy<W> {
-    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        Ok(self.0.write(buf).unwrap_or(buf.len()))
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        let _ = self.0.flush();
-        Ok(())
-    }
-}
-
-/// The first failure to write standard output, if any.
-static OUTPUT_FAILURE: std::sync::Mutex<Option<std::io::Error>> = std::sync::Mutex::new(None);
-
-/// Write one line to standard output, keeping the first failure.
-pub(crate) fn say_line(args: std::fmt::Arguments<'_>) {
-    use std::io::Write as _;
-    let mut out = std::io::stdout().lock();
-    if let Err(e) = out.write_fmt(args).and_then(|()| out.write_all(b"\n")) {
-        OUTPUT_FAILURE.lock().unwrap_or_else(std::sync::PoisonError::into_inner).get_or_insert(e);
-    }
-}
-
-/// Why standard output could not be written, unless its reader just went away.
-fn output_failure() -> Option<std::io::Error> {
-    let failure = OUTPUT_FAILURE.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take();
-    failure.filter(|e| e.kind() != std::io::ErrorKind::BrokenPipe)
-}
-
+#[macro_use]
+mod out;
 mod bench;
 mod bench_formation;
 mod formation;
 mod shipped;
+mod verdict;
 mod watch;
 
 /// The default flight: the poster's 10-drone transition.
@@ -190,16 +143,16 @@ enum Cmd {
 
 fn main() -> std::process::ExitCode {
     let result = run(Cli::parse());
-    if let (Ok(()), Some(e)) = (&result, output_failure()) {
+    if let (Ok(()), Some(e)) = (&result, out::output_failure()) {
         tell!("error: writing standard output: {e}");
         return std::process::ExitCode::FAILURE;
     }
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) if is_broken_pipe(&e) => std::process::ExitCode::SUCCESS,
-        Err(e) if e.downcast_ref::<Unclean>().is_some() => {
+        Err(e) if e.downcast_ref::<verdict::Unclean>().is_some() => {
             tell!("error: {e:#}");
-            std::process::ExitCode::from(2)
+            std::process::ExitCode::from(e.downcast_ref::<verdict::Unclean>().map_or(2, |u| u.code))
         }
         Err(e) => {
             tell!("error: {e:#}");
@@ -208,39 +161,14 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-/// A flight that flew but did not end with every drone landed and its motors stopped (a drone
-/// lost, its motors cut, or the flight aborted): exit code 2.
-#[derive(Debug)]
-struct Unclean(String);
-
-impl std::fmt::Display for Unclean {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for Unclean {}
-
-/// Each drone's lifecycle as it ended, one line each; `Err` when a ground flight did not end
-/// with every drone landed and its motors stopped.
-fn print_lifecycle(cfg: &skein_station::FlightConfig, r: &skein_station::FlightReport) -> Result<()> {
-    use skein_supervisor::{DroneState, Reason};
-    let ground = cfg.fly.start == skein_station::config::StartOn::Ground;
-    let mut bad = Vec::new();
-    for (i, (d, (state, reason))) in cfg.drones.iter().zip(&r.final_states).enumerate() {
+/// Each drone's lifecycle as it ended, one line each.
+fn print_lifecycle(cfg: &skein_station::FlightConfig, r: &skein_station::FlightReport) {
+    for (i, (d, (state, _))) in cfg.drones.iter().zip(&r.final_states).enumerate() {
         let path: Vec<String> =
             r.transitions.iter().filter(|(j, _)| *j == i).map(|(_, t)| format!("{} ({})", t.to, t.reason)).collect();
         let path = if path.is_empty() { state.to_string() } else { path.join(" > ") };
         say!("  drone {:<8} {path}", d.name);
-        let landed = *state == DroneState::Stopped && *reason == Reason::MotorsStopped;
-        if ground && !landed {
-            bad.push(format!("{} ended {state} ({reason})", d.name));
-        }
     }
-    if let Some(why) = &r.aborted {
-        bad.push(format!("the station aborted the mission: {why}"));
-    }
-    if bad.is_empty() { Ok(()) } else { Err(Unclean(bad.join("; ")).into()) }
 }
 
 /// True when the error is stdout having been closed by the reader (e.g. `skein sim | head`).
@@ -261,7 +189,7 @@ fn run(cli: Cli) -> Result<()> {
         .with_writer(|| -> Box<dyn std::io::Write> {
             match LOG_SINK.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
                 Some(feed) => Box::new(feed.log_writer()),
-                None => Box::new(Lossy(std::io::stderr())),
+                None => Box::new(out::Lossy(std::io::stderr())),
             }
         })
         .init();
@@ -407,11 +335,16 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         r.outcomes.brake,
         r.max_slack_m
     );
-    let mut lifecycle = if cfg.fly.start == skein_station::config::StartOn::Ground || !r.transitions.is_empty() {
-        print_lifecycle(&cfg, r)
-    } else {
-        Ok(())
-    };
+    let ground = cfg.fly.start == skein_station::config::StartOn::Ground;
+    if ground || !r.transitions.is_empty() {
+        print_lifecycle(&cfg, r);
+    }
+    if let Some(line) = verdict::coverage_line(&cfg, r).filter(|_| ground) {
+        say!("{line}");
+    }
+    let mut findings = verdict::Findings::new();
+    findings.summary(&out.summary, cfg.mpc.r_min_m, interrupted(r));
+    findings.lifecycle(&cfg, r);
     for c in &out.crashes {
         let name = cfg.drones.get(c.drone).map_or("?", |d| d.name.as_str());
         say!(
@@ -421,8 +354,8 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
             c.impact_mps
         );
     }
-    if !out.crashes.is_empty() && lifecycle.is_ok() {
-        lifecycle = Err(Unclean(format!("{} drone(s) fell", out.crashes.len())).into());
+    if !out.crashes.is_empty() {
+        findings.unsafe_end(format!("{} drone(s) fell", out.crashes.len()));
     }
     match &out.log {
         Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
@@ -433,7 +366,13 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         write_json(path, &out.summary)?;
         say!("  summary written to {}", path.display());
     }
-    lifecycle
+    Ok(findings.verdict()?)
+}
+
+/// The operator (Ctrl-C, SIGTERM, the console) ended the mission early: not arriving is not a
+/// fault then.
+fn interrupted(r: &skein_station::FlightReport) -> bool {
+    r.transitions.iter().any(|(_, t)| t.reason == skein_supervisor::Reason::Shutdown)
 }
 
 /// `runs/<config name>-<UTC time>.mcap`.
@@ -634,12 +573,18 @@ fn fly(config: &Path, log: Option<Option<PathBuf>>, console: bool, verbose: bool
             Err(e) => say!("  log          {} FAILED: {e}", path.display()),
         }
     }
-    print_lifecycle(&cfg, r)?;
-    let shutdown = r.transitions.iter().any(|(_, t)| t.reason == skein_supervisor::Reason::Shutdown);
-    if !r.completed && !shutdown {
-        return Err(Unclean("the mission did not complete: not every drone arrived (see above)".into()).into());
+    print_lifecycle(&cfg, r);
+    if let Some(line) = verdict::coverage_line(&cfg, r) {
+        say!("{line}");
     }
-    Ok(())
+    let mut findings = verdict::Findings::new();
+    findings.summary(&out.summary, cfg.mpc.r_min_m, interrupted(r));
+    if !r.completed && !interrupted(r) && out.summary.reached == out.summary.agents {
+        findings.not_arrived("the mission did not complete in time".into());
+    }
+    findings.lifecycle(&cfg, r);
+    findings.coverage(&cfg, r);
+    Ok(findings.verdict()?)
 }
 
 /// Set `stop` on Ctrl-C or SIGTERM (a thread of its own waits for them).

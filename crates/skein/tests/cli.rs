@@ -442,3 +442,22 @@ fn a_reader_that_goes_away_changes_nothing() {
         assert!(String::from_utf8_lossy(&out.stderr).contains("writing standard output"));
     }
 }
+
+#[test]
+fn sim_exit_codes_say_what_went_wrong() {
+    let text = std::fs::read_to_string(root().join("configs/sim/poster-10.toml")).unwrap();
+    // Out of time: not every drone arrives (3).
+    let late = scratch("late.toml");
+    std::fs::write(&late, text.replace("max_time_s = 30.0", "max_time_s = 1.0")).unwrap();
+    let out = skein(&["sim", late.to_str().unwrap(), "--no-log"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("of 10 drones arrived"), "{stderr}");
+    // A round of bus delay: the synchronous controller lets pairs collide (4), the gravest.
+    let delayed = scratch("delayed.toml");
+    std::fs::write(&delayed, text.replace("delay_rounds = 0 ", "delay_rounds = 1 ")).unwrap();
+    let out = skein(&["sim", delayed.to_str().unwrap(), "--no-log"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(4), "{stderr}");
+    assert!(stderr.contains("came closer than r_min"), "{stderr}");
+}

@@ -36,6 +36,11 @@ fn skein() -> Command {
 /// Two drones on the floor with a NatNet mocap, both at ports picked now. They pass each other
 /// 1 m apart: this checks the two-process pipeline, not avoidance on a loaded machine.
 fn config(name: &str, uris: [String; 2]) -> PathBuf {
+    config_with(name, uris, "")
+}
+
+/// [`config`] with `extra` TOML (a `[sitl]` table, say) added.
+fn config_with(name: &str, uris: [String; 2], extra: &str) -> PathBuf {
     let natnet = free_port();
     let path = scratch(name);
     std::fs::write(
@@ -45,7 +50,7 @@ fn config(name: &str, uris: [String; 2]) -> PathBuf {
              [mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n\
              [workspace]\nmin = [-2.0, -2.0, 0.2]\nmax = [2.0, 2.0, 2.0]\n\
              [[drones]]\nname = \"d1\"\nuri = \"{}\"\nstart = [0.6, 0.5, 1.0]\ngoal = [-0.6, 0.5, 1.0]\n\
-             [[drones]]\nname = \"d2\"\nuri = \"{}\"\nstart = [-0.6, -0.5, 1.0]\ngoal = [0.6, -0.5, 1.0]\n",
+             [[drones]]\nname = \"d2\"\nuri = \"{}\"\nstart = [-0.6, -0.5, 1.0]\ngoal = [0.6, -0.5, 1.0]\n{extra}",
             uris[0], uris[1]
         ),
     )
@@ -230,4 +235,21 @@ fn a_second_ctrl_c_cuts_every_motor() {
     // Cut in the air, they fell: the SITL reports every fall.
     assert_eq!(crashes.len(), 2, "{crashes:?}");
     assert!(hosted.iter().all(|h| !h.motors_on), "{hosted:?}");
+}
+
+#[test]
+fn a_flight_whose_estimates_rest_on_held_mocap_is_not_called_clean() {
+    // The mocap system loses d1 for 4 s mid-flight: d1 holds, then lands blind on its held
+    // estimate; the summary cannot vouch for d1, and the exit code says so.
+    let extra = "[sitl]\nmocap_faults = [{ kind = \"dropout\", body = \"d1\", at_s = 6.0, duration_s = 4.0 }]\n";
+    let cfg = config_with("dropout.toml", crazyflies(), extra);
+    let sitl = host(&cfg);
+    let out = skein().args(["fly", cfg.to_str().unwrap(), "--no-log"]).output().unwrap();
+    let (_, crashes) = stop(sitl);
+    let (stdout, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(5), "{stdout}\n{stderr}");
+    assert!(stderr.contains("the summary rests on held or rejected mocap") && stderr.contains("d1 "), "{stderr}");
+    let mocap = stdout.lines().find(|l| l.trim_start().starts_with("mocap ")).unwrap_or_else(|| panic!("{stdout}"));
+    assert!(mocap.contains("lowest d1"), "{mocap}");
+    assert!(crashes.is_empty(), "{crashes:?}");
 }

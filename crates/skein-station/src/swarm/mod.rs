@@ -135,6 +135,25 @@ pub struct FlightReport {
     pub final_states: Vec<(DroneState, Reason)>,
     /// Why the station brought the swarm down early, if it did (an error, links not ready).
     pub aborted: Option<String>,
+    /// Per drone, how much of its time in the air its estimate rested on fresh mocap.
+    pub mocap_coverage: Vec<MocapCoverage>,
+}
+
+/// How much of a drone's time in the air its estimate rested on fresh mocap: link ticks while
+/// airborne, and those with an accepted measurement at most `safety.mocap_hold_s` old.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MocapCoverage {
+    /// Ticks in the air.
+    pub airborne_ticks: u64,
+    /// Of those, ticks on fresh mocap.
+    pub fresh_ticks: u64,
+}
+
+impl MocapCoverage {
+    /// The share of ticks in the air on fresh mocap; `None` if it never flew.
+    pub fn fraction(&self) -> Option<f64> {
+        (self.airborne_ticks > 0).then(|| self.fresh_ticks as f64 / self.airborne_ticks as f64)
+    }
 }
 
 impl FlightReport {
@@ -464,8 +483,14 @@ impl Swarm {
     fn stream(&mut self, t_ns: u64, report: &mut FlightReport, obs: &mut dyn FlightObserver) {
         let mut sent = Vec::with_capacity(self.drones.len());
         let mut estimates = Vec::with_capacity(self.drones.len());
+        report.mocap_coverage.resize(self.drones.len(), MocapCoverage::default());
         for i in 0..self.drones.len() {
             let est = self.mocap.estimate(i, t_ns);
+            if self.drones[i].sup.state().airborne() {
+                let c = &mut report.mocap_coverage[i];
+                c.airborne_ticks += 1;
+                c.fresh_ticks += u64::from(est.as_ref().is_some_and(|e| e.age_s <= self.cfg.safety.mocap_hold_s));
+            }
             sent.push(self.drones[i].stream(t_ns, est.as_ref(), &self.lifecycle, &mut report.non_finite_setpoints));
             estimates.push(est.map(|e| e.state));
             if let Some(why) = self.drones[i].link_error.take() {
