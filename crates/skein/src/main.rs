@@ -189,7 +189,7 @@ fn run(cli: Cli) -> Result<()> {
         .with_writer(|| -> Box<dyn std::io::Write> {
             match LOG_SINK.lock().unwrap_or_else(|e| e.into_inner()).as_ref() {
                 Some(feed) => Box::new(feed.log_writer()),
-                None => Box::new(out::Lossy(std::io::stderr())),
+                None => Box::new(out::Deduped),
             }
         })
         .init();
