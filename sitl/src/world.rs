@@ -283,7 +283,8 @@ impl SitlWorld {
         self.pos_buf.extend(self.drones.iter().map(|d| d.state.pos_world));
         self.vel_buf.extend(self.drones.iter().map(|d| d.state.vel_world));
         if let Some(m) = self.metrics.as_mut() {
-            m.observe(self.t_ns, &self.pos_buf, &self.vel_buf);
+            let flying: Vec<bool> = self.drones.iter().map(|d| d.motors_on()).collect();
+            m.observe_flying(self.t_ns, &self.pos_buf, &self.vel_buf, &flying);
         }
         if let Some(t) = self.truth.as_mut() {
             t.push(TruthSample { t_ns: self.t_ns, pos_world: self.pos_buf.clone(), vel_world: self.vel_buf.clone() });

@@ -63,8 +63,6 @@ pub enum SchemaId {
     LinkStats,
     /// `skein.MocapStats`.
     MocapStats,
-    /// `skein.RawPacket`.
-    RawPacket,
     /// `skein.End`.
     End,
     /// `skein.FormationReference`.
@@ -98,7 +96,6 @@ impl SchemaId {
             Self::Estimates => "skein.Estimates",
             Self::LinkStats => "skein.LinkStats",
             Self::MocapStats => "skein.MocapStats",
-            Self::RawPacket => "skein.RawPacket",
             Self::End => "skein.End",
             Self::FormationReference => "skein.FormationReference",
             Self::FormationState => "skein.FormationState",
@@ -137,9 +134,6 @@ impl SchemaId {
             ),
             Self::LinkStats => s("skein.LinkStats", "Link counters per drone", &["timestamp", "links"]),
             Self::MocapStats => s("skein.MocapStats", "Mocap counters", &["timestamp", "frames", "rejected"]),
-            Self::RawPacket => {
-                s("skein.RawPacket", "Bytes that crossed a link, hex", &["timestamp", "direction", "data_hex"])
-            }
             Self::End => s(
                 "skein.End",
                 "How the flight ended, with the live summary",

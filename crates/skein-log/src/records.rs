@@ -264,17 +264,6 @@ pub struct BodyMocapEntry {
     pub latency_ms: Option<f64>,
 }
 
-/// `skein.RawPacket` on `/links/<drone>/raw`: bytes that crossed a link.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct RawPacket {
-    /// Foxglove timestamp.
-    pub timestamp: Time,
-    /// `tx` (station to drone) or `rx`.
-    pub direction: String,
-    /// The bytes, lower-case hex.
-    pub data_hex: String,
-}
-
 /// `skein.End` on `/end`: how the flight ended, with the live summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EndRecord {

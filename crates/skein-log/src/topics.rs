@@ -47,11 +47,6 @@ pub fn telemetry(drone: &str, kind: &str) -> String {
     format!("/drones/{drone}/{kind}")
 }
 
-/// `skein.RawPacket` of a drone's link.
-pub fn raw(drone: &str) -> String {
-    format!("/links/{drone}/raw")
-}
-
 /// Metadata record holding the flight config (`toml`, `name`, `path`).
 pub const META_CONFIG: &str = "config";
 /// Metadata record holding the software version and the seed.

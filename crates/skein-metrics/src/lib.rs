@@ -123,7 +123,15 @@ impl FlightMetrics {
 
     /// Add one sample of every drone's position and velocity at `t_ns`.
     pub fn observe(&mut self, t_ns: u64, pos_world: &[Vec3], vel_world: &[Vec3]) {
+        self.observe_flying(t_ns, pos_world, vel_world, &[]);
+    }
+
+    /// [`observe`](Self::observe), with separation judged only between drones whose motors run
+    /// (`flying[i]`; empty = all): a drone whose motors were cut falls where it falls, and that
+    /// is reported as its crash, not as a separation the controller failed to keep.
+    pub fn observe_flying(&mut self, t_ns: u64, pos_world: &[Vec3], vel_world: &[Vec3], flying: &[bool]) {
         let n = self.cfg.goals_world.len();
+        let is_flying = |i: usize| flying.get(i).copied().unwrap_or(true);
         debug_assert!(pos_world.len() == n && vel_world.len() == n);
         self.t0_ns.get_or_insert(t_ns);
         self.last_ns = t_ns;
@@ -131,6 +139,10 @@ impl FlightMetrics {
         let mut pair = 0;
         for i in 0..n {
             for j in i + 1..n {
+                if !(is_flying(i) && is_flying(j)) {
+                    pair += 1;
+                    continue;
+                }
                 let d = pos_world[i] - pos_world[j];
                 let dist = d.norm();
                 let scaled = ellipsoidal_distance(&d, self.cfg.z_scale);
@@ -262,6 +274,17 @@ mod tests {
         assert_eq!(m.collisions(), 1);
         assert!((m.min_distance_m() - 0.3).abs() < 1e-12);
         assert!((m.min_scaled_distance_m() - 0.15).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_drone_whose_motors_are_cut_is_out_of_the_separation() {
+        let mut m = FlightMetrics::new(cfg(vec![Vec3::zeros(); 3]));
+        let z = [Vec3::zeros(); 3];
+        let p = [Vec3::new(0.0, 0.0, 0.5), Vec3::new(0.05, 0.0, 0.5), Vec3::new(0.5, 0.0, 0.5)];
+        m.observe_flying(0, &p, &z, &[true, false, true]);
+        assert_eq!((m.collisions(), m.min_distance_m()), (0, 0.5));
+        m.observe_flying(1, &p, &z, &[true, true, true]);
+        assert_eq!(m.collisions(), 1);
     }
 
     #[test]

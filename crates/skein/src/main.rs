@@ -369,10 +369,15 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
     Ok(findings.verdict()?)
 }
 
-/// The operator (Ctrl-C, SIGTERM, the console) ended the mission early: not arriving is not a
+/// The operator (Ctrl-C, SIGTERM, a console land or stop) ended the mission early: not arriving is not a
 /// fault then.
 fn interrupted(r: &skein_station::FlightReport) -> bool {
-    r.transitions.iter().any(|(_, t)| t.reason == skein_supervisor::Reason::Shutdown)
+    use skein_supervisor::DroneState;
+    use skein_supervisor::Reason;
+    r.transitions.iter().any(|(_, t)| {
+        t.reason == Reason::Shutdown
+            || (t.reason == Reason::Operator && matches!(t.to, DroneState::Landing | DroneState::Stopped))
+    })
 }
 
 /// `runs/<config name>-<UTC time>.mcap`.
