@@ -10,6 +10,8 @@
 //! - `<!-- sample-json: ARGS -->`: ARGS write `{json}`, whose JSON equals the block's, keys ending
 //!   `_us` and `wall_time_s` aside.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
