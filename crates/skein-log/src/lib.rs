@@ -3,17 +3,19 @@
 //! JSON message encoding throughout: Foxglove's well-known schemas where one fits
 //! ([`foxglove`]), skein's own `skein.*` records otherwise ([`records`]); all documented in
 //! `docs/logs.md`. [`LogWriter`] writes (zstd chunks with CRCs, closed at least once a second,
-//! so a crash loses at most a second); [`LogReader`] reads back, tolerating a truncated tail.
+//! so a crash loses at most a second); [`LogReader`] reads back, tolerating a truncated tail
+//! and damage (bounded by the file's own size, never by lengths it claims).
 
 pub mod formation_plots;
 pub mod foxglove;
 pub mod plots;
 mod reader;
 pub mod records;
+mod scan;
 pub mod topics;
 mod writer;
 
-pub use reader::{LogMessage, LogReader};
+pub use reader::{Damage, LogMessage, LogReader, Truncation};
 pub use writer::{FLUSH_EVERY, LogWriter};
 
 use serde_json::Value;

@@ -368,7 +368,7 @@ pub struct LoggedFormation {
     /// `/formation/summary`, absent if the log was cut short.
     pub end: Option<FormationEndRecord>,
     /// Why reading stopped early, if it did.
-    pub truncated: Option<String>,
+    pub truncated: Option<skein_log::Truncation>,
 }
 
 impl LoggedFormation {
