@@ -59,7 +59,8 @@ impl FlightLog {
     }
 
     /// Also write an MCAP file at `path`, starting with the config and the software version
-    /// as metadata records.
+    /// as metadata records (with `flight`: `sitl` if [`Self::with_truth`] came first, else
+    /// `real`).
     pub fn with_file(mut self, path: &Path) -> Result<Self, LogError> {
         let mut w = LogWriter::create(path)?;
         let (name, toml, seed) = self.config.clone();
@@ -69,6 +70,7 @@ impl FlightLog {
             BTreeMap::from([
                 ("skein".to_string(), env!("CARGO_PKG_VERSION").to_string()),
                 ("seed".to_string(), seed.to_string()),
+                ("flight".to_string(), if self.sitl.is_some() { "sitl" } else { "real" }.to_string()),
             ]),
         );
         self.file = Some(w);

@@ -25,7 +25,10 @@ use skein_log::{
 use skein_metrics::QpStats;
 use skein_types::Vec3;
 
-use crate::{formation_sim::FormationConfig, report::ReportError};
+use crate::{
+    formation_sim::FormationConfig,
+    report::{Counts, FlightKind, LogContents, ReportError, config_metadata},
+};
 
 /// The `eps` of the summary's `P_ij(eps)` (eq. 4.4), m.
 pub const DEGRADATION_EPS_M: f64 = 0.1;
@@ -367,20 +370,31 @@ pub struct LoggedFormation {
     pub records: FormationRecords,
     /// `/formation/summary`, absent if the log was cut short.
     pub end: Option<FormationEndRecord>,
-    /// Why reading stopped early, if it did.
-    pub truncated: Option<skein_log::Truncation>,
+    /// What the log holds.
+    pub contents: LogContents,
 }
 
 impl LoggedFormation {
     /// Read the config and records of a formation log (`path` names it in errors).
     pub fn from_log(log: &LogReader, path: &Path) -> Result<Self, ReportError> {
-        let meta: &BTreeMap<String, String> =
-            log.metadata.get(topics::META_CONFIG).ok_or_else(|| LogError::Missing("config metadata".into()))?;
-        let toml = meta.get("toml").ok_or_else(|| LogError::Missing("config text".into()))?;
+        let meta = config_metadata(log)?;
+        let toml = meta.get("toml").map_or("", String::as_str);
         let name = meta.get("name").cloned().unwrap_or_else(|| "formation".into());
         let cfg = FormationConfig::parse(toml, &format!("{} (config)", path.display()), Path::new("."), &name)?;
-        let end = log.topic(topics::FORMATION_SUMMARY).next().map(|m| m.decode()).transpose()?;
-        Ok(Self { cfg, records: FormationRecords::read(log)?, end, truncated: log.truncated.clone() })
+        let end: Option<FormationEndRecord> =
+            log.topic(topics::FORMATION_SUMMARY).next().map(|m| m.decode()).transpose()?;
+        let records = FormationRecords::read(log)?;
+        let steps = cfg.steps().ok();
+        let dt_s = cfg.scenario.dt_s;
+        let counts = Counts {
+            kind: FlightKind::Formation,
+            mission_s: steps.map_or(0.0, |n| n as f64 * dt_s),
+            rounds: records.steps.len(),
+            planned_rounds: steps,
+            samples: records.states.len(),
+            end_ns: end.as_ref().map(|e| e.t_ns),
+        };
+        Ok(Self { contents: LogContents::new(log, counts), cfg, records, end })
     }
 
     /// The summary, recomputed from the records with [`summarize`]; messages and wall time

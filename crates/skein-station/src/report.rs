@@ -1,6 +1,13 @@
-//! `skein report`: a flight's metrics and plots, recomputed from its log alone.
+//! `skein report`: a flight's metrics and plots, recomputed from its log alone, with what the
+//! log holds ([`LogContents`]) and its lifecycle ([`LoggedLifecycle`]) for the verdict.
 
-use std::path::{Path, PathBuf};
+mod contents;
+mod lifecycle;
+
+use std::{
+    collections::BTreeMap,
+    path::{Path, PathBuf},
+};
 
 use skein_log::{
     LogError, LogReader,
@@ -10,6 +17,10 @@ use skein_log::{
 };
 use skein_metrics::{FlightMetrics, Summary, percentile};
 use skein_types::{Vec3, ellipsoidal_distance, ns_to_s};
+
+pub(crate) use contents::Counts;
+pub use contents::{FlightKind, LogContents, ReportSummary};
+pub use lifecycle::LoggedLifecycle;
 
 use crate::{
     config::{ConfigError, FlightConfig, StartOn},
@@ -26,6 +37,24 @@ pub enum ReportError {
     /// The config stored in the log is invalid.
     #[error("config stored in the log is invalid")]
     Config(#[from] ConfigError),
+    /// A skein log cut short or damaged before its config: nothing in it can be reported.
+    #[error("a skein log with nothing to report: {0}")]
+    Incomplete(String),
+}
+
+/// The `config` metadata of a log. Its absence from a skein log (by its header) that was cut
+/// short or damaged is [`ReportError::Incomplete`]; from any other file, [`LogError::Missing`].
+pub(crate) fn config_metadata(log: &LogReader) -> Result<&BTreeMap<String, String>, ReportError> {
+    let meta = log.metadata.get(topics::META_CONFIG).filter(|m| m.contains_key("toml"));
+    if let Some(meta) = meta {
+        return Ok(meta);
+    }
+    if log.profile.as_deref() == Some("skein") && !log.is_intact() {
+        let why = log.truncated.as_ref().map(|t| format!("cut short {t}"));
+        let why = why.or_else(|| log.damaged.first().map(|d| format!("damaged at {d}"))).unwrap_or_default();
+        return Err(ReportError::Incomplete(format!("its config is not in what could be read ({why})")));
+    }
+    Err(LogError::Missing("config metadata (not a skein flight log?)".into()).into())
 }
 
 /// A flight log of either kind.
@@ -46,6 +75,28 @@ pub fn open_any(path: &Path) -> Result<AnyLog, ReportError> {
     Ok(AnyLog::Swarm(Box::new(LoggedFlight::from_log(log, path)?)))
 }
 
+/// A swarm flight's report (`skein report`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SwarmReport {
+    /// What the log holds.
+    pub contents: LogContents,
+    /// The summary of what it holds.
+    pub summary: ReportSummary,
+    /// The drones' lifecycle as the log holds it.
+    pub lifecycle: LoggedLifecycle,
+    /// `/end`'s `completed`: every drone arrived and settled before the time limit; `None`
+    /// without `/end`.
+    pub completed: Option<bool>,
+}
+
+/// A swarm log's metrics and what they were computed from.
+struct Measured {
+    metrics: FlightMetrics,
+    steps: Vec<f64>,
+    end: Option<EndRecord>,
+    rounds: usize,
+}
+
 /// A flight log with its config.
 #[derive(Debug, Clone)]
 pub struct LoggedFlight {
@@ -63,8 +114,8 @@ impl LoggedFlight {
 
     /// The flight of a log already read (`path` names it in errors).
     pub fn from_log(log: LogReader, path: &Path) -> Result<Self, ReportError> {
-        let meta = log.metadata.get(topics::META_CONFIG).ok_or_else(|| LogError::Missing("config metadata".into()))?;
-        let toml = meta.get("toml").ok_or_else(|| LogError::Missing("config text".into()))?;
+        let meta = config_metadata(&log)?;
+        let toml = meta.get("toml").map_or("", String::as_str);
         let name = meta.get("name").cloned().unwrap_or_else(|| "flight".into());
         let cfg = FlightConfig::parse(toml, &format!("{} (config)", path.display()), &name)?;
         Ok(Self { cfg, log })
@@ -121,8 +172,60 @@ impl LoggedFlight {
     /// The flight's summary, computed from the log with the code `skein sim` uses: ground
     /// truth from `/sitl/truth` (or, for a real flight, the station's estimates: see
     /// [`Self::trajectory`]), step times from `/rounds`, wall time from `/end` (0 if the log was
-    /// cut short before it).
+    /// cut short before it; [`Self::report`] says what is missing instead).
     pub fn summary(&self) -> Result<Summary, LogError> {
+        let m = self.measure()?;
+        Ok(m.metrics.summary(&m.steps, m.end.as_ref().map_or(0.0, |e| e.summary.wall_time_s)))
+    }
+
+    /// The report: what the log holds, the summary of what it holds (no data: `None`, never 0)
+    /// and the drones' lifecycle, for the verdict.
+    pub fn report(&self) -> Result<SwarmReport, LogError> {
+        let m = self.measure()?;
+        let samples = m.metrics.samples() as usize;
+        let counts = contents::Counts {
+            kind: self.kind(samples),
+            mission_s: self.cfg.mission.max_time_s,
+            rounds: m.rounds,
+            planned_rounds: None,
+            samples,
+            end_ns: m.end.as_ref().map(|e| e.t_ns),
+        };
+        let contents = LogContents::new(&self.log, counts);
+        let s = m.metrics.summary(&m.steps, 0.0);
+        let has = samples > 0;
+        let summary = ReportSummary {
+            agents: s.agents,
+            reached: has.then_some(s.reached),
+            transition_time_s: s.transition_time_s.filter(|_| has),
+            min_distance_m: m.metrics.min_distance_m().is_finite().then_some(s.min_distance_m),
+            collisions: has.then_some(s.collisions),
+            qp: (!m.steps.is_empty()).then_some(s.qp),
+            sim_time_s: has.then_some(s.sim_time_s),
+            wall_time_s: m.end.as_ref().map(|e| e.summary.wall_time_s),
+            log: (!contents.is_complete()).then(|| contents.clone()),
+        };
+        let names: Vec<String> = self.cfg.drones.iter().map(|d| d.name.clone()).collect();
+        let lifecycle = LoggedLifecycle::read(&self.log, &names)?;
+        Ok(SwarmReport { contents, summary, lifecycle, completed: m.end.as_ref().map(|e| e.completed) })
+    }
+
+    /// SITL or real: from the `software` metadata's `flight`, else from the samples (ground
+    /// truth or estimates); unknown without either.
+    fn kind(&self, samples: usize) -> FlightKind {
+        let flight = self.log.metadata.get(topics::META_SOFTWARE).and_then(|m| m.get("flight"));
+        match flight.map(String::as_str) {
+            Some("sitl") => FlightKind::SitlSwarm,
+            Some("real") => FlightKind::RealSwarm,
+            _ if self.has_truth() => FlightKind::SitlSwarm,
+            _ if samples > 0 => FlightKind::RealSwarm,
+            _ => FlightKind::Swarm,
+        }
+    }
+
+    /// The metrics over the log's trajectory, as the station judged them live: from the
+    /// take-off, arrival at the mission's end.
+    fn measure(&self) -> Result<Measured, LogError> {
         let mut metrics = FlightMetrics::new(metrics_config(&self.cfg));
         for t in self.trajectory()? {
             let pos: Vec<Vec3> = t.pos.iter().map(|p| Vec3::from(*p)).collect();
@@ -133,15 +236,15 @@ impl LoggedFlight {
         }
         let start: Option<StartRecord> = self.log.topic(topics::START).next().map(|m| m.decode()).transpose()?;
         let end: Option<EndRecord> = self.log.topic(topics::END).next().map(|m| m.decode()).transpose()?;
-        // As the station judged it live: from the take-off, arrival at the mission's end.
         if let Some(t) = end.as_ref().and_then(|e| e.mission_start_ns).or(start.map(|s| s.t0_ns)) {
             metrics.set_start_ns(t);
         }
         if let Some(t) = end.as_ref().and_then(|e| e.mission_end_ns).filter(|_| self.cfg.fly.start == StartOn::Ground) {
             metrics.set_mission_end_ns(t);
         }
-        let steps: Vec<f64> = self.rounds()?.iter().flat_map(|r| r.drones.iter().map(|d| d.step_us)).collect();
-        Ok(metrics.summary(&steps, end.map_or(0.0, |e| e.summary.wall_time_s)))
+        let rounds = self.rounds()?;
+        let steps: Vec<f64> = rounds.iter().flat_map(|r| r.drones.iter().map(|d| d.step_us)).collect();
+        Ok(Measured { metrics, steps, end, rounds: rounds.len() })
     }
 
     /// Data for the plots.

@@ -1,11 +1,12 @@
-//! `skein sim`, `report` and `validate` on formation configs and logs (`docs/formation.md`).
+//! `skein sim` and `validate` on formation configs, and their summary as `sim` and `report`
+//! print it (`docs/formation.md`).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use skein_station::{
     ConfigError, FormationConfig, FormationOptions, FormationSummary,
-    formation_log::{DEGRADATION_EPS_M, LoggedFormation},
+    formation_log::DEGRADATION_EPS_M,
     formation_sim::{self, ConfigKind},
 };
 
@@ -58,7 +59,7 @@ pub(crate) fn sim(
     let log = log.map(|l| l.unwrap_or_else(|| crate::default_log_path(&cfg.name)));
     let out =
         formation_sim::fly(&cfg, &FormationOptions { log }).with_context(|| format!("flying {}", config.display()))?;
-    print_summary(&out.summary)?;
+    print_summary(&out.summary, true)?;
     match &out.log {
         Some((path, Ok(n))) => say!("  log          {} ({n} messages)", path.display()),
         Some((path, Err(e))) => tell!("warning: flight log {} incomplete: {e}", path.display()),
@@ -66,38 +67,6 @@ pub(crate) fn sim(
     }
     if let Some(path) = summary_json {
         crate::write_json(path, &out.summary)?;
-        say!("  summary written to {}", path.display());
-    }
-    Ok(())
-}
-
-/// `skein report LOG` on a formation log: the summary recomputed from `/formation` and the
-/// other per-step records.
-pub(crate) fn report(flight: &LoggedFormation, log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
-    if plots.is_some() {
-        bail!(
-            "{} is a formation flight's log: --plots draws swarm plots only; open the log in Foxglove \
-             (docs/formation.md)",
-            log.display()
-        );
-    }
-    if let Some(why) = &flight.truncated {
-        tell!("warning: {} ends early ({why}); reporting what it holds", log.display());
-    }
-    if flight.end.is_none() {
-        tell!("warning: {} has no /formation/summary: message counters and wall time read 0", log.display());
-    }
-    let s = flight.summary();
-    say!(
-        "skein report: {} (formation: {}, leader + {} followers, seed {})",
-        s.name,
-        s.controller,
-        s.agents.len().saturating_sub(1),
-        s.seed
-    );
-    print_summary(&s)?;
-    if let Some(path) = json {
-        crate::write_json(path, &s)?;
         say!("  summary written to {}", path.display());
     }
     Ok(())
@@ -136,14 +105,9 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |v| format!("{v:.digits$}"))
 }
 
-fn print_summary(s: &FormationSummary) -> Result<()> {
-    say!(
-        "  steps        {} ({:.2} s simulated in {:.2} s), feedback {}",
-        s.steps,
-        s.sim_time_s,
-        s.wall_time_s,
-        s.feedback
-    );
+pub(crate) fn print_summary(s: &FormationSummary, has_end: bool) -> Result<()> {
+    let wall = if has_end { format!("{:.2} s", s.wall_time_s) } else { "wall time no data".into() };
+    say!("  steps        {} ({:.2} s simulated in {wall}), feedback {}", s.steps, s.sim_time_s, s.feedback);
     say!("  channel      {}", s.channel);
     say!(
         "  formation    e {} (eq. 4.1, the mean of e(k)); max e(k) {} at t {} s; final e(k) {}",
@@ -175,6 +139,10 @@ fn print_summary(s: &FormationSummary) -> Result<()> {
     );
     let m = &s.messages;
     let lost = if m.sent == 0 { 0.0 } else { 100.0 * m.dropped as f64 / m.sent as f64 };
-    say!("  messages     sent {}, lost {} ({lost:.1} %), delivered {}", m.sent, m.dropped, m.delivered);
+    if has_end {
+        say!("  messages     sent {}, lost {} ({lost:.1} %), delivered {}", m.sent, m.dropped, m.delivered);
+    } else {
+        say!("  messages     no data (counted in /formation/summary, which the log lacks)");
+    }
     Ok(())
 }

@@ -16,6 +16,7 @@ mod out;
 mod bench;
 mod bench_formation;
 mod formation;
+mod report_cmd;
 mod shipped;
 mod verdict;
 mod watch;
@@ -103,7 +104,9 @@ enum Cmd {
         #[arg(long)]
         no_console: bool,
     },
-    /// Recompute a flight's summary from its log, and draw its plots.
+    /// Say what a flight log holds, recompute its summary from it, and draw its plots. Exit
+    /// code: the flight's verdict, as for sim and fly (0 clean, 1 unreadable or not a skein log,
+    /// 2 unsafe end, 3 not arrived, 4 separation violated, 5 the log is incomplete).
     Report {
         /// The flight log (.mcap).
         log: PathBuf,
@@ -232,7 +235,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Fly { config, log, no_log, no_console } => {
             fly(&config, if no_log { None } else { Some(log) }, watch::wants_console(no_console), verbose)
         }
-        Cmd::Report { log, json, plots } => report(&log, json.as_deref(), plots.as_deref()),
+        Cmd::Report { log, json, plots } => report_cmd::report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
         Cmd::Validate { ranges: true, .. } => print_ranges(),
         Cmd::Validate { configs, .. } => validate(&configs),
@@ -343,7 +346,7 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         say!("{line}");
     }
     let mut findings = verdict::Findings::new();
-    findings.summary(&out.summary, cfg.mpc.r_min_m, interrupted(r));
+    findings.summary(&out.summary, cfg.mpc.r_min_m, verdict::interrupted(&r.transitions));
     findings.lifecycle(&cfg, r);
     for c in &out.crashes {
         let name = cfg.drones.get(c.drone).map_or("?", |d| d.name.as_str());
@@ -369,17 +372,6 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
     Ok(findings.verdict()?)
 }
 
-/// The operator (Ctrl-C, SIGTERM, a console land or stop) ended the mission early: not arriving is not a
-/// fault then.
-fn interrupted(r: &skein_station::FlightReport) -> bool {
-    use skein_supervisor::DroneState;
-    use skein_supervisor::Reason;
-    r.transitions.iter().any(|(_, t)| {
-        t.reason == Reason::Shutdown
-            || (t.reason == Reason::Operator && matches!(t.to, DroneState::Landing | DroneState::Stopped))
-    })
-}
-
 /// `runs/<config name>-<UTC time>.mcap`.
 pub(crate) fn default_log_path(name: &str) -> PathBuf {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
@@ -396,31 +388,6 @@ pub(crate) fn default_log_path(name: &str) -> PathBuf {
     let year = yoe + era * 400 + i64::from(month <= 2);
     let (h, m, s) = (rem / 3600, rem / 60 % 60, rem % 60);
     PathBuf::from(format!("runs/{name}-{year:04}{month:02}{day:02}T{h:02}{m:02}{s:02}Z.mcap"))
-}
-
-fn report(log: &Path, json: Option<&Path>, plots: Option<&Path>) -> Result<()> {
-    let flight = match open_any(log).with_context(|| format!("reading {}", log.display()))? {
-        AnyLog::Formation(f) => return formation::report(&f, log, json, plots),
-        AnyLog::Swarm(f) => f,
-    };
-    if let Some(why) = &flight.log.truncated {
-        tell!("warning: {} ends early ({why}); reporting what it holds", log.display());
-    }
-    let summary = flight.summary().with_context(|| format!("summarising {}", log.display()))?;
-    say!("skein report: {} ({} drones)", flight.cfg.name, flight.cfg.drones.len());
-    if !flight.has_truth() {
-        say!("  (a real flight: from the station's mocap estimates, not ground truth)");
-    }
-    print_summary(&summary, flight.cfg.mpc.r_min_m)?;
-    if let Some(path) = json {
-        write_json(path, &summary)?;
-        say!("  summary written to {}", path.display());
-    }
-    if let Some(dir) = plots {
-        let files = flight.write_plots(dir).with_context(|| format!("plotting into {}", dir.display()))?;
-        say!("  {} plot files written to {}", files.len(), dir.display());
-    }
-    Ok(())
 }
 
 fn replay(log: &Path, check: bool, config: Option<&Path>) -> Result<()> {
@@ -583,8 +550,8 @@ fn fly(config: &Path, log: Option<Option<PathBuf>>, console: bool, verbose: bool
         say!("{line}");
     }
     let mut findings = verdict::Findings::new();
-    findings.summary(&out.summary, cfg.mpc.r_min_m, interrupted(r));
-    if !r.completed && !interrupted(r) && out.summary.reached == out.summary.agents {
+    findings.summary(&out.summary, cfg.mpc.r_min_m, verdict::interrupted(&r.transitions));
+    if !r.completed && !verdict::interrupted(&r.transitions) && out.summary.reached == out.summary.agents {
         findings.not_arrived("the mission did not complete in time".into());
     }
     findings.lifecycle(&cfg, r);

@@ -12,8 +12,11 @@
 //! When several apply, the code is the first of 4, 2, 5, 3; the message names them all.
 
 use skein_metrics::Summary;
-use skein_station::{FlightConfig, FlightReport};
-use skein_supervisor::{DroneState, Reason};
+use skein_station::{
+    FlightConfig, FlightReport,
+    report::{FlightKind, SwarmReport},
+};
+use skein_supervisor::{DroneState, Reason, Transition};
 
 /// Least share of a drone's time in the air on fresh mocap for a real flight's summary to count.
 pub(crate) const COVERAGE_MIN: f64 = 0.9;
@@ -60,6 +63,13 @@ impl Findings {
         self.untrusted.push(why);
     }
 
+    /// The log is incomplete (code 5), for each of `gaps`; nothing if there are none.
+    pub(crate) fn incomplete(&mut self, gaps: &[String]) {
+        if !gaps.is_empty() {
+            self.untrusted(format!("the log is incomplete: {}", gaps.join("; ")));
+        }
+    }
+
     /// Not every drone arrived (code 3).
     pub(crate) fn not_arrived(&mut self, why: String) {
         self.not_arrived.push(why);
@@ -68,27 +78,72 @@ impl Findings {
     /// Arrival and separation from a summary (codes 3 and 4); `interrupted` flights (Ctrl-C)
     /// need not arrive.
     pub(crate) fn summary(&mut self, s: &Summary, r_min_m: f64, interrupted: bool) {
-        if s.collisions > 0 {
-            self.separation.push(format!(
-                "{} pair(s) came closer than r_min = {r_min_m} m (min {:.3} m)",
-                s.collisions, s.min_distance_m
-            ));
+        self.separation_of(s.collisions, s.min_distance_m, r_min_m);
+        self.arrival_of(s.reached, s.agents, interrupted);
+    }
+
+    fn separation_of(&mut self, collisions: usize, min_distance_m: f64, r_min_m: f64) {
+        if collisions > 0 {
+            self.separation
+                .push(format!("{collisions} pair(s) came closer than r_min = {r_min_m} m (min {min_distance_m:.3} m)"));
         }
-        if s.reached < s.agents && !interrupted {
-            self.not_arrived.push(format!("{} of {} drones arrived", s.reached, s.agents));
+    }
+
+    fn arrival_of(&mut self, reached: usize, agents: usize, interrupted: bool) {
+        if reached < agents && !interrupted {
+            self.not_arrived.push(format!("{reached} of {agents} drones arrived"));
         }
+    }
+
+    /// `skein report`: what the log cannot vouch for (`gaps`, code 5), separation from its
+    /// samples wherever it has them (a collision in part of a flight is one), and arrival and
+    /// lifecycle only from a complete log: a log cut short does not hold how the flight ended,
+    /// except an abort it logged.
+    pub(crate) fn logged(&mut self, cfg: &FlightConfig, r: &SwarmReport, gaps: &[String]) {
+        let (s, life) = (&r.summary, &r.lifecycle);
+        self.incomplete(gaps);
+        if let (Some(n), Some(d)) = (s.collisions, s.min_distance_m) {
+            self.separation_of(n, d, cfg.mpc.r_min_m);
+        }
+        if !gaps.is_empty() {
+            if let Some(why) = &life.aborted {
+                self.unsafe_end(format!("the station aborted the mission: {why}"));
+            }
+            return;
+        }
+        let interrupted = interrupted(&life.transitions);
+        if let Some(reached) = s.reached {
+            self.arrival_of(reached, s.agents, interrupted);
+            let real = r.contents.kind == FlightKind::RealSwarm;
+            if real && r.completed == Some(false) && !interrupted && reached == s.agents {
+                self.not_arrived("the mission did not complete in time".into());
+            }
+        }
+        self.end_states(cfg, &life.final_states, life.aborted.as_deref());
     }
 
     /// Every drone of a ground flight landed with its motors stopped; the mission not aborted.
     pub(crate) fn lifecycle(&mut self, cfg: &FlightConfig, r: &FlightReport) {
+        let states: Vec<Option<(DroneState, Reason)>> = r.final_states.iter().copied().map(Some).collect();
+        self.end_states(cfg, &states, r.aborted.as_deref());
+    }
+
+    /// [`Self::lifecycle`] from each drone's final state, `None` where it is not known.
+    fn end_states(&mut self, cfg: &FlightConfig, states: &[Option<(DroneState, Reason)>], aborted: Option<&str>) {
         let ground = cfg.fly.start == skein_station::config::StartOn::Ground;
-        for (d, (state, reason)) in cfg.drones.iter().zip(&r.final_states) {
-            let landed = *state == DroneState::Stopped && *reason == Reason::MotorsStopped;
-            if ground && !landed {
-                self.unsafe_end(format!("{} ended {state} ({reason})", d.name));
+        for (d, end) in cfg.drones.iter().zip(states.iter().chain(std::iter::repeat(&None))) {
+            match end {
+                Some((state, reason)) => {
+                    let landed = *state == DroneState::Stopped && *reason == Reason::MotorsStopped;
+                    if ground && !landed {
+                        self.unsafe_end(format!("{} ended {state} ({reason})", d.name));
+                    }
+                }
+                None if ground => self.untrusted(format!("how {} ended is not in the log", d.name)),
+                None => {}
             }
         }
-        if let Some(why) = &r.aborted {
+        if let Some(why) = aborted {
             self.unsafe_end(format!("the station aborted the mission: {why}"));
         }
     }
@@ -123,6 +178,15 @@ impl Findings {
             Some(code) => Err(Unclean { code, why: why.join("; ") }),
         }
     }
+}
+
+/// The operator (Ctrl-C, SIGTERM, a console land or stop) ended the mission early: not arriving
+/// is not a fault then.
+pub(crate) fn interrupted(transitions: &[(usize, Transition)]) -> bool {
+    transitions.iter().any(|(_, t)| {
+        t.reason == Reason::Shutdown
+            || (t.reason == Reason::Operator && matches!(t.to, DroneState::Landing | DroneState::Stopped))
+    })
 }
 
 /// The coverage line of a summary: the share of the time in the air on fresh mocap, over every
