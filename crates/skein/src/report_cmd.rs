@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use skein_station::{
     formation_log::LoggedFormation,
-    report::{AnyLog, FlightKind, LogContents, LoggedFlight, ReportError, ReportSummary, open_any},
+    report::{AnyLog, FlightKind, LogContents, LoggedFlight, LoggedLifecycle, ReportError, ReportSummary, open_any},
 };
 
 use crate::verdict::{Findings, Unclean};
@@ -37,6 +37,7 @@ fn swarm(flight: &LoggedFlight, log: &Path, json: Option<&Path>, plots: Option<&
     say!("skein report: {} ({} drones)", flight.cfg.name, flight.cfg.drones.len());
     print_contents(&r.contents)?;
     print_summary(&r.summary, flight.cfg.mpc.r_min_m, &r.contents)?;
+    print_lifecycle(flight, &r.lifecycle);
     if let Some(path) = json {
         crate::write_json(path, &r.summary)?;
         say!("  summary written to {}", path.display());
@@ -62,10 +63,21 @@ fn formation(f: &LoggedFormation, log: &Path, json: Option<&Path>, plots: Option
     let followers = s.agents.len().saturating_sub(1);
     say!("skein report: {} (formation: {}, leader + {followers} followers, seed {})", s.name, s.controller, s.seed);
     print_contents(&f.contents)?;
-    crate::formation::print_summary(&s, f.end.is_some())?;
+    let steps = f.contents.rounds > 0;
+    if steps {
+        crate::formation::print_summary(&s, f.end.is_some())?;
+    } else {
+        say!("  summary      no data: the log holds no /formation steps");
+    }
     if let Some(path) = json {
         let mut v = serde_json::to_value(&s)?;
         if let (false, Some(o)) = (f.contents.is_complete(), v.as_object_mut()) {
+            if !steps {
+                // Measured over the steps: no data without them, not 0.
+                for k in ["solve", "sim_time_s", "steps"] {
+                    o.insert(k.into(), serde_json::Value::Null);
+                }
+            }
             if f.end.is_none() {
                 // Counted live, kept only in /formation/summary: no data without it.
                 o.insert("messages".into(), serde_json::Value::Null);
@@ -92,6 +104,25 @@ fn print_contents(c: &LogContents) -> Result<()> {
         say!("  note         the file's summary section, after the data, is missing or damaged");
     }
     Ok(())
+}
+
+/// Each drone's logged transitions, one line each, as `skein sim` and `skein fly` print them.
+fn print_lifecycle(flight: &LoggedFlight, life: &LoggedLifecycle) {
+    if life.transitions.is_empty() {
+        return;
+    }
+    for (i, d) in flight.cfg.drones.iter().enumerate() {
+        let path: Vec<String> =
+            life.transitions.iter().filter(|(j, _)| *j == i).map(|(_, t)| format!("{} ({})", t.to, t.reason)).collect();
+        say!(
+            "  drone {:<8} {}",
+            d.name,
+            if path.is_empty() { "no transitions in the log".into() } else { path.join(" > ") }
+        );
+    }
+    if let Some(why) = &life.aborted {
+        say!("  aborted      {why}");
+    }
 }
 
 /// The summary; "no data" for a metric the log holds nothing for.

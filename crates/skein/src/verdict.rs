@@ -251,4 +251,78 @@ mod tests {
         f.untrusted("log truncated".into());
         assert_eq!(f.verdict().unwrap_err().code, 5);
     }
+
+    /// A complete log of lab-4 (a ground flight) as `skein report` reads it, every drone landed.
+    fn logged() -> (FlightConfig, SwarmReport) {
+        use skein_station::report::{LogContents, LoggedLifecycle, ReportSummary};
+        let text = include_str!("../../../configs/sim/lab-4.toml");
+        let cfg = FlightConfig::parse(text, "lab-4.toml", "lab-4").unwrap();
+        let n = cfg.drones.len();
+        let contents = LogContents {
+            kind: FlightKind::SitlSwarm,
+            file_bytes: 1,
+            messages: 1,
+            log_time_s: Some([0.0, 16.0]),
+            mission_s: 30.0,
+            rounds: 75,
+            planned_rounds: None,
+            samples: 100,
+            end_s: Some(16.0),
+            truncated: None,
+            damaged: vec![],
+            summary_intact: true,
+        };
+        let summary = ReportSummary {
+            agents: n,
+            reached: Some(n),
+            transition_time_s: Some(3.5),
+            min_distance_m: Some(0.3),
+            collisions: Some(0),
+            qp: None,
+            sim_time_s: Some(10.0),
+            wall_time_s: Some(1.0),
+            log: None,
+        };
+        let lifecycle = LoggedLifecycle {
+            transitions: vec![],
+            final_states: vec![Some((DroneState::Stopped, Reason::MotorsStopped)); n],
+            aborted: None,
+        };
+        (cfg, SwarmReport { contents, summary, lifecycle, completed: Some(true) })
+    }
+
+    fn code(cfg: &FlightConfig, r: &SwarmReport) -> Option<u8> {
+        let mut f = Findings::new();
+        f.logged(cfg, r, &r.contents.gaps());
+        f.verdict().err().map(|u| u.code)
+    }
+
+    #[test]
+    fn a_log_is_judged_as_sim_and_fly_judge_the_flight() {
+        let (cfg, clean) = logged();
+        assert_eq!(code(&cfg, &clean), None);
+        let mut r = clean.clone();
+        r.summary.reached = Some(3);
+        assert_eq!(code(&cfg, &r), Some(3), "not every drone arrived");
+        let mut r = clean.clone();
+        r.lifecycle.final_states[1] = Some((DroneState::Lost, Reason::LinkLost));
+        assert_eq!(code(&cfg, &r), Some(2), "a drone ended lost");
+        let mut r = clean.clone();
+        r.lifecycle.final_states[1] = None;
+        assert_eq!(code(&cfg, &r), Some(5), "how a drone ended is not in the log");
+        let mut r = clean.clone();
+        r.contents.end_s = None;
+        r.summary.reached = Some(0);
+        r.lifecycle.final_states[0] = Some((DroneState::Flying, Reason::TakeoffComplete));
+        assert_eq!(code(&cfg, &r), Some(5), "cut short: neither arrival nor the end can be judged");
+        r.lifecycle.aborted = Some("geofence".into());
+        assert_eq!(code(&cfg, &r), Some(2), "an abort the log holds counts");
+        r.summary.collisions = Some(1);
+        assert_eq!(code(&cfg, &r), Some(4), "a collision in part of a flight is one");
+        r.contents.samples = 0;
+        r.summary.min_distance_m = None;
+        r.summary.collisions = None;
+        r.lifecycle.aborted = None;
+        assert_eq!(code(&cfg, &r), Some(5), "no samples: nothing but untrusted");
+    }
 }
