@@ -90,6 +90,17 @@ fn a_complete_sitl_log_is_a_clean_flight_and_its_truncated_copies_are_untrusted(
     assert_eq!(json["wall_time_s"], Value::Null, "wall time is in /end, which the log lacks: {json}");
     assert!(json["log"]["rounds"].as_u64().unwrap() > 0, "{json}");
 
+    // docs/logs.md's sample, the first 100 kB of a sim log: the same lines, in its order.
+    let (_, stdout, _, _) = report(&cut(&log, 100_000, "head100k.mcap"));
+    let doc = std::fs::read_to_string(root().join("docs/logs.md")).unwrap();
+    let block = doc.split("### What the log holds").nth(1).unwrap().split("```text\n").nth(1).unwrap();
+    let block = block.split("```").next().unwrap();
+    let labels = |t: &str| -> Vec<String> {
+        let lines = t.lines().filter(|l| !l.contains("summary written to"));
+        lines.map(|l| l.split(|c: char| c.is_ascii_digit()).next().unwrap().trim().to_string()).collect()
+    };
+    assert_eq!(labels(block), labels(&stdout), "docs/logs.md's sample is stale; the command prints\n{stdout}");
+
     // Damaged in the middle (a run of bytes overwritten): read around, untrusted.
     let mut bytes = std::fs::read(&log).unwrap();
     bytes[len / 3..len / 3 + 64].fill(0xa5);
