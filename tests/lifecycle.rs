@@ -337,6 +337,13 @@ fn a_lifecycle_flight_log_reports_the_live_summary_and_replays_bit_for_bit() {
     let logged = flight.summary().unwrap();
     assert_eq!((logged.reached, logged.transition_time_s), (live.summary.reached, live.summary.transition_time_s));
     assert_eq!((logged.collisions, logged.min_distance_m), (live.summary.collisions, live.summary.min_distance_m));
+    // `skein report`'s lifecycle: every transition and final state, as the flight had them.
+    let life = flight.report().unwrap().lifecycle;
+    let want: Vec<_> = live.report.final_states.iter().copied().map(Some).collect();
+    assert_eq!(life.final_states, want);
+    let key = |(i, t): &(usize, skein_supervisor::Transition)| (*i, t.t_ns, t.from, t.to, t.reason);
+    let logged_transitions: Vec<_> = life.transitions.iter().map(key).collect();
+    assert_eq!(logged_transitions, live.report.transitions.iter().map(key).collect::<Vec<_>>());
     // Take-offs, the hold and the landings were shared as obstacles, the controllers reseeded:
     // every plan a controller made replays bit for bit.
     let (checked, divergence) = skein_station::replay::check(&flight, &cfg).unwrap();
