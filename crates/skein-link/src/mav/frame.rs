@@ -4,8 +4,14 @@
 //! Payload (de)serialisation and the SHA-256 signature are the `mavlink` crate's; framing,
 //! resync, signing timestamps and the replay window are ours, because the crate's signing reads
 //! the wall clock and we inject time.
+//!
+//! Decoding is linear in the bytes that arrive, whatever they are: a start marker whose header
+//! cannot begin a frame (a MAVLink 1 length that is not its message's) is skipped at once, and
+//! a candidate frame whose CRC fails is skipped whole, as MAVLink's reference C parser does, so
+//! no byte is run through the CRC twice ([`CodecStats::crc_bytes`] counts them).
 
 use std::collections::HashMap;
+use std::sync::OnceLock;
 
 use mavlink::consts::{MAX_FRAME_SIZE, v2::IFLAG_SIGNED};
 use mavlink::{MAV_STX, MAV_STX_V2, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, calculate_crc};
@@ -19,8 +25,19 @@ pub const SIGNING_EPOCH_UNIX_S: u64 = 1_420_070_400;
 const TIMESTAMP_MAX: u64 = (1 << 48) - 1;
 
 /// A new signed stream may start at most one minute (in 10 us units) behind the newest
-/// timestamp we know, as in the MAVLink signing guide and pymavlink.
+/// timestamp accepted, as in the MAVLink signing guide and pymavlink.
 const NEW_STREAM_WINDOW: u64 = 60 * 100_000;
+
+/// A signed frame may be at most one minute (in 10 us units) ahead of the newest timestamp we
+/// know (accepted, or our own last sent, which follows the wall clock).
+pub const FUTURE_WINDOW: u64 = 60 * 100_000;
+
+/// Senders whose sequence numbers are followed (for `rx_lost`); later ones are not.
+pub const MAX_TRACKED_SENDERS: usize = 256;
+
+/// Signed streams (system, component, link id) whose timestamps are kept; frames of further
+/// streams are refused.
+pub const MAX_SIGNED_STREAMS: usize = 256;
 
 const V1_HEADER: usize = 6; // STX, len, seq, sysid, compid, msgid
 const V2_HEADER: usize = 10; // STX, len, incompat, compat, seq, sysid, compid, msgid (3)
@@ -43,17 +60,21 @@ pub struct CodecStats {
     pub rx_errors: u64,
     /// Frames known lost from gaps in the senders' sequence numbers.
     pub rx_lost: u64,
-    /// Bytes skipped while looking for a start of frame.
+    /// Bytes skipped while looking for a start of frame, or in a frame whose CRC failed.
     pub garbage_bytes: u64,
+    /// Bytes run through the CRC: each received byte at most once, so decoding stays linear
+    /// in what arrives.
+    pub crc_bytes: u64,
 }
 
 #[derive(Debug, Clone)]
 struct Signing {
     key: [u8; 32],
     link_id: u8,
-    /// Last timestamp we signed with (strictly increasing).
+    /// Last timestamp we signed with (strictly increasing, from the wall clock).
     last_tx: u64,
-    /// Newest timestamp known (sent or accepted): the reference for new streams.
+    /// Newest timestamp accepted (0: none yet): the reference for new streams, so the replay
+    /// window starts from the first signed frame seen.
     newest: u64,
     /// Last accepted timestamp per (system, component, link id).
     streams: HashMap<(u32, u8, u8), u64>,
@@ -80,8 +101,27 @@ enum Scan {
     NeedMore,
     /// A whole frame of `len` bytes (accepted or refused).
     Frame(usize, Result<(MavHeader, MavMessage), MavError>),
-    /// Not a frame here (bad CRC): skip the marker and look again.
-    Skip(MavError),
+    /// The header cannot start a frame: skip the marker and look again (nothing was checked).
+    NotAFrame,
+    /// A candidate of `len` bytes whose CRC fails: skip all of it (its bytes went through the
+    /// CRC once; looking inside again would make garbage cost quadratic time).
+    BadCrc(usize, MavError),
+}
+
+/// Payload length of each MAVLink 1 message id (v1 frames are never truncated); 0: unknown id.
+fn v1_payload_len(msg_id: u8) -> usize {
+    static LENGTHS: OnceLock<[u16; 256]> = OnceLock::new();
+    let lengths = LENGTHS.get_or_init(|| {
+        let mut out = [0u16; 256];
+        let mut payload = [0u8; 2 * 255];
+        for (id, len) in out.iter_mut().enumerate() {
+            if let Some(m) = MavMessage::default_message_from_id(id as u32) {
+                *len = m.ser(MavlinkVersion::V1, &mut payload) as u16;
+            }
+        }
+        out
+    });
+    usize::from(lengths[usize::from(msg_id)])
 }
 
 impl MavCodec {
@@ -141,7 +181,6 @@ impl MavCodec {
                 raw.calculate_signature(&s.key, &mut sig);
                 raw.signature_value_mut().copy_from_slice(&sig);
                 s.last_tx = ts;
-                s.newest = s.newest.max(ts);
             }
         }
         self.seq = self.seq.wrapping_add(1);
@@ -170,9 +209,11 @@ impl MavCodec {
         out
     }
 
-    /// Scan `buf`, pushing results; returns how many bytes were consumed.
+    /// Scan `buf`, pushing results; returns how many bytes were consumed. Every step moves
+    /// forward and no byte is run through the CRC twice: linear in `buf`.
     fn scan(&mut self, buf: &[u8], complete: bool, out: &mut Vec<Result<(MavHeader, MavMessage), MavError>>) -> usize {
         let mut i = 0;
+        let mut truncated = false;
         while i < buf.len() {
             let Some(p) = buf[i..].iter().position(|&b| b == MAV_STX_V2 || b == MAV_STX) else {
                 self.stats.garbage_bytes += (buf.len() - i) as u64;
@@ -182,7 +223,11 @@ impl MavCodec {
             i += p;
             match self.scan_one(&buf[i..]) {
                 Scan::NeedMore if complete => {
-                    self.push(out, Err(MavError::Truncated));
+                    // One error per datagram, however many false starts it holds.
+                    if !std::mem::replace(&mut truncated, true) {
+                        self.push(out, Err(MavError::Truncated));
+                    }
+                    self.stats.garbage_bytes += 1;
                     i += 1;
                 }
                 Scan::NeedMore => return i,
@@ -190,9 +235,14 @@ impl MavCodec {
                     self.push(out, r);
                     i += len;
                 }
-                Scan::Skip(e) => {
-                    self.push(out, Err(e));
+                Scan::NotAFrame => {
+                    self.stats.garbage_bytes += 1;
                     i += 1;
+                }
+                Scan::BadCrc(len, e) => {
+                    self.push(out, Err(e));
+                    self.stats.garbage_bytes += len as u64;
+                    i += len;
                 }
             }
         }
@@ -207,7 +257,9 @@ impl MavCodec {
         match &r {
             Ok((h, _)) => {
                 self.stats.rx_frames += 1;
-                if let Some(prev) = self.rx_seq.insert((h.system_id, h.component_id), h.sequence) {
+                let key = (h.system_id, h.component_id);
+                let tracked = self.rx_seq.len() < MAX_TRACKED_SENDERS || self.rx_seq.contains_key(&key);
+                if tracked && let Some(prev) = self.rx_seq.insert(key, h.sequence) {
                     self.stats.rx_lost += u64::from(h.sequence.wrapping_sub(prev).wrapping_sub(1));
                 }
             }
@@ -221,21 +273,34 @@ impl MavCodec {
         match b.first() {
             Some(&MAV_STX_V2) => self.scan_v2(b),
             Some(&MAV_STX) => self.scan_v1(b),
-            _ => Scan::Skip(MavError::Truncated),
+            _ => Scan::NotAFrame,
         }
     }
 
+    /// CRC-16/MCRF4XX of `body` (header after the marker, and payload) plus the message's
+    /// CRC_EXTRA, against the little-endian `crc` bytes.
+    fn crc_ok(&mut self, body: &[u8], crc: &[u8], msg_id: u32) -> bool {
+        self.stats.crc_bytes += body.len() as u64;
+        let want = calculate_crc(body, MavMessage::extra_crc(msg_id));
+        crc == want.to_le_bytes()
+    }
+
     fn scan_v1(&mut self, b: &[u8]) -> Scan {
-        let Some(&len) = b.get(1) else { return Scan::NeedMore };
+        let (Some(&len), Some(&id)) = (b.get(1), b.get(5)) else { return Scan::NeedMore };
+        let msg_id = u32::from(id);
+        let known_len = v1_payload_len(id);
+        // A MAVLink 1 payload always has its message's length: another length is no frame.
+        if known_len != 0 && known_len != usize::from(len) {
+            return Scan::NotAFrame;
+        }
         let total = V1_HEADER + usize::from(len) + CRC_LEN;
         let Some(frame) = b.get(..total) else { return Scan::NeedMore };
-        let msg_id = u32::from(frame[5]);
-        if MavMessage::default_message_from_id(msg_id).is_none() {
+        if known_len == 0 {
             return Scan::Frame(total, Err(MavError::UnknownMessage(msg_id)));
         }
         let body_end = V1_HEADER + usize::from(len);
-        if !crc_ok(&frame[1..body_end], &frame[body_end..total], msg_id) {
-            return Scan::Skip(MavError::BadCrc { msg_id });
+        if !self.crc_ok(&frame[1..body_end], &frame[body_end..total], msg_id) {
+            return Scan::BadCrc(total, MavError::BadCrc { msg_id });
         }
         if self.signing.is_some() {
             return Scan::Frame(total, Err(MavError::Mavlink1Refused));
@@ -254,8 +319,8 @@ impl MavCodec {
         if MavMessage::default_message_from_id(msg_id).is_none() {
             return Scan::Frame(total, Err(MavError::UnknownMessage(msg_id)));
         }
-        if !crc_ok(&frame[1..body_end], &frame[body_end..body_end + CRC_LEN], msg_id) {
-            return Scan::Skip(MavError::BadCrc { msg_id });
+        if !self.crc_ok(&frame[1..body_end], &frame[body_end..body_end + CRC_LEN], msg_id) {
+            return Scan::BadCrc(total, MavError::BadCrc { msg_id });
         }
         if incompat & !IFLAG_SIGNED != 0 {
             return Scan::Frame(total, Err(MavError::UnsupportedIncompatFlags(incompat)));
@@ -289,25 +354,23 @@ impl Signing {
             return Err(MavError::BadSignature);
         }
         let ts = raw.signature_timestamp();
+        let known = self.newest.max(self.last_tx);
+        if known > 0 && ts > known.saturating_add(FUTURE_WINDOW) {
+            return Err(MavError::FutureTimestamp { timestamp: ts, newest: known });
+        }
         let key = (header.system_id, header.component_id, raw.signature_link_id());
         match self.streams.get(&key) {
             Some(&last) if ts <= last => return Err(MavError::Replay { timestamp: ts, newest: last }),
             None if ts.saturating_add(NEW_STREAM_WINDOW) < self.newest => {
                 return Err(MavError::Replay { timestamp: ts, newest: self.newest });
             }
+            None if self.streams.len() >= MAX_SIGNED_STREAMS => return Err(MavError::TooManyStreams),
             _ => {}
         }
         self.streams.insert(key, ts);
         self.newest = self.newest.max(ts);
         Ok(())
     }
-}
-
-/// CRC-16/MCRF4XX of `body` (header after the marker, and payload) plus the message's
-/// CRC_EXTRA, against the little-endian `crc` bytes.
-fn crc_ok(body: &[u8], crc: &[u8], msg_id: u32) -> bool {
-    let want = calculate_crc(body, MavMessage::extra_crc(msg_id));
-    crc == want.to_le_bytes()
 }
 
 fn parse(version: MavlinkVersion, msg_id: u32, payload: &[u8]) -> Result<MavMessage, MavError> {

@@ -20,7 +20,10 @@ mod offboard;
 mod statustext;
 mod telemetry;
 
-pub use frame::{CodecStats, MavCodec, SIGNING_EPOCH_UNIX_S, signing_timestamp};
+pub use frame::{
+    CodecStats, FUTURE_WINDOW, MAX_SIGNED_STREAMS, MAX_TRACKED_SENDERS, MavCodec, SIGNING_EPOCH_UNIX_S,
+    signing_timestamp,
+};
 pub use frames::{
     enu_to_ned, enu_yaw_to_ned, ned_to_enu, ned_yaw_to_enu, quat_enu_flu_to_ned_frd, quat_from_wxyz,
     quat_ned_frd_to_enu_flu, quat_to_wxyz, wrap_angle,
@@ -107,6 +110,18 @@ pub enum MavError {
         /// Newest timestamp accepted for that stream (or overall, for a new stream).
         newest: u64,
     },
+    /// The signature is valid but its timestamp is more than [`FUTURE_WINDOW`] (a minute) ahead
+    /// of the newest timestamp known (accepted, or our own last sent).
+    #[error("signed frame from the future (timestamp {timestamp}, newest known {newest})")]
+    FutureTimestamp {
+        /// Timestamp of the refused frame (10 us units since 2015-01-01).
+        timestamp: u64,
+        /// Newest timestamp known.
+        newest: u64,
+    },
+    /// The signature is valid but [`MAX_SIGNED_STREAMS`] streams are known already.
+    #[error("too many signed streams")]
+    TooManyStreams,
     /// A signing key is set and the frame is MAVLink 1 (which cannot be signed).
     #[error("MAVLink 1 frame refused (signing is configured)")]
     Mavlink1Refused,
