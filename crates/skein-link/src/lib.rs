@@ -164,4 +164,10 @@ pub trait Link: Send {
     fn failure(&self) -> Option<String> {
         None
     }
+    /// Why the link can no longer be trusted, though it still works: someone else speaks as the
+    /// drone (MAVLink frames with its system id from another address than its own). The
+    /// station lands the drone. `None` while nothing is wrong.
+    fn compromised(&self) -> Option<String> {
+        None
+    }
 }

@@ -7,6 +7,7 @@
 //!                                        └──── mocap ───▶ Holding          │                            hard fence, e-stop
 //!                                                          │ mocap still bad ─▶ EmergencyLanding ─touchdown/limit─┘
 //!  any state ─link silent─▶ Lost ─link back─▶ Landing
+//!  Armed ─link compromised─▶ Landed;  TakingOff, Flying, Holding ─link compromised─▶ Landing
 //! ```
 //!
 //! The station feeds every drone's [`Supervisor`] an [`Observation`] at each link tick and
@@ -124,6 +125,9 @@ pub enum Reason {
     LinkRecovered,
     /// The vehicle refused to fly our setpoints (e.g. offboard refused).
     LinkFailed,
+    /// Someone else speaks as the drone on its link (e.g. MAVLink frames with its system id
+    /// from another address): it is brought down while the link still works.
+    LinkCompromised,
     /// Out of the workspace plus its margin.
     Geofence,
     /// Beyond the hard fence.
@@ -166,6 +170,7 @@ impl Reason {
             Self::LinkLost => "link_lost",
             Self::LinkRecovered => "link_recovered",
             Self::LinkFailed => "link_failed",
+            Self::LinkCompromised => "link_compromised",
             Self::Geofence => "geofence",
             Self::HardFence => "hard_fence",
             Self::Separation => "separation",
@@ -182,9 +187,12 @@ impl Reason {
     /// How serious the reason is for the event log and the console.
     pub fn severity(self) -> Severity {
         match self {
-            Self::HardFence | Self::Separation | Self::StopTimeout | Self::EmergencyStop | Self::LinkLost => {
-                Severity::Critical
-            }
+            Self::HardFence
+            | Self::Separation
+            | Self::StopTimeout
+            | Self::EmergencyStop
+            | Self::LinkLost
+            | Self::LinkCompromised => Severity::Critical,
             Self::MocapStale
             | Self::EstimateInconsistent
             | Self::LinkFailed

@@ -21,6 +21,8 @@ pub struct Observation {
     pub link_ready: bool,
     /// The link will never fly (e.g. the vehicle refused offboard).
     pub link_failed: bool,
+    /// Someone else speaks as the drone on its link: bring it down.
+    pub link_compromised: bool,
     /// The estimate is closer than r_min to a neighbour's.
     pub too_close: bool,
     /// Controller rounds in a row without a usable solution.
@@ -55,6 +57,7 @@ impl Observation {
             link_silent_s: 0.0,
             link_ready: true,
             link_failed: false,
+            link_compromised: false,
             too_close: false,
             solver_failures: 0,
             battery: BatteryLevel::Unknown,
@@ -231,6 +234,11 @@ impl Supervisor {
             _ if silent => {
                 let over_ns = ((obs.link_silent_s - self.cfg.link_timeout_s) * 1e9) as u64;
                 self.go_since(t_ns, t_ns.saturating_sub(over_ns), S::Lost, Reason::LinkLost)
+            }
+            // Land while the link still carries our setpoints; never take off.
+            S::Armed if obs.link_compromised => self.go(t_ns, S::Landed, Reason::LinkCompromised),
+            S::TakingOff | S::Flying | S::Holding if obs.link_compromised => {
+                self.go(t_ns, S::Landing, Reason::LinkCompromised)
             }
             _ => None,
         }

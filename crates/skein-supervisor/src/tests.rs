@@ -189,6 +189,25 @@ fn takeoff_that_never_arrives_lands() {
 }
 
 #[test]
+fn a_compromised_link_lands_the_drone_and_keeps_it_on_the_ground() {
+    let compromised = |o: Observation| Observation { link_compromised: true, ..o };
+    for from in [S::TakingOff, S::Flying, S::Holding] {
+        let mut s = sup(from);
+        assert_eq!(step(&mut s, 20, &compromised(at(0.0, 0.0, 1.0))), Some((S::Landing, Reason::LinkCompromised)));
+        assert_eq!(step(&mut s, 40, &compromised(at(0.0, 0.0, 0.9))), None, "it goes on landing");
+    }
+    let mut s = sup(S::Armed);
+    assert_eq!(step(&mut s, 20, &compromised(at(0.0, 0.0, 0.02))), Some((S::Landed, Reason::LinkCompromised)));
+    assert_eq!(s.request(40, Request::Takeoff, Reason::Takeoff), None, "no take-off after it");
+    // A silent link is lost first: its drone's own failsafe flies it.
+    let mut s = sup(S::Flying);
+    let silent = Observation { link_silent_s: 1.0, ..compromised(at(0.0, 0.0, 1.0)) };
+    assert_eq!(step(&mut s, 20, &silent).map(|t| t.1), Some(Reason::LinkLost));
+    assert_eq!(Reason::LinkCompromised.as_str(), "link_compromised");
+    assert_eq!(Reason::LinkCompromised.severity(), crate::Severity::Critical);
+}
+
+#[test]
 fn a_vehicle_that_refuses_to_engage_is_stopped_on_the_ground() {
     let mut s = sup(S::Armed);
     let refused = Observation { link_failed: true, link_ready: false, ..at(0.0, 0.0, 0.02) };

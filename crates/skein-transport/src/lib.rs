@@ -19,10 +19,11 @@ mod mav_link;
 pub mod mocap;
 mod radio;
 mod serial;
+mod transient;
 
 pub use crtp_telemetry::{CrtpOptions, TocStore};
 pub use crtp_udp::CrtpUdpLink;
-pub use mav_hub::{HubStats, MavHub};
+pub use mav_hub::{HubStats, MAX_BYTES_PER_PUMP, MAX_DATAGRAMS_PER_PUMP, MAX_QUEUED_FRAMES, MavHub, Spoofing};
 pub use mav_link::MavVehicleLink;
 pub use radio::RadioError;
 #[cfg(feature = "radio")]

@@ -30,7 +30,7 @@ use skein_link::{
     },
 };
 
-use crate::MavHub;
+use crate::{MavHub, Spoofing};
 
 /// GCS heartbeat period (ns): MAVLink's 1 Hz.
 const HEARTBEAT_PERIOD_NS: u64 = 1_000_000_000;
@@ -126,6 +126,8 @@ pub struct MavVehicleLink {
     battery_status_ns: Option<u64>,
     texts: TextFeed,
     sequence: SequenceGaps,
+    /// Frames with the vehicle's system id from another address (the hub dropped them).
+    spoofing: Option<Spoofing>,
 }
 
 impl MavVehicleLink {
@@ -146,7 +148,13 @@ impl MavVehicleLink {
             battery_status_ns: None,
             texts: TextFeed::default(),
             sequence: SequenceGaps::default(),
+            spoofing: None,
         }
+    }
+
+    /// Frames someone else sent as this vehicle, from another address (dropped by the hub).
+    pub fn spoofing(&self) -> Option<Spoofing> {
+        self.spoofing
     }
 
     /// Where the engagement sequence stands.
@@ -303,7 +311,13 @@ impl Link for MavVehicleLink {
         let frames: Vec<_> = {
             let mut hub = self.hub.lock();
             hub.pump().map_err(|e| LinkError::Transport(e.to_string()))?;
-            hub.queue(self.target.sysid).map(|q| q.frames.drain(..).collect()).unwrap_or_default()
+            match hub.queue(self.target.sysid) {
+                Some(q) => {
+                    self.spoofing = q.spoofing;
+                    q.frames.drain(..).collect()
+                }
+                None => Vec::new(),
+            }
         };
         for f in frames {
             if f.from_radio {
@@ -340,6 +354,15 @@ impl Link for MavVehicleLink {
             OffboardState::Failed(why) => Some(why.to_string()),
             _ => None,
         }
+    }
+
+    fn compromised(&self) -> Option<String> {
+        self.spoofing.map(|s| {
+            format!(
+                "system {} also speaks from {} (first heard from {}): {} frame(s) dropped",
+                self.target.sysid, s.from, s.pinned, s.frames
+            )
+        })
     }
 }
 

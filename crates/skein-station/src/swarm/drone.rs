@@ -103,6 +103,8 @@ pub(crate) struct Drone {
     pub solver_failures: u32,
     pub too_close: bool,
     pub link_failure_reported: bool,
+    /// Whether the link's compromise was reported as an event.
+    pub link_compromise_reported: bool,
     /// A landing that stops first: when its descent starts (ns) and where it touches down.
     descent_at: Option<(u64, Vec3)>,
     /// The last link error since the swarm last reported one.
@@ -145,6 +147,7 @@ impl Drone {
             solver_failures: 0,
             too_close: false,
             link_failure_reported: false,
+            link_compromise_reported: false,
             descent_at: None,
             link_error: None,
         }
@@ -197,6 +200,7 @@ impl Drone {
             link_silent_s: self.silent_s(t_ns),
             link_ready: self.link.ready(),
             link_failed: self.link.failure().is_some(),
+            link_compromised: self.link.compromised().is_some(),
             too_close: self.too_close,
             solver_failures: self.solver_failures,
             battery: self.battery_level,

@@ -37,6 +37,16 @@ impl Swarm {
             }
             return false;
         }
+        let grounded = |s: &DroneState| matches!(s, DroneState::Landed | DroneState::Stopped);
+        if report.takeoff_ns.is_none() && states.contains(&DroneState::Armed) && states.iter().any(grounded) {
+            // A drone that will not fly (its link failed or is compromised) while the others
+            // wait to take off together: nobody takes off.
+            let out: Vec<String> = (0..states.len())
+                .filter(|&i| grounded(&states[i]))
+                .map(|i| format!("{} ({})", self.drones[i].name, self.drones[i].sup.reason()))
+                .collect();
+            self.abort(t_ns, format!("drones that will not fly: {}", out.join(", ")), report, obs);
+        }
         if report.takeoff_ns.is_none() && states.iter().all(|s| *s == DroneState::Armed) {
             if self.drones.iter().all(|d| d.link.ready()) {
                 report.takeoff_ns = Some(t_ns);

@@ -419,6 +419,8 @@ impl Swarm {
             let (level_now, battery) = (d.battery_level, d.battery);
             let failure = d.link.failure().filter(|_| !d.link_failure_reported);
             d.link_failure_reported |= failure.is_some();
+            let compromise = d.link.compromised().filter(|_| !d.link_compromise_reported);
+            d.link_compromise_reported |= compromise.is_some();
             for tm in &telemetry {
                 obs.on_telemetry(i, tm);
                 match tm {
@@ -439,6 +441,9 @@ impl Swarm {
             }
             if let Some(why) = failure {
                 self.event(t_ns, EventLevel::Error, i, &format!("link failed: {why}"), obs);
+            }
+            if let Some(why) = compromise {
+                self.event(t_ns, EventLevel::Error, i, &format!("link compromised: {why}"), obs);
             }
         }
     }

@@ -99,6 +99,8 @@ impl Swarm {
         for (i, (d, c)) in self.drones.iter().zip(&self.cfg.drones).enumerate() {
             if let Some(why) = d.link.failure() {
                 fail(&mut out, i, "link", why);
+            } else if let Some(why) = d.link.compromised() {
+                fail(&mut out, i, "link", format!("compromised: {why}"));
             } else if !d.ever_heard() {
                 fail(&mut out, i, "link", format!("no answer from {} in {window_s:.1} s", c.uri));
             }
