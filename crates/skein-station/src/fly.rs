@@ -42,6 +42,9 @@ pub enum FlyError {
     /// The mocap system could not be reached.
     #[error("mocap: {0}")]
     Mocap(String),
+    /// A file the config names could not be used (the MAVLink key).
+    #[error("{0}")]
+    Config(String),
     /// The flight failed.
     #[error(transparent)]
     Flight(#[from] FlightError),
@@ -67,9 +70,13 @@ pub struct FlyOutcome {
     pub log: Option<(PathBuf, Result<u64, skein_log::LogError>)>,
 }
 
-/// Open every drone's link; `sitl://` drones cannot fly for real.
+/// Open every drone's link (MAVLink signed with `link.mavlink_key_file`'s key, if the config
+/// names one); `sitl://` drones cannot fly for real.
 fn open_links(cfg: &FlightConfig) -> Result<Vec<Box<dyn Link>>, FlyError> {
-    let mut transports = Transports::new(cfg.transport_options(skein_transport::TocStore::default_dir()));
+    let options = cfg
+        .transport_options(skein_transport::TocStore::default_dir())
+        .map_err(|e| FlyError::Config(e.to_string()))?;
+    let mut transports = Transports::new(options);
     cfg.drones.iter().map(|d| transports.open(&d.uri).map_err(|e| FlyError::Link(d.name.clone(), e))).collect()
 }
 

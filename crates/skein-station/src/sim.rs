@@ -202,6 +202,14 @@ pub struct SitlRig {
     pub signals: bool,
     /// Commands into the flight (tests, scripted rehearsals); Ctrl-C then does not apply.
     pub commands: Option<std::sync::mpsc::Receiver<crate::OperatorCommand>>,
+    /// The station's own sockets when the drones or the mocap are networked (`"mavlink"`: the
+    /// shared MAVLink socket, `"natnet"`: the NatNet client's command socket): what someone else
+    /// on the network can send to (tests and `skein bench garbage` play that part).
+    pub station_sockets: Vec<(&'static str, SocketAddr)>,
+    /// The URI each networked drone is reached by (empty in-process): the station flies the
+    /// drone as what it is (a PX4 vehicle behind `--transport mavlink` streams its take-off
+    /// and landing, where a `sitl://` Crazyflie would use its on-board commander).
+    pub uris: Vec<LinkUri>,
 }
 
 impl SitlRig {
@@ -229,7 +237,8 @@ impl SitlRig {
         }
         let sitl = Sitl::new(world);
         let n = cfg.drones.len();
-        let (links, host) = open_links(&sitl, n, transport, cfg.transport_options(None))?;
+        let options = cfg.transport_options(None).map_err(|e| SimError::Setup(e.to_string()))?;
+        let SimLinks { links, host, uris, sockets: mut station_sockets } = open_links(&sitl, n, transport, &options)?;
         let natnet = match cfg.mocap.kind {
             MocapKind::Sitl => None,
             MocapKind::Natnet => Some(natnet_server(cfg, true)?),
@@ -241,18 +250,23 @@ impl SitlRig {
         };
         let Some(mut host) = host else {
             let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
-            return Ok(Self { links, clock: Arc::new(sitl.clock()), mocap, sitl, signals: false, commands: None });
+            let clock = Arc::new(sitl.clock());
+            return Ok(Self { links, clock, mocap, sitl, signals: false, commands: None, station_sockets, uris });
         };
         if let Some(server) = natnet {
             host = host.with_natnet(server, streamed_up(cfg));
         }
         let clock = host.into_clock();
         let mocap: Box<dyn MocapSource> = match cfg.mocap.kind {
-            MocapKind::Natnet => Box::new(connect_natnet(&clock, cfg)?),
+            MocapKind::Natnet => {
+                let source = connect_natnet(&clock, cfg)?;
+                station_sockets.extend(source.local_addr().ok().map(|a| ("natnet", a)));
+                Box::new(source)
+            }
             _ => Box::new(sitl.mocap()),
         };
         let clock: Arc<dyn Clock> = Arc::new(clock);
-        Ok(Self { sitl, links, clock, mocap, signals: false, commands: None })
+        Ok(Self { sitl, links, clock, mocap, signals: false, commands: None, station_sockets, uris })
     }
 
     /// Fly `cfg` through this rig's seams and collect the ground truth.
@@ -269,7 +283,11 @@ impl SitlRig {
     ) -> Result<SimOutcome, SimError> {
         let started = Instant::now();
         let clock = self.clock.clone();
-        let mut swarm = Swarm::new(cfg.clone(), self.clock, self.mocap, self.links, seed)?;
+        let mut flown = cfg.clone();
+        for (d, uri) in flown.drones.iter_mut().zip(&self.uris) {
+            d.uri = uri.clone();
+        }
+        let mut swarm = Swarm::new(flown, self.clock, self.mocap, self.links, seed)?;
         let signals = match self.commands {
             Some(rx) => {
                 swarm = swarm.with_commands(rx);
@@ -311,45 +329,65 @@ impl SitlRig {
     }
 }
 
-/// The station's links to the simulated drones, and the socket host when they are networked.
-type SimLinks = (Vec<Box<dyn Link>>, Option<NetSitl>);
+/// The station's side of the simulated drones' links.
+struct SimLinks {
+    /// One link per drone.
+    links: Vec<Box<dyn Link>>,
+    /// The socket host, when the drones are networked.
+    host: Option<NetSitl>,
+    /// The URI each link reaches its drone by (the socket's, when networked).
+    uris: Vec<LinkUri>,
+    /// The station's own sockets, by kind.
+    sockets: Vec<(&'static str, SocketAddr)>,
+}
 
-/// Open the links of `transport` to the `n` drones of `sitl`.
-fn open_links(sitl: &Sitl, n: usize, transport: SimTransport, options: TransportOptions) -> Result<SimLinks, SimError> {
+/// Open the links of `transport` to the `n` drones of `sitl`; MAVLink vehicles sign with the
+/// station's key, if it has one.
+fn open_links(
+    sitl: &Sitl,
+    n: usize,
+    transport: SimTransport,
+    options: &TransportOptions,
+) -> Result<SimLinks, SimError> {
     let setup = |e: std::io::Error| SimError::Setup(format!("SITL sockets: {e}"));
-    let mut transports = Transports::new(options);
+    let mut transports = Transports::new(options.clone());
+    let mut opened = SimLinks { links: Vec::with_capacity(n), host: None, uris: Vec::new(), sockets: Vec::new() };
     match transport {
-        SimTransport::InProcess => Ok(((0..n).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect(), None)),
+        SimTransport::InProcess => opened.links = (0..n).map(|i| Box::new(sitl.link(i)) as Box<dyn Link>).collect(),
         SimTransport::Udp => {
             let any: SocketAddr = ([127, 0, 0, 1], 0).into();
             let host = NetSitl::bind(sitl.clone(), &vec![Vehicle::Crazyflie { bind: any }; n], None).map_err(setup)?;
-            let mut links = Vec::with_capacity(n);
             for i in 0..n {
                 let addr = host.local_addr(i).ok_or_else(|| SimError::Setup("SITL socket has no address".into()))?;
-                links.push(transports.open(&LinkUri::CrtpUdp { addr })?);
+                opened.links.push(transports.open(&LinkUri::CrtpUdp { addr })?);
+                opened.uris.push(LinkUri::CrtpUdp { addr });
             }
-            Ok((links, Some(host)))
+            opened.host = Some(host);
         }
         SimTransport::Mavlink => {
             // One station socket on a free loopback port, shared by every vehicle.
             let uri =
                 |sysid| LinkUri::MavlinkUdp { addr: ([127, 0, 0, 1], 0).into(), sysid, compid: 1, connect: false };
-            let mut links = Vec::with_capacity(n);
             let mut vehicles = Vec::with_capacity(n);
             for i in 0..n {
                 let sysid = u8::try_from(i + 1)
                     .ok()
                     .filter(|s| *s < 255)
                     .ok_or_else(|| SimError::Setup("MAVLink SITL flies at most 254 drones".into()))?;
-                links.push(transports.open(&uri(sysid))?);
+                opened.links.push(transports.open(&uri(sysid))?);
                 let station = transports
                     .mavlink_local_addr(&uri(sysid))
                     .ok_or_else(|| SimError::Setup("the MAVLink socket has no address".into()))?;
                 vehicles.push(Vehicle::Mavlink { station, sysid, autopilot: skein_link::mav::Autopilot::Px4 });
+                opened.uris.push(LinkUri::MavlinkUdp { addr: station, sysid, compid: 1, connect: false });
+                if opened.sockets.is_empty() {
+                    opened.sockets.push(("mavlink", station));
+                }
             }
-            Ok((links, Some(NetSitl::bind(sitl.clone(), &vehicles, None).map_err(setup)?)))
+            opened.host = Some(NetSitl::bind(sitl.clone(), &vehicles, options.mavlink_key).map_err(setup)?);
         }
     }
+    Ok(opened)
 }
 
 /// The NatNet emulator the SITL mocap is served from, at `mocap.server` (on loopback for

@@ -5,7 +5,8 @@
 //! that sends MAVLink to IP:PORT from its own port, as PX4 SITL does, with PX4's offboard
 //! rules and failsafes. The drones spawn hovering at their `start`. With `[mocap] kind =
 //! "natnet"` the SITL mocap is served by a NatNet emulator at `mocap.server`, so that
-//! `skein fly` on the same config flies them from another process.
+//! `skein fly` on the same config flies them from another process. With `[link]
+//! mavlink_key_file` the MAVLink vehicles sign with that key (and refuse what is not signed).
 
 use std::time::{Duration, Instant};
 
@@ -78,8 +79,10 @@ pub fn serve(
         .map_err(|e| SitlHostError::Setup(e.to_string()))?;
     world.attach_metrics(FlightMetrics::new(metrics_config(cfg)));
     let sitl = Sitl::new(world);
+    // The vehicles sign with the flight's key, as the station does.
+    let key = cfg.mavlink_key().map_err(|e| SitlHostError::Setup(e.to_string()))?;
     let mut host =
-        NetSitl::bind(sitl.clone(), &vehicles, None).map_err(|e| SitlHostError::Setup(format!("sockets: {e}")))?;
+        NetSitl::bind(sitl.clone(), &vehicles, key).map_err(|e| SitlHostError::Setup(format!("sockets: {e}")))?;
     if cfg.mocap.kind == MocapKind::Natnet {
         let server = natnet_server(cfg, false).map_err(|e| SitlHostError::Setup(e.to_string()))?;
         host = host.with_natnet(server, crate::sim::streamed_up(cfg));

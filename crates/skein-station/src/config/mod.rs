@@ -1,8 +1,10 @@
 //! Flight configs: TOML in, validated [`FlightConfig`] out, or an error naming file, key and reason.
 
+mod key;
 mod locate;
 mod sections;
 
+pub use key::{parse_mavlink_key, read_mavlink_key};
 pub use sections::{BusConfig, FlyConfig, LinkConfig, MissionConfig, MocapConfig, MocapKind, StartOn};
 pub use skein_supervisor::SafetyConfig;
 
@@ -164,6 +166,10 @@ pub struct FlightConfig {
     pub drones: Vec<DroneConfig>,
     /// The TOML text this config was parsed from (flight logs keep it, for replays).
     pub source_toml: String,
+    /// The file it was read from (or the name it was parsed under), for errors.
+    pub file: String,
+    /// The directory relative paths in it are resolved against (the config file's).
+    pub dir: std::path::PathBuf,
 }
 
 impl FlightConfig {
@@ -178,10 +184,14 @@ impl FlightConfig {
         Self::read(path, true)
     }
 
+    /// Parse the file at `path` and read the files it names (the MAVLink key), so that a
+    /// missing or malformed key file is a config error at once.
     fn read(path: &Path, template: bool) -> Result<Self, ConfigError> {
         let (file, text) = read_text(path)?;
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "config".into());
-        Self::parse_inner(&text, &file, &stem, template)
+        let cfg = Self::parse_inner(&text, &file, &stem, template)?;
+        cfg.mavlink_key()?;
+        Ok(cfg)
     }
 
     /// This config with `drones` instead of its own, validated as a flight.
@@ -210,7 +220,12 @@ impl FlightConfig {
 
     /// What the transports of this flight ask of the drones: Crazyflie telemetry and
     /// parameters (`[link]`), tables cached in `toc_cache_dir` (`None`: in memory).
-    pub fn transport_options(&self, toc_cache_dir: Option<std::path::PathBuf>) -> skein_transport::TransportOptions {
+    /// The MAVLink signing key is read from `link.mavlink_key_file` now (errors name the
+    /// file, line and key).
+    pub fn transport_options(
+        &self,
+        toc_cache_dir: Option<std::path::PathBuf>,
+    ) -> Result<skein_transport::TransportOptions, ConfigError> {
         let mut params = self.link.crazyflie_params.clone();
         if self.fly.onboard_takeoff {
             params.entry("commander.enHighLevel".into()).or_insert(1.0);
@@ -219,10 +234,10 @@ impl FlightConfig {
             params: params.into_iter().collect(),
             ..Default::default()
         });
-        skein_transport::TransportOptions {
+        Ok(skein_transport::TransportOptions {
+            mavlink_key: self.mavlink_key()?,
             crtp: skein_transport::CrtpOptions { telemetry, toc_cache_dir },
-            ..Default::default()
-        }
+        })
     }
 
     /// This config as TOML text (what a generated flight's log keeps), parsing back to it.
@@ -264,8 +279,10 @@ impl FlightConfig {
         toml::to_string(&t).map_err(e)
     }
 
-    /// Parse and validate config text; `file` names it in errors, `default_name` is used
-    /// when the config has no `name`.
+    /// Parse and validate config text; `file` names it in errors (and relative paths in it are
+    /// taken from `file`'s directory), `default_name` is used when the config has no `name`.
+    /// Files the config names are not read here (a log's config may name a key file that is
+    /// not on this machine): [`Self::load`] reads them, [`Self::transport_options`] too.
     pub fn parse(text: &str, file: &str, default_name: &str) -> Result<Self, ConfigError> {
         Self::parse_inner(text, file, default_name, false)
     }
@@ -282,7 +299,8 @@ impl FlightConfig {
         if let Some(e) = ConfigError::gather(text, problems) {
             return Err(e);
         }
-        Ok(FlightConfig { source_toml: text.to_string(), ..cfg })
+        let dir = Path::new(file).parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(FlightConfig { source_toml: text.to_string(), file: file.to_string(), dir, ..cfg })
     }
 
     /// Every key's documented range, as `validate` checks it (on the defaults, with one drone).
@@ -401,6 +419,8 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> (FlightConfi
         sitl: raw.sitl,
         drones,
         source_toml: String::new(),
+        file: String::new(),
+        dir: std::path::PathBuf::new(),
     };
     (cfg, c.into_problems())
 }

@@ -28,7 +28,7 @@ impl Default for BusConfig {
     }
 }
 
-/// `[link]`: setpoint streaming, and what the links ask of the drones.
+/// `[link]`: setpoint streaming, link security, and what the links ask of the drones.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LinkConfig {
@@ -41,6 +41,10 @@ pub struct LinkConfig {
     /// (`{ "stabilizer.estimator" = 2 }`). `commander.enHighLevel = 1` is added when
     /// `fly.onboard_takeoff` is on, unless given here.
     pub crazyflie_params: std::collections::BTreeMap<String, f64>,
+    /// MAVLink 2 signing: a file holding the 32-byte key as 64 hex digits, relative to the
+    /// config file. Never the key itself: the config's text goes into every flight log.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mavlink_key_file: Option<std::path::PathBuf>,
 }
 
 impl LinkConfig {
@@ -55,12 +59,19 @@ impl LinkConfig {
             c.require(&key, named, "a parameter is named `group.name` (ASCII, as in the firmware's TOC)");
             c.require(&key, v.is_finite(), "must be a finite number");
         }
+        let empty = self.mavlink_key_file.as_ref().is_some_and(|p| p.as_os_str().is_empty());
+        c.require("mavlink_key_file", !empty, "is empty: name the file that holds the key");
     }
 }
 
 impl Default for LinkConfig {
     fn default() -> Self {
-        Self { setpoint_rate_hz: 50.0, crazyflie_telemetry: true, crazyflie_params: Default::default() }
+        Self {
+            setpoint_rate_hz: 50.0,
+            crazyflie_telemetry: true,
+            crazyflie_params: Default::default(),
+            mavlink_key_file: None,
+        }
     }
 }
 

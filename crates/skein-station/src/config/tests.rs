@@ -156,7 +156,46 @@ fn generated_flights_store_the_config_they_fly() {
     assert_eq!(again.mpc, g.mpc);
     assert_eq!(again.mission, g.mission);
     assert_eq!(again.sitl, g.sitl);
-    assert_eq!(FlightConfig { source_toml: String::new(), ..again }, FlightConfig { source_toml: String::new(), ..g });
+    let bare = |c: FlightConfig| FlightConfig { source_toml: String::new(), file: String::new(), ..c };
+    assert_eq!(bare(again), bare(g));
+}
+
+/// A fresh directory under the system's temporary one.
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("skein-config-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn the_mavlink_key_file_is_read_relative_to_the_config_and_its_errors_name_file_line_and_key() {
+    let dir = temp_dir("key");
+    std::fs::create_dir_all(dir.join("keys")).unwrap();
+    let hex = "2a".repeat(32);
+    std::fs::write(dir.join("keys/fleet.key"), format!("{hex}\n")).unwrap();
+    let text = format!("[link]\nmavlink_key_file = \"keys/fleet.key\"\n{OK}");
+    let path = dir.join("flight.toml");
+    std::fs::write(&path, &text).unwrap();
+    let cfg = FlightConfig::load(&path).unwrap();
+    assert_eq!(cfg.mavlink_key().unwrap(), Some([0x2a; 32]));
+    assert!(!cfg.source_toml.contains(&hex) && !format!("{cfg:?}").contains(&hex), "the key stays out of the config");
+
+    std::fs::write(dir.join("keys/fleet.key"), "2a2a").unwrap();
+    let e = FlightConfig::load(&path).unwrap_err();
+    assert_eq!((e.key.as_str(), e.line_col), ("link.mavlink_key_file", Some((2, 20))), "{e}");
+    let shown = e.to_string();
+    assert!(shown.starts_with(&format!("{}:2:20: `link.mavlink_key_file`: ", path.display())), "{shown}");
+    assert!(shown.contains("64 hex digits, found 4"), "{shown}");
+    std::fs::remove_file(dir.join("keys/fleet.key")).unwrap();
+    assert!(FlightConfig::load(&path).unwrap_err().reason.contains("cannot read"));
+    // Parsing text (a flight log's config) does not need the key file.
+    assert!(FlightConfig::parse(&text, "log.mcap (config)", "log").is_ok());
+    let e = parse(&format!("[link]\nmavlink_key_file = \"\"\n{OK}")).unwrap_err();
+    assert_eq!(e.key, "link.mavlink_key_file");
+    let e = parse(&format!("[link]\nmavlink_key = \"{hex}\"\n{OK}")).unwrap_err();
+    assert!(e.reason.contains("unknown field `mavlink_key`"), "no key inline: {e}");
+    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]
