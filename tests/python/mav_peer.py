@@ -3,7 +3,10 @@ crates/skein-transport/tests/mav_px4_peer.rs (run with MAVLINK20=1).
 
 usage: mav_peer.py plain PORT
        mav_peer.py signed PORT KEY_HEX
-       mav_peer.py px4 PORT DISARM_LAND_S     (a PX4 vehicle; see px4() below)
+       mav_peer.py px4 PORT DISARM_LAND_S [KEY_HEX CLOCK]
+                                              (a PX4 vehicle, signing with KEY if given, its
+                                              clock CLOCK = now | ahead (an hour fast) | boot
+                                              (no real-time clock: from 2015-01-01); see px4())
        mav_peer.py telemetry PORT             (battery, texts and a SiK radio; see telemetry() below)
 
 Connects with `udpout:127.0.0.1:PORT` (dialect common) as system 1, component 1, and:
@@ -192,11 +195,22 @@ class Px4:
             self.send("ATTITUDE", ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def px4(port, disarm_land_s):
-    """Fly as a PX4 vehicle until 1 s after it disarmed from armed, or 25 s; print JSON."""
+SIGNING_EPOCH = 1420070400  # 2015-01-01, Unix s
+
+
+def px4(port, disarm_land_s, key_hex=None, clock="now"):
+    """Fly as a PX4 vehicle until 1 s after it disarmed from armed, or 25 s; print JSON.
+
+    With KEY_HEX pymavlink signs every frame and checks ours (its own signing code:
+    `setup_signing`, timestamps from `initial_timestamp`, 10 us units since 2015, raised past
+    every signed frame it accepts)."""
     conn = mavutil.mavlink_connection(
         "udpout:127.0.0.1:%d" % port, dialect="common", source_system=1, source_component=1
     )
+    if key_hex:
+        start = {"now": time.time(), "ahead": time.time() + 3600.0, "boot": SIGNING_EPOCH + 1.0}[clock]
+        initial = int((start - SIGNING_EPOCH) * 100000)
+        conn.setup_signing(bytes.fromhex(key_hex), sign_outgoing=True, initial_timestamp=initial)
     v = Px4(conn, disarm_land_s)
     start = time.monotonic()
     tick, armed_ever, disarmed_at = 0, False, None
@@ -212,8 +226,11 @@ def px4(port, disarm_land_s):
             break
         tick += 1
         time.sleep(max(0.0, start + tick * 0.025 - time.monotonic()))
+    s = conn.mav.signing
+    signing = {"goodsig": s.goodsig_count, "badsig": s.badsig_count, "unsigned": s.unsigned_count,
+               "reject": s.reject_count}
     print(json.dumps({"events": v.events, "commands": v.commands, "sent": v.sent, "bad_data": v.bad,
-                      "stream_starts": v.streams,
+                      "stream_starts": v.streams, "signing": signing,
                       "final": {"armed": v.armed, "landed": v.landed, "offboard": v.offboard, "z": v.z}}))
 
 
@@ -282,7 +299,7 @@ def telemetry(port):
 
 if __name__ == "__main__":
     if sys.argv[1] == "px4":
-        px4(int(sys.argv[2]), float(sys.argv[3]))
+        px4(int(sys.argv[2]), float(sys.argv[3]), *sys.argv[4:6])
     elif sys.argv[1] == "telemetry":
         telemetry(int(sys.argv[2]))
     else:

@@ -73,9 +73,8 @@ pub struct FlyOutcome {
 /// Open every drone's link (MAVLink signed with `link.mavlink_key_file`'s key, if the config
 /// names one); `sitl://` drones cannot fly for real.
 fn open_links(cfg: &FlightConfig) -> Result<Vec<Box<dyn Link>>, FlyError> {
-    let options = cfg
-        .transport_options(skein_transport::TocStore::default_dir())
-        .map_err(|e| FlyError::Config(e.to_string()))?;
+    let options =
+        cfg.transport_options(skein_transport::TocStore::default_dir()).map_err(|e| FlyError::Config(e.to_string()))?;
     let mut transports = Transports::new(options);
     cfg.drones.iter().map(|d| transports.open(&d.uri).map_err(|e| FlyError::Link(d.name.clone(), e))).collect()
 }

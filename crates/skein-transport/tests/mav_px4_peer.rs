@@ -116,21 +116,39 @@ fn wait_output(mut child: Child) -> Value {
     serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("bad JSON from the PX4 peer ({e}): {out}\n{err}"))
 }
 
-/// Fly one lifecycle against the peer; returns the station and the peer's report.
-fn fly(py: &Path, end: End) -> (Station, Value) {
-    let hub = MavHub::udp(([127, 0, 0, 1], 0).into(), false, None).unwrap();
-    let link = hub.vehicle(1, 1).unwrap();
+/// The signing key of the signed flights.
+const KEY: [u8; 32] = *b"skein-signing-test-key-32-bytes!";
+
+/// The PX4 peer on `hub`'s port, signing with [`KEY`] on a `clock` (`now`, `ahead`, `boot`)
+/// when `signed_clock` is given.
+fn spawn_peer(py: &Path, hub: &MavHub, end: End, signed_clock: Option<&str>) -> Child {
     let port = hub.local_addr().unwrap().port().to_string();
     let disarm_land_s = if end == End::AutoDisarm { "0.5" } else { "-1" };
+    let key_hex: String = KEY.iter().map(|b| format!("{b:02x}")).collect();
+    let signing = signed_clock.map(|c| vec![key_hex, c.to_string()]).unwrap_or_default();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/python/mav_peer.py");
-    let child = Process::new(py)
+    Process::new(py)
         .arg(script)
         .args(["px4", &port, disarm_land_s])
+        .args(signing)
         .env("MAVLINK20", "1")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("python starts");
+        .expect("python starts")
+}
+
+/// Fly one lifecycle against the peer; returns the station and the peer's report.
+fn fly(py: &Path, end: End) -> (Station, Value) {
+    fly_signed(py, end, None)
+}
+
+/// [`fly`], both ends signing with [`KEY`] when `signed_clock` is given (the peer's clock).
+fn fly_signed(py: &Path, end: End, signed_clock: Option<&str>) -> (Station, Value) {
+    let key = signed_clock.map(|_| KEY);
+    let hub = MavHub::udp(([127, 0, 0, 1], 0).into(), false, key).unwrap();
+    let link = hub.vehicle(1, 1).unwrap();
+    let child = spawn_peer(py, &hub, end, signed_clock);
     let mut st = Station { link, start: Instant::now(), telemetry: Vec::new(), max_silence_ns: 0, last_growth: (0, 0) };
 
     // Preflight: ground-hold setpoints (PX4 needs the stream before offboard) for 1.5 s and
@@ -234,4 +252,50 @@ fn px4_peer_auto_disarm_on_the_ground_is_a_clean_end() {
     let commands = check_common(&st, &report);
     assert_eq!(commands.len(), 2, "no disarm sent, the vehicle disarmed itself: {commands:?}");
     assert_eq!(st.link.failure(), None);
+}
+
+#[test]
+fn a_signed_px4_peer_flies_the_lifecycle_and_pymavlink_checks_every_signature() {
+    let Some(py) = python() else {
+        eprintln!("SKIPPED: no Python peers (run ./tests/run.sh, which installs them into target/pyenv)");
+        return;
+    };
+    let (st, report) = fly_signed(&py, End::StopMotors, Some("now"));
+    check_common(&st, &report);
+    let signing = &report["signing"];
+    assert!(signing["goodsig"].as_u64().unwrap() > 100, "pymavlink verified our frames: {signing}");
+    assert_eq!((signing["badsig"].as_u64(), signing["unsigned"].as_u64()), (Some(0), Some(0)), "{signing}");
+}
+
+#[test]
+fn a_px4_peer_without_a_clock_is_accepted_from_its_first_signed_frame() {
+    let Some(py) = python() else {
+        eprintln!("SKIPPED: no Python peers (run ./tests/run.sh, which installs them into target/pyenv)");
+        return;
+    };
+    // pymavlink stamps its first frames 2015-01-01 + 1 s: far behind the station's clock.
+    let (st, report) = fly_signed(&py, End::StopMotors, Some("boot"));
+    check_common(&st, &report);
+    assert_eq!(report["signing"]["badsig"].as_u64(), Some(0));
+}
+
+#[test]
+fn a_px4_peer_signing_an_hour_ahead_is_refused() {
+    let Some(py) = python() else {
+        eprintln!("SKIPPED: no Python peers (run ./tests/run.sh, which installs them into target/pyenv)");
+        return;
+    };
+    let hub = MavHub::udp(([127, 0, 0, 1], 0).into(), false, Some(KEY)).unwrap();
+    let link = hub.vehicle(1, 1).unwrap();
+    let mut child = spawn_peer(&py, &hub, End::StopMotors, Some("ahead"));
+    let mut st = Station { link, start: Instant::now(), telemetry: Vec::new(), max_silence_ns: 0, last_growth: (0, 0) };
+    // Wait for its frames (Python may take a while to start), then a little more.
+    let refused = |_: &Station| hub.stats().rejected > 0;
+    let heard_from = st.until(15.0, hold(0.0), refused);
+    st.until(0.5, hold(0.0), |_| false);
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(heard_from, "no frame from the peer: {:?}", hub.stats());
+    assert_eq!(st.link.stats().received, 0, "a frame from an hour ahead got through");
+    assert_eq!(st.link.stats().sent, 0, "its address was learnt from a refused frame");
 }
