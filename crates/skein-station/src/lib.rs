@@ -5,12 +5,14 @@
 pub mod bench;
 pub mod bench_faults;
 pub mod bench_formation;
+pub mod bench_garbage;
 pub mod bench_links;
 pub mod bench_logging;
 pub mod bench_mocap;
 pub mod bus;
 pub mod clock;
 pub mod config;
+pub mod cpu;
 pub mod flightlog;
 pub mod fly;
 pub mod formation_log;

@@ -51,6 +51,22 @@ pub(crate) enum BenchCmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// The station's CPU under a flood of garbage datagrams at its MAVLink and NatNet sockets,
+    /// while a SITL MAVLink flight runs on wall time; and a CRTP link under the same flood.
+    Garbage {
+        /// The flight (flown over MAVLink; its mocap through NatNet if it says so).
+        #[arg(long, default_value = LAB_CONFIG)]
+        config: PathBuf,
+        /// Garbage datagrams per second.
+        #[arg(long, default_value_t = 1000.0)]
+        rate: f64,
+        /// Bytes per datagram.
+        #[arg(long, default_value_t = 4096)]
+        size: usize,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Setpoint streaming over real loopback sockets: throughput and plan-to-wire latency.
     Links {
         /// Drones streamed to.
@@ -144,6 +160,10 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
         BenchCmd::Faults { config, onsets, json } => faults(&config, onsets, json.as_deref()),
         BenchCmd::Console { config, json } => console(&config, json.as_deref()),
         BenchCmd::Links { drones, seconds, json } => links(drones, seconds, json.as_deref()),
+        BenchCmd::Garbage { config, rate, size, json } => {
+            let spec = skein_station::bench_garbage::FloodSpec { rate_hz: rate, size_bytes: size, seed: 1 };
+            crate::bench_garbage::garbage(&config, spec, json.as_deref())
+        }
         BenchCmd::Mocap { rates, bodies, seconds, json } => mocap(&rates, &bodies, seconds, json.as_deref()),
         BenchCmd::Formation {
             delays,

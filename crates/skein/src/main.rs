@@ -15,6 +15,7 @@ use skein_station::{
 mod out;
 mod bench;
 mod bench_formation;
+mod bench_garbage;
 mod formation;
 mod report_cmd;
 mod shipped;

@@ -461,3 +461,27 @@ fn sim_exit_codes_say_what_went_wrong() {
     assert_eq!(out.status.code(), Some(4), "{stderr}");
     assert!(stderr.contains("came closer than r_min"), "{stderr}");
 }
+
+#[test]
+fn bench_garbage_floods_a_short_flight_and_prints_the_cpu_and_whether_it_arrived() {
+    let path = scratch("garbage.json");
+    let config = "configs/bench/garbage-1.toml";
+    let out = skein(&["bench", "garbage", "--config", config, "--rate", "500", "--json", path.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    for field in ["station CPU", "flood cost", "reached", "unaffected", "crtp link"] {
+        assert!(stdout.contains(field), "no {field} in {stdout}");
+    }
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let flights = v["flights"].as_array().unwrap();
+    let targets: Vec<&str> = flights.iter().map(|f| f["target"].as_str().unwrap()).collect();
+    assert_eq!(targets, ["none", "mavlink", "natnet"], "{v}");
+    for f in flights {
+        assert!(f["station_cpu_pct"].as_f64().unwrap().is_finite(), "{f}");
+        assert_eq!(f["reached"], 1, "{f}");
+    }
+    assert!(flights[1]["datagrams"].as_u64().unwrap() > 100, "{v}");
+    assert!(v["crtp"]["poll_cpu_pct"].as_f64().is_some(), "{v}");
+    let bad = skein(&["bench", "garbage", "--config", config, "--size", "70000"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--size"));
+}
