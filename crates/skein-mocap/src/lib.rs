@@ -60,8 +60,31 @@ pub enum MocapError {
     BadFrame(String),
 }
 
+/// What a network source dropped or read past so far, for the station to show: none of it
+/// stops the source.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct MocapHealth {
+    /// Datagrams from another address than the server's, dropped unread.
+    pub foreign: u64,
+    /// Messages from the server ignored (a server info after the handshake).
+    pub ignored: u64,
+    /// Datagrams or messages that did not decode, dropped.
+    pub undecodable: u64,
+    /// Transient socket errors (ICMP answers, unreachable routes), read past.
+    pub socket_errors: u64,
+    /// Entries refused because a table keyed by what the wire says was full.
+    pub capped: u64,
+    /// The latest problem, in words.
+    pub last: Option<String>,
+}
+
 /// A source of mocap frames. Implementations must not block.
 pub trait MocapSource: Send {
     /// Append the frames received since the last call to `out`, oldest first.
     fn poll(&mut self, out: &mut Vec<MocapFrame>) -> Result<(), MocapError>;
+
+    /// What the source dropped or read past so far (nothing, for sources that cannot tell).
+    fn health(&self) -> MocapHealth {
+        MocapHealth::default()
+    }
 }

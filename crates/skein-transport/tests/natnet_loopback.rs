@@ -187,7 +187,7 @@ fn an_unknown_id_makes_the_client_ask_for_the_model_definitions_again() {
 }
 
 #[test]
-fn garbage_datagrams_are_counted_and_the_stream_goes_on() {
+fn a_strangers_garbage_is_dropped_unread_and_the_stream_goes_on() {
     let server = NatNetServer::bind(loopback(), DataTarget::Unicast, Version::V3_1, bodies()).unwrap();
     let addr = server.local_addr().unwrap();
     let run = Running::start(server, publish_poses);
@@ -202,10 +202,11 @@ fn garbage_datagrams_are_counted_and_the_stream_goes_on() {
     }
     frame_with(&mut source, &clock, 3);
     let deadline = Instant::now() + Duration::from_secs(2);
-    while source.stats().bad_packets < 4 && Instant::now() < deadline {
+    while source.stats().foreign < 4 && Instant::now() < deadline {
         source.poll(&mut Vec::new()).unwrap();
     }
-    assert_eq!(source.stats().bad_packets, 4);
+    // Not the server's address: not even read (garbage from the server: natnet_hostile.rs).
+    assert_eq!((source.stats().foreign, source.stats().bad_packets), (4, 0));
     assert_poses(&frame_with(&mut source, &clock, 3));
     run.stop();
 }

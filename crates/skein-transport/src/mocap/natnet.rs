@@ -8,11 +8,21 @@
 //! the connect came from) and, in multicast, the data socket joined to the group; it stamps
 //! each frame with the station clock on arrival and with its capture time on the server's clock
 //! (the cameras' mid-exposure), converts it to our z-up world with the configured [`UpAxis`], sends a keep-alive every second (unicast), and asks for the model
-//! definitions again when a frame carries an unknown id or flags changed models. Datagrams
-//! that do not decode are counted and dropped. See `docs/natnet.md`.
+//! definitions again when a frame carries an unknown id or flags changed models.
+//!
+//! Anyone on the network can send to our sockets, so before a datagram is read its sender is
+//! checked: on the command socket it must be the server's command address (or its host at the
+//! data port, where Motive may send unicast frames from); on the multicast data socket the
+//! server's host, from the one port its first frame came from. Others are dropped unread and
+//! counted (`foreign`). The first server info fixes version and mode: later ones are ignored
+//! and counted. Datagrams that do not decode are counted and dropped, transient socket errors
+//! counted and read past; each kind is warned of once, then at most every 5 s with a count.
+//! A poll reads at most [`MAX_DATAGRAMS_PER_POLL`] datagrams a socket. See `docs/natnet.md`.
 
 use std::collections::HashMap;
 use std::io::{self, ErrorKind};
+
+use super::{Outcome, received};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -21,7 +31,7 @@ use skein_mocap::natnet::{
     self, Connect, ConnectionOptions, FrameOfData, FrameSuffix, Message, ModelDef, RigidBodyData, Sender, ServerInfo,
     Version,
 };
-use skein_mocap::{BodyPose, MocapError, MocapFrame, MocapSource, UpAxis};
+use skein_mocap::{BodyPose, MocapError, MocapFrame, MocapHealth, MocapSource, UpAxis};
 use skein_types::{Clock, NS_PER_S, UnitQuaternion, Vec3};
 
 /// Keep-alive period (unicast), as the SDK's clients send them.
@@ -30,6 +40,13 @@ const KEEP_ALIVE_NS: u64 = NS_PER_S;
 const MODEL_REQUEST_NS: u64 = NS_PER_S / 2;
 /// Connect requests are repeated this often until the server answers.
 const RETRY: Duration = Duration::from_millis(250);
+
+/// Most datagrams one poll reads from each socket (a flood waits in the kernel, which drops
+/// its excess, and the flight loop gets its turn).
+pub const MAX_DATAGRAMS_PER_POLL: usize = 256;
+
+/// Most rigid bodies named from one model definition (the rest stay unnamed, counted).
+pub const MAX_MODEL_BODIES: usize = 1024;
 
 /// Where and how to reach a NatNet server.
 #[derive(Debug, Clone, PartialEq)]
@@ -112,6 +129,26 @@ pub struct NatNetStats {
     pub model_defs: u64,
     /// Keep-alives sent.
     pub keep_alives: u64,
+    /// Datagrams from another address than the server's, dropped unread.
+    pub foreign: u64,
+    /// Server infos after the first (from the server), ignored.
+    pub late_server_infos: u64,
+    /// Transient socket errors (ICMP answers, unreachable routes), read and sent past.
+    pub socket_errors: u64,
+    /// Bodies of model definitions beyond [`MAX_MODEL_BODIES`], left unnamed.
+    pub capped: u64,
+    /// Polls that stopped at [`MAX_DATAGRAMS_PER_POLL`] on a socket.
+    pub budget_hits: u64,
+}
+
+/// The kinds of problem a [`NatNetSource`] warns of, each de-duplicated.
+#[derive(Debug, Default)]
+struct Warnings {
+    foreign: super::Warner,
+    undecodable: super::Warner,
+    socket: super::Warner,
+    late_info: super::Warner,
+    last: Option<String>,
 }
 
 /// The station's NatNet client.
@@ -127,6 +164,9 @@ pub struct NatNetSource {
     last_keep_alive_ns: u64,
     last_model_request_ns: Option<u64>,
     stats: NatNetStats,
+    /// The server's host and port its multicast frames come from (their first one's).
+    data_from: Option<SocketAddr>,
+    warnings: Warnings,
     buf: Vec<u8>,
 }
 
@@ -154,6 +194,8 @@ impl NatNetSource {
             last_keep_alive_ns: 0,
             last_model_request_ns: None,
             stats: NatNetStats::default(),
+            data_from: None,
+            warnings: Warnings::default(),
             buf: vec![0; 65_536],
         };
         me.handshake()?;
@@ -203,7 +245,6 @@ impl NatNetSource {
             let had_info = self.info.is_some();
             match self.receive(false) {
                 Ok(_) => {}
-                Err(Received::Io(e)) if e.kind() == ErrorKind::TimedOut => {}
                 Err(Received::Io(e)) => return Err(e.into()),
                 Err(Received::Fatal(e)) => return Err(e),
             }
@@ -220,9 +261,16 @@ impl NatNetSource {
         Ok(())
     }
 
-    /// Takes a server info: checks version and mode, opens the multicast data socket.
+    /// Takes the first server info: checks version and mode, opens the multicast data socket.
+    /// Later ones are ignored: the stream's version and mode do not change under a flight.
     fn on_server_info(&mut self, info: ServerInfo) -> Result<(), NatNetError> {
         let v = info.sender.natnet_version;
+        if self.info.is_some() {
+            self.stats.late_server_infos += 1;
+            let what = format!("ignored a server info after the handshake (NatNet {v})");
+            self.warn(Problem::LateInfo, what);
+            return Ok(());
+        }
         if !v.is_supported() {
             return Err(NatNetError::UnsupportedVersion(v));
         }
@@ -250,7 +298,12 @@ impl NatNetSource {
         let bytes = natnet::encode(msg, self.version()).map_err(io::Error::other)?;
         match self.command.send_to(&bytes, self.server) {
             Ok(_) => Ok(()),
-            Err(e) if e.kind() == ErrorKind::WouldBlock || is_icmp(&e) => Ok(()),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => Ok(()),
+            Err(e) if crate::transient::is_transient(&e) => {
+                self.stats.socket_errors += 1;
+                self.warn(Problem::Socket, format!("sending to the server: {e}"));
+                Ok(())
+            }
             Err(e) => Err(e),
         }
     }
@@ -270,7 +323,7 @@ impl NatNetSource {
             Ok(msg) => msg,
             Err(e) => {
                 self.stats.bad_packets += 1;
-                tracing::debug!(error = %e, "NatNet: dropped a datagram");
+                self.warn(Problem::Undecodable, format!("a datagram of {} bytes did not decode: {e}", datagram.len()));
                 return Ok(());
             }
         };
@@ -288,7 +341,9 @@ impl NatNetSource {
 
     fn on_model_def(&mut self, m: &ModelDef) {
         self.stats.model_defs += 1;
-        self.names = m.bodies().map(|b| (b.id, Arc::from(b.name.as_str()))).collect();
+        let bodies: Vec<_> = m.bodies().collect();
+        self.stats.capped += bodies.len().saturating_sub(MAX_MODEL_BODIES) as u64;
+        self.names = bodies.into_iter().take(MAX_MODEL_BODIES).map(|b| (b.id, Arc::from(b.name.as_str()))).collect();
     }
 
     fn on_frame(&mut self, f: &FrameOfData, t_ns: u64) -> io::Result<MocapFrame> {
@@ -334,31 +389,67 @@ impl NatNetSource {
     }
 
     /// Receives and handles one datagram from the data socket (if `data`) or the command
-    /// socket; `Ok(false)` when none is waiting (or there is no data socket).
+    /// socket; `Ok(false)` when none is waiting (or there is no data socket, or a transient
+    /// error was read).
     fn receive(&mut self, data: bool) -> Result<bool, Received> {
         let mut buf = std::mem::take(&mut self.buf);
         let socket = if data { self.data.as_ref() } else { Some(&self.command) };
-        let got = match socket.map(|s| s.recv_from(&mut buf)) {
-            None => Ok(None),
-            Some(Ok((n, _))) => Ok(Some(n)),
-            Some(Err(e)) if e.kind() == ErrorKind::WouldBlock || is_icmp(&e) => Ok(None),
-            Some(Err(e)) => Err(Received::Io(e)),
-        };
+        let got = socket.map(|s| s.recv_from(&mut buf)).map(|r| received(r, &mut self.stats.socket_errors));
         let result = match got {
-            Ok(Some(n)) => {
+            None | Some(Ok(Outcome::Nothing)) => Ok(false),
+            Some(Ok(Outcome::Transient(e))) => {
+                self.warn(Problem::Socket, format!("reading: {e}"));
+                Ok(false)
+            }
+            Some(Ok(Outcome::Datagram(_, from))) if !self.admits(from, data) => {
+                self.stats.foreign += 1;
+                self.warn(
+                    Problem::Foreign,
+                    format!("dropped a datagram from {from}, not the server ({})", self.server),
+                );
+                Ok(true)
+            }
+            Some(Ok(Outcome::Datagram(n, _))) => {
                 let t_ns = self.clock.now_ns();
                 self.handle(buf.get(..n).unwrap_or_default(), t_ns).map(|()| true).map_err(Received::Fatal)
             }
-            Ok(None) => Ok(false),
-            Err(e) => Err(e),
+            Some(Err(e)) => Err(Received::Io(e)),
         };
         self.buf = buf;
         result
     }
 
-    /// Handles every datagram waiting on one socket.
+    /// Whether a datagram from `from` comes from the server (see the module docs); pins the
+    /// port of its first multicast frame.
+    fn admits(&mut self, from: SocketAddr, data: bool) -> bool {
+        if from.ip() != self.server.ip() {
+            return false;
+        }
+        if data {
+            return *self.data_from.get_or_insert(from) == from;
+        }
+        let data_port = self.info.as_ref().and_then(|i| i.connection).map_or(self.cfg.data_port, |c| c.data_port);
+        from == self.server || from.port() == data_port
+    }
+
+    /// Keep `what` as the latest problem; warn of it when its kind is due ([`super::Warner`]).
+    fn warn(&mut self, kind: Problem, what: String) {
+        let w = &mut self.warnings;
+        let warner = match kind {
+            Problem::Foreign => &mut w.foreign,
+            Problem::Undecodable => &mut w.undecodable,
+            Problem::Socket => &mut w.socket,
+            Problem::LateInfo => &mut w.late_info,
+        };
+        if let Some(times) = warner.tick() {
+            tracing::warn!(server = %self.server, times, "NatNet: {what}");
+        }
+        w.last = Some(what);
+    }
+
+    /// Handles the datagrams waiting on one socket, at most [`MAX_DATAGRAMS_PER_POLL`].
     fn drain(&mut self, data: bool) -> Result<(), MocapError> {
-        loop {
+        for _ in 0..MAX_DATAGRAMS_PER_POLL {
             match self.receive(data) {
                 Ok(true) => {}
                 Ok(false) => return Ok(()),
@@ -369,7 +460,18 @@ impl NatNetSource {
                 }
             }
         }
+        self.stats.budget_hits += 1;
+        Ok(())
     }
+}
+
+/// The kinds of problem warned of.
+#[derive(Debug, Clone, Copy)]
+enum Problem {
+    Foreign,
+    Undecodable,
+    Socket,
+    LateInfo,
 }
 
 /// Why [`NatNetSource::receive`] stopped.
@@ -392,6 +494,18 @@ impl MocapSource for NatNetSource {
             self.send(&Message::KeepAlive).map_err(|_| MocapError::Closed)?;
         }
         Ok(())
+    }
+
+    fn health(&self) -> MocapHealth {
+        let s = &self.stats;
+        MocapHealth {
+            foreign: s.foreign,
+            ignored: s.late_server_infos,
+            undecodable: s.bad_packets,
+            socket_errors: s.socket_errors,
+            capped: s.capped,
+            last: self.warnings.last.clone(),
+        }
     }
 }
 
@@ -434,11 +548,6 @@ fn source_time_ns(s: &FrameSuffix, clock_frequency: Option<u64>) -> Option<u64> 
         // Saturating float-to-integer conversion; a negative or NaN timestamp gives none.
         _ => (s.timestamp.is_finite() && s.timestamp >= 0.0).then(|| (s.timestamp * NS_PER_S as f64).round() as u64),
     }
-}
-
-/// Errors an unconnected UDP socket may report for an earlier datagram's ICMP answer.
-fn is_icmp(e: &io::Error) -> bool {
-    matches!(e.kind(), ErrorKind::ConnectionRefused | ErrorKind::ConnectionReset)
 }
 
 #[cfg(test)]
