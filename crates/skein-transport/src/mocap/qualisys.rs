@@ -57,6 +57,9 @@ impl Default for QualisysOptions {
     }
 }
 
+/// Most body names kept from QTM's 6D parameters (further bodies stay unnamed: dropped).
+pub const MAX_BODIES: usize = 1024;
+
 /// Counters of a QTM connection.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct QualisysStats {
@@ -214,6 +217,7 @@ impl QualisysSource {
         let names = qualisys::body_names(xml)?;
         self.names = names
             .into_iter()
+            .take(MAX_BODIES)
             .enumerate()
             .map(|(i, n)| if n.is_empty() { format!("body{i}").into() } else { n.into() })
             .collect();

@@ -14,6 +14,10 @@
 //! stamped with the station clock on arrival and carry the server's timestamp as their capture
 //! time on the source clock; positions are taken as metres. Messages that do
 //! not decode are counted and dropped.
+//!
+//! What the server names is kept in bounded tables: only the senders we subscribed to (at
+//! most [`MAX_SENDERS`] when subscribing to all), sensor 0 and at most [`MAX_SENSORS`] others of
+//! each; reports of other senders or further sensors are dropped and counted (`capped`).
 
 use super::resolve;
 use std::{
@@ -33,6 +37,13 @@ use skein_types::{Clock, UnitQuaternion, Vec3};
 /// Most bytes read in one poll.
 const MAX_READ_PER_POLL: usize = 1 << 20;
 
+/// Most senders (trackers) named by the server that are kept, when subscribing to all.
+pub const MAX_SENDERS: usize = 256;
+
+/// Most sensors of one tracker besides sensor 0 (the tracker's own body, always kept) that
+/// become bodies; further sensor ids are dropped.
+pub const MAX_SENSORS: usize = 64;
+
 /// Default wait for the connection and the server's cookie.
 const DEFAULT_TIMEOUT: Duration = Duration::from_secs(3);
 
@@ -47,6 +58,9 @@ pub struct VrpnStats {
     pub bad_messages: u64,
     /// Times the stream lost its framing and bytes were skipped to find it again.
     pub resyncs: u64,
+    /// Sender descriptions and reports dropped because a table was full
+    /// ([`MAX_SENDERS`], [`MAX_SENSORS`]).
+    pub capped: u64,
 }
 
 /// Errors opening a VRPN connection.
@@ -80,8 +94,8 @@ pub struct VrpnSource {
     senders: HashMap<i32, Arc<str>>,
     /// Remote type id of `vrpn_Tracker Pos_Quat`.
     pos_quat_type: Option<i32>,
-    /// Body names by (remote sender id, sensor).
-    bodies: HashMap<(i32, i32), Arc<str>>,
+    /// Body names by remote sender id, then sensor.
+    bodies: HashMap<i32, HashMap<i32, Arc<str>>>,
     up: UpAxis,
     clock: Arc<dyn Clock>,
     stats: VrpnStats,
@@ -150,6 +164,17 @@ impl VrpnSource {
     /// Counters so far.
     pub fn stats(&self) -> VrpnStats {
         self.stats
+    }
+
+    /// Senders and bodies (sender and sensor) known: bounded by [`MAX_SENDERS`] and
+    /// 1 + [`MAX_SENSORS`] per sender, whatever the server sends.
+    pub fn known(&self) -> (usize, usize) {
+        (self.senders.len(), self.bodies.values().map(HashMap::len).sum())
+    }
+
+    /// Whether `name` is a tracker we read.
+    fn subscribed(&self, name: &str) -> bool {
+        self.wanted.is_empty() || self.wanted.iter().any(|w| w == name)
     }
 
     fn read_cookie(&mut self, timeout: Duration) -> Result<(), VrpnError> {
@@ -246,7 +271,15 @@ impl VrpnSource {
         match header.msg_type {
             vrpn::SENDER_DESCRIPTION => match vrpn::decode_name(payload) {
                 Ok(name) => {
-                    self.bodies.retain(|(id, _), _| *id != header.sender);
+                    self.bodies.remove(&header.sender);
+                    self.senders.remove(&header.sender);
+                    if !self.subscribed(&name) {
+                        return None;
+                    }
+                    if self.senders.len() >= MAX_SENDERS {
+                        self.stats.capped += 1;
+                        return None;
+                    }
                     self.senders.insert(header.sender, name.into());
                 }
                 Err(_) => self.stats.bad_messages += 1,
@@ -264,23 +297,28 @@ impl VrpnSource {
     }
 
     fn pose(&mut self, sender: i32, payload: &[u8]) -> Option<BodyPose> {
-        let tracker = self.senders.get(&sender)?;
-        if !self.wanted.is_empty() && !self.wanted.iter().any(|w| **w == **tracker) {
-            return None;
-        }
+        let tracker = self.senders.get(&sender)?.clone();
         let Ok(report) = PosQuat::decode(payload) else {
             self.stats.bad_messages += 1;
             return None;
         };
+        let sensors = self.bodies.entry(sender).or_default();
+        let name = match sensors.get(&report.sensor) {
+            Some(name) => name.clone(),
+            None if report.sensor != 0 && sensors.len() >= MAX_SENSORS => {
+                self.stats.capped += 1;
+                return None;
+            }
+            None => {
+                let name: Arc<str> = match report.sensor {
+                    0 => tracker,
+                    n => format!("{tracker}:{n}").into(),
+                };
+                sensors.insert(report.sensor, name.clone());
+                name
+            }
+        };
         self.stats.reports += 1;
-        let name = self
-            .bodies
-            .entry((sender, report.sensor))
-            .or_insert_with(|| match report.sensor {
-                0 => tracker.clone(),
-                n => format!("{tracker}:{n}").into(),
-            })
-            .clone();
         Some(match report.pose() {
             Some((p, q)) => BodyPose {
                 name,
@@ -296,6 +334,14 @@ impl VrpnSource {
 }
 
 impl MocapSource for VrpnSource {
+    fn health(&self) -> skein_mocap::MocapHealth {
+        skein_mocap::MocapHealth {
+            undecodable: self.stats.bad_messages,
+            capped: self.stats.capped,
+            ..Default::default()
+        }
+    }
+
     fn poll(&mut self, out: &mut Vec<MocapFrame>) -> Result<(), MocapError> {
         if self.closed {
             return Err(MocapError::Closed);
