@@ -176,6 +176,11 @@ impl SitlWorld {
         }
     }
 
+    /// The metrics being fed, if attached (to tell them of a goal re-assigned in flight).
+    pub fn metrics_mut(&mut self) -> Option<&mut FlightMetrics> {
+        self.metrics.as_mut()
+    }
+
     /// Take the metrics back.
     pub fn take_metrics(&mut self) -> Option<FlightMetrics> {
         self.metrics.take()

@@ -96,6 +96,10 @@ pub struct FlightMetrics {
     mission_end_ns: Option<u64>,
     outside_workspace: Vec<bool>,
     samples: u64,
+    /// Per drone, the path flown so far (m) and where it was last.
+    path_m: Vec<(f64, Option<Vec3>)>,
+    /// Drones taken out of the mission, whose goals others took: not judged on arrival.
+    released: Vec<bool>,
 }
 
 impl FlightMetrics {
@@ -112,6 +116,8 @@ impl FlightMetrics {
             mission_end_ns: None,
             outside_workspace: vec![false; n],
             samples: 0,
+            path_m: vec![(0.0, None); n],
+            released: vec![false; n],
             cfg,
         }
     }
@@ -163,9 +169,37 @@ impl FlightMetrics {
                 _ => {}
             }
             let p = pos_world[i];
+            let (len, last) = &mut self.path_m[i];
+            *len += last.map_or(0.0, |q| (p - q).norm());
+            *last = Some(p);
             let inside = (0..3).all(|d| p[d] >= self.cfg.workspace_min[d] && p[d] <= self.cfg.workspace_max[d]);
             self.outside_workspace[i] |= !inside;
         }
+    }
+
+    /// Drone `i` flies to `goal_world` from now on (a goal re-assigned in flight): its arrival
+    /// is judged against the new goal, its earlier stays at the old one forgotten. `None`: it
+    /// was taken out of the mission and its goal given to others; it is no longer judged on
+    /// arrival (nor counted among the drones that must arrive).
+    pub fn set_goal(&mut self, i: usize, goal_world: Option<Vec3>) {
+        let (Some(g), Some(visits), Some(out)) =
+            (self.cfg.goals_world.get_mut(i), self.at_goal.get_mut(i), self.released.get_mut(i))
+        else {
+            return;
+        };
+        match goal_world {
+            Some(goal) => {
+                *g = goal;
+                visits.clear();
+                *out = false;
+            }
+            None => *out = true,
+        }
+    }
+
+    /// Drones still judged on arrival.
+    pub fn judged(&self) -> usize {
+        self.released.iter().filter(|r| !**r).count()
     }
 
     /// Measure the transition time from `t0_ns` (the flight's first round) instead of the first
@@ -194,17 +228,22 @@ impl FlightMetrics {
 
     /// Drones at their goal at the end (of the mission, if set; else of the samples).
     pub fn reached(&self) -> usize {
-        (0..self.at_goal.len()).filter(|&i| self.arrived_ns(i).is_some()).count()
+        (0..self.at_goal.len()).filter(|&i| !self.released[i] && self.arrived_ns(i).is_some()).count()
     }
 
     /// Time (s, from the start) at which the last drone reached its goal for good.
     pub fn transition_time_s(&self) -> Option<f64> {
         let t0 = self.t0_ns?;
         let mut latest = 0;
-        for i in 0..self.at_goal.len() {
+        for i in (0..self.at_goal.len()).filter(|&i| !self.released[i]) {
             latest = latest.max(self.arrived_ns(i)?);
         }
         Some(ns_to_s(latest.saturating_sub(t0)))
+    }
+
+    /// Length of the path every drone flew, summed over the drones (m).
+    pub fn total_distance_m(&self) -> f64 {
+        self.path_m.iter().map(|p| p.0).sum()
     }
 
     /// Smallest Euclidean distance between two drones (m).
@@ -235,7 +274,7 @@ impl FlightMetrics {
     /// The summary, with controller step times `step_us` and the run's wall time.
     pub fn summary(&self, step_us: &[f64], wall_time_s: f64) -> Summary {
         Summary {
-            agents: self.cfg.goals_world.len(),
+            agents: self.judged(),
             reached: self.reached(),
             transition_time_s: self.transition_time_s(),
             min_distance_m: if self.min_distance_m.is_finite() { self.min_distance_m } else { 0.0 },
@@ -285,6 +324,8 @@ mod tests {
         assert_eq!((m.collisions(), m.min_distance_m()), (0, 0.5));
         m.observe_flying(1, &p, &z, &[true, true, true]);
         assert_eq!(m.collisions(), 1);
+        m.observe(2, &[p[0] + Vec3::new(0.0, 0.0, 0.5), p[1], p[2] - Vec3::new(0.3, 0.0, 0.0)], &z);
+        assert!((m.total_distance_m() - 0.8).abs() < 1e-12, "paths add up");
     }
 
     #[test]

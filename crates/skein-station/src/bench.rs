@@ -85,6 +85,9 @@ pub enum BenchError {
     /// The cube cannot hold that many drones r_min apart.
     #[error("could not place {0} drones r_min apart in the cube")]
     Crowded(usize),
+    /// Goals could not be given out.
+    #[error("assignment: {0}")]
+    Assign(String),
 }
 
 /// Run `trials` trials for each size in `agents`; `progress(done, total)` after each trial.
@@ -141,7 +144,7 @@ pub fn run_transitions(
 
 /// The seed of one trial: a hash of (benchmark seed, swarm size, trial), so that different
 /// benchmark seeds draw different scenarios (an XOR of the three would repeat them).
-fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
+pub(crate) fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
     let mix = |mut z: u64| {
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -151,7 +154,7 @@ fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
 }
 
 /// The template with the benchmark's workspace, tolerance and deadline imposed.
-fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> FlightConfig {
+pub(crate) fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> FlightConfig {
     let mut cfg = template.clone();
     let half = spec.side_m / 2.0;
     cfg.mpc.workspace_min = Vec3::new(-half, -half, spec.floor_m);

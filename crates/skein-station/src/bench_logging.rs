@@ -144,6 +144,9 @@ impl<O: FlightObserver> FlightObserver for Timed<O> {
     fn on_event(&mut self, t_ns: u64, level: EventLevel, source: &str, message: &str) {
         self.time(|o| o.on_event(t_ns, level, source, message));
     }
+    fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
+        self.time(|o| o.on_goal(t_ns, drone, goal_world));
+    }
     fn on_end(&mut self, report: &FlightReport) {
         self.time(|o| o.on_end(report));
     }

@@ -274,6 +274,11 @@ impl FlightObserver for EstimateMetrics {
         self.inner.on_event(t_ns, level, source, message);
     }
 
+    fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
+        self.inner.on_goal(t_ns, drone, goal_world);
+        self.metrics.set_goal(drone, goal_world);
+    }
+
     fn on_end(&mut self, report: &FlightReport) {
         self.inner.on_end(report);
     }

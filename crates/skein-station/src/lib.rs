@@ -2,7 +2,9 @@
 //!
 //! The binary `skein` (crate `skein`) is a thin CLI over this library.
 
+pub mod assign;
 pub mod bench;
+pub mod bench_assign;
 pub mod bench_faults;
 pub mod bench_formation;
 pub mod bench_garbage;

@@ -120,6 +120,9 @@ pub trait FlightObserver: Send {
     fn on_tick(&mut self, _t_ns: u64, _setpoints: &[Option<Setpoint>], _estimates: &[Option<State>]) {}
     /// Something worth telling a reviewer happened.
     fn on_event(&mut self, _t_ns: u64, _level: EventLevel, _source: &str, _message: &str) {}
+    /// Drone `drone` flies to `goal_world` from `t_ns` on (a goal re-assigned in flight);
+    /// `None`: it was taken out of the mission and others took its goal.
+    fn on_goal(&mut self, _t_ns: u64, _drone: usize, _goal_world: Option<skein_types::Vec3>) {}
     /// The flight ended.
     fn on_end(&mut self, _report: &FlightReport) {}
 }
@@ -157,6 +160,10 @@ impl FlightObserver for Tee<'_> {
     fn on_event(&mut self, t_ns: u64, level: EventLevel, source: &str, message: &str) {
         self.0.on_event(t_ns, level, source, message);
         self.1.on_event(t_ns, level, source, message);
+    }
+    fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
+        self.0.on_goal(t_ns, drone, goal_world);
+        self.1.on_goal(t_ns, drone, goal_world);
     }
     fn on_end(&mut self, report: &FlightReport) {
         self.0.on_end(report);

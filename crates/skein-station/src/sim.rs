@@ -295,7 +295,7 @@ impl SitlRig {
             }
             None => self.signals.then(|| tokio::spawn(crate::fly::forward_signals(swarm.commands()))),
         };
-        let flown = swarm.run_observed(obs).await;
+        let flown = swarm.run_observed(&mut GoalSync { inner: obs, sitl: self.sitl.clone() }).await;
         if let Some(s) = signals {
             s.abort();
         }
@@ -438,4 +438,46 @@ fn connect_natnet(clock: &NetClock, cfg: &FlightConfig) -> Result<NatNetSource, 
 /// Fly `cfg` in SITL on the current runtime.
 pub async fn fly_sitl(cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimError> {
     SitlRig::new(cfg, seed)?.fly(cfg, seed).await
+}
+
+/// Forwards everything to `inner`, and tells the SITL's ground-truth metrics of goals
+/// re-assigned in flight.
+struct GoalSync<'a> {
+    inner: &'a mut dyn FlightObserver,
+    sitl: Sitl,
+}
+
+impl FlightObserver for GoalSync<'_> {
+    fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<skein_mpc::Plan>]) {
+        self.inner.on_start(t0_ns, hold_plans);
+    }
+    fn on_round(&mut self, round: &crate::observer::RoundView<'_>) {
+        self.inner.on_round(round);
+    }
+    fn on_transition(&mut self, drone: usize, transition: &skein_supervisor::Transition) {
+        self.inner.on_transition(drone, transition);
+    }
+    fn on_telemetry(&mut self, drone: usize, telemetry: &skein_link::Telemetry) {
+        self.inner.on_telemetry(drone, telemetry);
+    }
+    fn on_tick(
+        &mut self,
+        t_ns: u64,
+        setpoints: &[Option<skein_types::Setpoint>],
+        estimates: &[Option<skein_types::State>],
+    ) {
+        self.inner.on_tick(t_ns, setpoints, estimates);
+    }
+    fn on_event(&mut self, t_ns: u64, level: crate::observer::EventLevel, source: &str, message: &str) {
+        self.inner.on_event(t_ns, level, source, message);
+    }
+    fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
+        self.inner.on_goal(t_ns, drone, goal_world);
+        if let Some(m) = self.sitl.world().metrics_mut() {
+            m.set_goal(drone, goal_world);
+        }
+    }
+    fn on_end(&mut self, report: &FlightReport) {
+        self.inner.on_end(report);
+    }
 }

@@ -62,7 +62,7 @@ impl Default for SafetyConfig {
             solver_land_s: 1.0,
             takeoff_tol_m: 0.15,
             takeoff_timeout_s: 3.0,
-            touchdown_height_m: 0.05,
+            touchdown_height_m: 0.03,
             touchdown_speed_mps: 0.1,
             landing_time_limit_s: 2.0,
             stop_timeout_s: 3.0,

@@ -109,6 +109,35 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value = BENCH_CONFIG)]
         config: PathBuf,
     },
+    /// Goal assignment: the Hungarian optimum against the drones' auction over a lossy,
+    /// delayed bus (cost against the optimum, rounds, messages, wall time), and flights with
+    /// and without assignment (the poster's scenario, random transitions).
+    Assignment {
+        /// Swarm sizes of the assignment part.
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![10, 100, 1000])]
+        agents: Vec<usize>,
+        /// Delay of the auction's bus (rounds).
+        #[arg(long, default_value_t = 0)]
+        delay: u32,
+        /// Loss probability of the auction's bus.
+        #[arg(long, default_value_t = 0.0)]
+        loss: f64,
+        /// The auction's bid increment (m^2).
+        #[arg(long, default_value_t = 1e-3)]
+        epsilon: f64,
+        /// Seed of the random scenarios.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Random-transition flights per method (0: none).
+        #[arg(long, default_value_t = 10)]
+        trials: usize,
+        /// Drones in those flights.
+        #[arg(long, default_value_t = 20)]
+        transition_agents: usize,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// The report's formation benchmark (issue 6): Table 4.2 (constant delays) and Table 4.3
     /// (Gaussian delays) of the overall formation error, solve times, and plots. Slow: build
     /// with `--release`.
@@ -155,6 +184,18 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
         BenchCmd::Transitions { agents, trials, seed, json, config } => {
             transitions(&config, &agents, trials, seed, json.as_deref())
+        }
+        BenchCmd::Assignment { agents, delay, loss, epsilon, seed, trials, transition_agents, json } => {
+            crate::bench_assign::assignment(&crate::bench_assign::AssignArgs {
+                agents: &agents,
+                delay,
+                loss,
+                epsilon,
+                seed,
+                trials,
+                transition_agents,
+                json: json.as_deref(),
+            })
         }
         BenchCmd::Logging { agents, dir, json } => logging(&agents, &dir, json.as_deref()),
         BenchCmd::Faults { config, onsets, json } => faults(&config, onsets, json.as_deref()),

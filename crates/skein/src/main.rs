@@ -14,6 +14,7 @@ use skein_station::{
 #[macro_use]
 mod out;
 mod bench;
+mod bench_assign;
 mod bench_formation;
 mod bench_garbage;
 mod formation;

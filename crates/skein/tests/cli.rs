@@ -485,3 +485,57 @@ fn bench_garbage_floods_a_short_flight_and_prints_the_cpu_and_whether_it_arrived
     let bad = skein(&["bench", "garbage", "--config", config, "--size", "70000"]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--size"));
 }
+
+#[test]
+fn a_drone_taken_out_has_its_goal_given_out_again_and_the_log_says_who_took_it() {
+    let log = scratch("pads-6.mcap");
+    let out = skein(&["sim", "configs/sim/pads-6.toml", "--log", log.to_str().unwrap()]);
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{stdout}{stderr}");
+    // Five goals, six drones: cf3 lands for its battery, the others (and the spare) cover the
+    // five goals, so five of the five drones still on the mission arrive.
+    assert!(stdout.contains("reached      5/5"), "{stdout}");
+    assert!(stdout.contains("drone cf3      armed (armed) > taking_off (takeoff) > flying (takeoff_complete) > landing (battery_critical)"), "{stdout}");
+    let reader = skein_log::LogReader::open(&log).unwrap();
+    let events: Vec<skein_log::foxglove::Log> = reader.decode_all(skein_log::topics::EVENTS).unwrap();
+    let takeover = events
+        .iter()
+        .find(|e| e.message.starts_with("cf3 is out (battery_critical): goals given out again by auction"));
+    let takeover = takeover
+        .unwrap_or_else(|| panic!("no takeover event: {:?}", events.iter().map(|e| &e.message).collect::<Vec<_>>()));
+    assert!(takeover.message.contains("takes goal"), "{}", takeover.message);
+}
+
+#[test]
+fn bench_assignment_prints_the_optimum_beside_the_auction_and_writes_json() {
+    let json = scratch("assign.json");
+    let out = skein(&[
+        "bench",
+        "assignment",
+        "--agents",
+        "5,12",
+        "--trials",
+        "0",
+        "--loss",
+        "0.2",
+        "--delay",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for n in ["5", "12"] {
+        let (h, a) = (&v["agents"][n]["hungarian"], &v["agents"][n]["auction"]);
+        assert_eq!(h["cost_ratio"], 1.0, "{v}");
+        let ratio = a["cost_ratio"].as_f64().unwrap();
+        assert!((1.0..1.001).contains(&ratio), "the auction is within n epsilon of the optimum: {v}");
+        assert!(a["rounds"].as_u64().unwrap() > 2 && a["messages"].as_u64().unwrap() > 0, "{v}");
+    }
+    let flights = v["flights"].as_array().unwrap();
+    assert_eq!(flights.len(), 3, "the poster flown three ways: {v}");
+    assert!(stdout.contains("poster-10    hungarian"), "{stdout}");
+    let bad = skein(&["bench", "assignment", "--loss", "1.5"]);
+    assert_eq!(bad.status.code(), Some(1));
+}

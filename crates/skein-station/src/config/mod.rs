@@ -1,6 +1,8 @@
 //! Flight configs: TOML in, validated [`FlightConfig`] out, or an error naming file, key and reason.
 
+mod goals;
 mod key;
+pub use goals::AUCTION_SEED;
 mod locate;
 mod sections;
 
@@ -97,7 +99,7 @@ struct DroneSection {
     name: String,
     uri: String,
     start: [f64; 3],
-    goal: [f64; 3],
+    goal: Option<[f64; 3]>,
     rigid_body: Option<String>,
 }
 
@@ -164,6 +166,8 @@ pub struct FlightConfig {
     pub sitl: SitlConfig,
     /// The drones.
     pub drones: Vec<DroneConfig>,
+    /// How `[mission] goals` were given out, when they were (the drones' goals are the result).
+    pub assignment: Option<crate::assign::AssignmentOutcome>,
     /// The TOML text this config was parsed from (flight logs keep it, for replays).
     pub source_toml: String,
     /// The file it was read from (or the name it was parsed under), for errors.
@@ -202,18 +206,20 @@ impl FlightConfig {
                 name: d.name.clone(),
                 uri: d.uri.to_string(),
                 start: d.start_world.into(),
-                goal: d.goal_world.into(),
+                goal: Some(d.goal_world.into()),
                 rigid_body: Some(d.rigid_body.to_string()),
             })
             .collect();
         let mut c = Checks::new();
-        let drones = check_drones(&raw, &self.mpc, false, &mut c);
+        let drones = check_drones(&raw, &self.mpc, false, skein_assign::Method::Fixed, &mut c);
         let problems: Vec<_> =
             c.into_problems().into_iter().map(|p| ConfigError::new(&self.name, &p.key, p.reason)).collect();
         if let Some(e) = ConfigError::gather("", problems) {
             return Err(e);
         }
-        let mut cfg = Self { drones, ..self.clone() };
+        let mission =
+            MissionConfig { assignment: skein_assign::Method::Fixed, goals: Vec::new(), ..self.mission.clone() };
+        let mut cfg = Self { drones, mission, assignment: None, ..self.clone() };
         cfg.source_toml = cfg.to_toml().map_err(|r| ConfigError::new(&self.name, "", r))?;
         Ok(cfg)
     }
@@ -249,7 +255,7 @@ impl FlightConfig {
             ("mpc", toml::Table::try_from(&self.mpc).map_err(e)?),
             ("bus", toml::Table::try_from(self.bus).map_err(e)?),
             ("link", toml::Table::try_from(&self.link).map_err(e)?),
-            ("mission", toml::Table::try_from(self.mission).map_err(e)?),
+            ("mission", toml::Table::try_from(&self.mission).map_err(e)?),
             ("mocap", toml::Table::try_from(&self.mocap).map_err(e)?),
             ("fly", toml::Table::try_from(self.fly).map_err(e)?),
             ("safety", toml::Table::try_from(self.safety).map_err(e)?),
@@ -401,7 +407,9 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> (FlightConfi
     };
     let mut c = Checks::new();
     check_sections(&raw, &mpc, &mut c);
-    let drones = check_drones(&raw.drones, &mpc, template, &mut c);
+    let method = raw.mission.assignment;
+    let mut drones = check_drones(&raw.drones, &mpc, template, method, &mut c);
+    let assignment = goals::assign_goals(&raw.mission, &raw.bus, &mpc, &mut drones, raw.drones.len(), &mut c);
     for (key, b) in raw.sitl.named_bodies() {
         if !drones.iter().any(|d| d.rigid_body.as_ref() == b) && raw.drones.len() == drones.len() {
             c.fail(&format!("sitl.{key}"), format!("no drone has rigid body `{b}`"));
@@ -418,6 +426,7 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> (FlightConfi
         safety: raw.safety,
         sitl: raw.sitl,
         drones,
+        assignment,
         source_toml: String::new(),
         file: String::new(),
         dir: std::path::PathBuf::new(),
@@ -439,7 +448,13 @@ fn check_sections(raw: &FileConfig, mpc: &DmpcParams, c: &mut Checks) {
 }
 
 /// The drones that passed, problems of the others in `c`.
-fn check_drones(raw: &[DroneSection], p: &DmpcParams, template: bool, c: &mut Checks) -> Vec<DroneConfig> {
+fn check_drones(
+    raw: &[DroneSection],
+    p: &DmpcParams,
+    template: bool,
+    method: skein_assign::Method,
+    c: &mut Checks,
+) -> Vec<DroneConfig> {
     if raw.is_empty() && !template {
         c.fail("drones", "at least one drone is needed");
     }
@@ -470,7 +485,24 @@ fn check_drones(raw: &[DroneSection], p: &DmpcParams, template: bool, c: &mut Ch
         if !bodies.insert(body.clone()) {
             c.fail(&key("rigid_body"), format!("`{body}` is used by another drone"));
         }
-        let (start, goal) = (Vec3::from(d.start), Vec3::from(d.goal));
+        let fixed = method == skein_assign::Method::Fixed;
+        let goal = match (d.goal, fixed) {
+            (Some(g), true) => Vec3::from(g),
+            (None, true) => {
+                c.fail(&key("goal"), "missing (or give [mission] goals to assign)");
+                Vec3::from(d.start)
+            }
+            (Some(_), false) => {
+                c.fail(
+                    &key("goal"),
+                    format!("the goals are assigned ([mission] assignment = \"{method}\"): remove it"),
+                );
+                Vec3::from(d.start)
+            }
+            // Placeholder until the assignment: the start, checked already.
+            (None, false) => Vec3::from(d.start),
+        };
+        let start = Vec3::from(d.start);
         for (field, v) in [("start", start), ("goal", goal)] {
             let inside = (0..3).all(|a| v[a].is_finite() && v[a] >= p.workspace_min[a] && v[a] <= p.workspace_max[a]);
             if !inside {
@@ -482,9 +514,8 @@ fn check_drones(raw: &[DroneSection], p: &DmpcParams, template: bool, c: &mut Ch
         for (j, other) in out.iter().enumerate() {
             // Starts need r_min; goals the planning radius r_min + margin, which the
             // collision constraints keep between any two plans.
-            for (field, a, b, need) in
-                [("start", start, other.start_world, p.r_min_m), ("goal", goal, other.goal_world, p.r_plan_m())]
-            {
+            let goals = fixed.then_some(("goal", goal, other.goal_world, p.r_plan_m()));
+            for (field, a, b, need) in std::iter::once(("start", start, other.start_world, p.r_min_m)).chain(goals) {
                 let dist = ellipsoidal_distance(&(a - b), p.z_scale);
                 if dist < need {
                     c.fail(&key(field), format!("only {dist:.3} m from drones[{j}] (needs {need} m)"));

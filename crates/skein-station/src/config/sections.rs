@@ -75,10 +75,21 @@ impl Default for LinkConfig {
     }
 }
 
-/// `[mission]`: when a flight is done.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Most goals `[mission] goals` may list.
+pub const MAX_GOALS: usize = 10_000;
+
+/// `[mission]`: who flies where, and when a flight is done.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MissionConfig {
+    /// Who flies to which goal: `fixed` (each drone's own `goal`), `hungarian` (the optimum,
+    /// computed by the station) or `auction` (the drones' distributed auction over the bus).
+    pub assignment: skein_assign::Method,
+    /// The goals to give out (m, world) when `assignment` is not `fixed`; the drones then list
+    /// no `goal`.
+    pub goals: Vec<[f64; 3]>,
+    /// The auction's bid increment (m^2): its total is within drones x this of the optimum.
+    pub auction_epsilon_m2: f64,
     /// Give up after this long (s).
     pub max_time_s: f64,
     /// A drone has arrived within this distance of its goal (m) ...
@@ -96,12 +107,33 @@ impl MissionConfig {
         c.above("goal_tol_m", self.goal_tol_m, 0.0, 1.0);
         c.above("goal_vel_tol_mps", self.goal_vel_tol_mps, 0.0, 1.0);
         c.range("settle_s", self.settle_s, 0.0, 60.0);
+        c.above("auction_epsilon_m2", self.auction_epsilon_m2, 0.0, 1.0);
+        if self.goals.len() > MAX_GOALS {
+            c.fail("goals", format!("{} goals; at most {MAX_GOALS}", self.goals.len()));
+        }
+        match (self.assignment, self.goals.is_empty()) {
+            (skein_assign::Method::Fixed, false) => {
+                c.fail("goals", "goals are given out only with assignment = \"hungarian\" or \"auction\"")
+            }
+            (m, true) if m != skein_assign::Method::Fixed => {
+                c.fail("goals", format!("assignment = \"{m}\" needs goals"))
+            }
+            _ => {}
+        }
     }
 }
 
 impl Default for MissionConfig {
     fn default() -> Self {
-        Self { max_time_s: 30.0, goal_tol_m: 0.05, goal_vel_tol_mps: 0.05, settle_s: 1.0 }
+        Self {
+            assignment: skein_assign::Method::Fixed,
+            goals: Vec::new(),
+            auction_epsilon_m2: 1e-3,
+            max_time_s: 30.0,
+            goal_tol_m: 0.05,
+            goal_vel_tol_mps: 0.05,
+            settle_s: 1.0,
+        }
     }
 }
 

@@ -217,3 +217,63 @@ fn shipped_configs_are_valid() {
     }
     assert!(n >= 4);
 }
+
+const ASSIGNED: &str = r#"
+    [workspace]
+    min = [-2.0, -2.0, 0.2]
+    max = [2.0, 2.0, 2.0]
+    [mission]
+    assignment = "hungarian"
+    goals = [[1.0, 0.5, 1.0], [-1.0, 0.5, 1.0]]
+    [[drones]]
+    name = "cf1"
+    uri = "sitl://cf1"
+    start = [-1.0, 0.0, 1.0]
+    [[drones]]
+    name = "cf2"
+    uri = "sitl://cf2"
+    start = [1.0, 0.0, 1.0]
+    [[drones]]
+    name = "cf3"
+    uri = "sitl://cf3"
+    start = [0.0, -1.0, 1.0]
+"#;
+
+#[test]
+fn goals_without_owners_are_given_out_and_the_drone_left_over_is_a_spare() {
+    for method in ["hungarian", "auction"] {
+        let c = parse(&ASSIGNED.replace("hungarian", method)).unwrap();
+        let a = c.assignment.as_ref().expect("assigned");
+        assert_eq!(a.goal_of, vec![Some(1), Some(0), None], "{method}: each takes the goal above it");
+        assert_eq!(c.drones[0].goal_world, Vec3::new(-1.0, 0.5, 1.0));
+        assert_eq!(c.drones[2].goal_world, c.drones[2].start_world, "the spare waits at its start");
+        assert!((a.cost_ratio() - 1.0).abs() < 1e-9 && (a.cost_m2 - 0.5).abs() < 1e-9, "{a:?}");
+    }
+}
+
+#[test]
+fn assignment_keys_that_disagree_are_refused_with_their_keys() {
+    let keys = |text: &str| -> Vec<String> {
+        let e = parse(text).unwrap_err();
+        std::iter::once(e.key.clone()).chain(e.also.iter().map(|a| a.key.clone())).collect()
+    };
+    let with_goal = ASSIGNED.replace("start = [1.0, 0.0, 1.0]", "start = [1.0, 0.0, 1.0]\n    goal = [0.0, 1.0, 1.0]");
+    assert_eq!(keys(&with_goal), ["drones[1].goal"]);
+    let fixed = keys(&ASSIGNED.replace("assignment = \"hungarian\"", ""));
+    assert_eq!(
+        fixed,
+        ["mission.goals", "drones[0].goal", "drones[1].goal", "drones[2].goal"],
+        "fixed: goals per drone"
+    );
+    let none = ASSIGNED.replace("goals = [[1.0, 0.5, 1.0], [-1.0, 0.5, 1.0]]", "");
+    assert_eq!(keys(&none), ["mission.goals"]);
+    let outside = ASSIGNED.replace("[1.0, 0.5, 1.0]", "[1.0, 0.5, 3.0]");
+    assert_eq!(keys(&outside), ["mission.goals[0]"]);
+    let crowded = ASSIGNED.replace("[1.0, 0.5, 1.0]", "[-0.9, 0.5, 1.0]");
+    assert_eq!(keys(&crowded), ["mission.goals[1]"]);
+    // cf2 is nearer goal 0 than cf3, which waits 0.22 m from it: within the planning radius.
+    let spare_in_the_way = ASSIGNED
+        .replace("start = [0.0, -1.0, 1.0]", "start = [1.0, 0.72, 1.0]")
+        .replace("start = [1.0, 0.0, 1.0]", "start = [1.0, 0.3, 1.0]");
+    assert_eq!(keys(&spare_in_the_way), ["drones[2].start"]);
+}

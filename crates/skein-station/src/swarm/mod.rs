@@ -15,6 +15,7 @@ mod landing;
 mod mission;
 mod mocap_in;
 mod preflight;
+mod reassign;
 mod round;
 
 pub use preflight::PreflightFailure;
@@ -194,6 +195,8 @@ pub struct Swarm {
     pending_seeds: Vec<(usize, Arc<Plan>)>,
     /// Seeds sent since the last round, for the observer.
     seeds: Vec<(usize, Arc<Plan>)>,
+    /// Goals re-assigned in flight, not yet sent to their tasks.
+    pending_goals: Vec<(usize, Vec3)>,
     transitions: Vec<(usize, Transition)>,
 }
 
@@ -244,6 +247,7 @@ impl Swarm {
             commands: None,
             pending_seeds: Vec::new(),
             seeds: Vec::new(),
+            pending_goals: Vec::new(),
             transitions: Vec::new(),
         })
     }
@@ -353,6 +357,7 @@ impl Swarm {
         };
         self.event(tr.t_ns, level, i, &tr.to_string(), obs);
         obs.on_transition(i, &tr);
+        self.reassign(i, &tr, obs);
         self.transitions.push((i, tr));
         let est = self.mocap.estimate(i, tr.t_ns);
         let spot = self.landing_spot(i, tr.t_ns);
@@ -369,8 +374,12 @@ impl Swarm {
         obs.on_event(t_ns, level, name, message);
     }
 
-    /// Hand the controllers the plans they restart from.
+    /// Hand the controllers their new goals and the plans they restart from.
     async fn flush_seeds(&mut self) {
+        for (i, goal) in std::mem::take(&mut self.pending_goals) {
+            // A task that has gone is reported by its next round.
+            let _ = self.drones[i].tx.send(TaskMsg::Goal(goal)).await;
+        }
         for (i, plan) in std::mem::take(&mut self.pending_seeds) {
             if self.drones[i].tx.send(TaskMsg::Seed(plan.clone())).await.is_ok() {
                 self.seeds.push((i, plan));

@@ -17,6 +17,8 @@ pub(crate) enum TaskMsg {
     /// Adopt this plan as the controller's own (the initial hold plan, or the take-off or
     /// hold the drone flew before its mission (re)starts).
     Seed(Arc<Plan>),
+    /// Fly to this goal from now on (re-assigned in flight).
+    Goal(skein_types::Vec3),
     /// Run a round.
     Round { t_ns: u64, measured: State, inbox: Vec<(DroneId, Arc<Plan>)> },
 }
@@ -39,6 +41,10 @@ pub(crate) fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<TaskMs
             let (t_ns, measured, inbox) = match msg {
                 TaskMsg::Seed(plan) => {
                     ctrl.seed(plan.as_ref().clone());
+                    continue;
+                }
+                TaskMsg::Goal(goal_world) => {
+                    ctrl.set_goal(goal_world);
                     continue;
                 }
                 TaskMsg::Round { t_ns, measured, inbox } => (t_ns, measured, inbox),
