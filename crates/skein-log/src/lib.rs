@@ -6,6 +6,7 @@
 //! so a crash loses at most a second); [`LogReader`] reads back, tolerating a truncated tail
 //! and damage (bounded by the file's own size, never by lengths it claims).
 
+pub mod assignment;
 pub mod formation_plots;
 pub mod foxglove;
 pub mod plots;
@@ -81,6 +82,8 @@ pub enum SchemaId {
     Supervisor,
     /// `skein.Telemetry`.
     Telemetry,
+    /// `skein.Goal`.
+    Goal,
 }
 
 impl SchemaId {
@@ -106,6 +109,7 @@ impl SchemaId {
             Self::FormationSummary => "skein.FormationSummary",
             Self::Supervisor => "skein.Supervisor",
             Self::Telemetry => "skein.Telemetry",
+            Self::Goal => "skein.Goal",
         }
     }
 
@@ -155,6 +159,11 @@ impl SchemaId {
                 "skein.Supervisor",
                 "Every drone's supervisor state and health at one round",
                 &["timestamp", "t_ns", "drones"],
+            ),
+            Self::Goal => s(
+                "skein.Goal",
+                "A goal given to a drone in flight (null: taken out, its goal flown by another)",
+                &["timestamp", "t_ns", "drone", "name", "goal"],
             ),
         }
     }

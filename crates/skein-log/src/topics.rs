@@ -20,6 +20,8 @@ pub const LINK_STATS: &str = "/link_stats";
 pub const MOCAP_STATS: &str = "/mocap_stats";
 /// `skein.Supervisor`: every drone's supervisor state at each round.
 pub const SUPERVISOR: &str = "/supervisor";
+/// `skein.Goal`: goals given out again in flight.
+pub const ASSIGNMENT: &str = "/assignment";
 /// `foxglove.Log`: supervisor transitions and other events.
 pub const EVENTS: &str = "/events";
 /// `skein.End`.

@@ -218,6 +218,17 @@ pub fn outcome_name(o: Outcome) -> String {
 }
 
 impl FlightObserver for FlightLog {
+    fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<Vec3>) {
+        let rec = skein_log::assignment::GoalRecord {
+            timestamp: Time::from_ns(t_ns),
+            t_ns,
+            drone: drone as u32,
+            name: self.names.get(drone).cloned().unwrap_or_default(),
+            goal: goal_world.map(Into::into),
+        };
+        self.emit(topics::ASSIGNMENT, SchemaId::Goal, t_ns, &rec);
+    }
+
     fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<Plan>]) {
         let rec = StartRecord {
             timestamp: Time::from_ns(t0_ns),

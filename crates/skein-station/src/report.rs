@@ -227,7 +227,13 @@ impl LoggedFlight {
     /// take-off, arrival at the mission's end.
     fn measure(&self) -> Result<Measured, LogError> {
         let mut metrics = FlightMetrics::new(metrics_config(&self.cfg));
+        // Goals given out again in flight, applied when they were.
+        let goals: Vec<skein_log::assignment::GoalRecord> = self.log.decode_all(topics::ASSIGNMENT)?;
+        let mut goals = goals.into_iter().peekable();
         for t in self.trajectory()? {
+            while let Some(g) = goals.next_if(|g| g.t_ns <= t.t_ns) {
+                metrics.set_goal(g.drone as usize, g.goal.map(Vec3::from));
+            }
             let pos: Vec<Vec3> = t.pos.iter().map(|p| Vec3::from(*p)).collect();
             let vel: Vec<Vec3> = t.vel.iter().map(|v| Vec3::from(*v)).collect();
             if pos.len() == self.cfg.drones.len() && vel.len() == pos.len() {

@@ -504,6 +504,13 @@ fn a_drone_taken_out_has_its_goal_given_out_again_and_the_log_says_who_took_it()
     let takeover = takeover
         .unwrap_or_else(|| panic!("no takeover event: {:?}", events.iter().map(|e| &e.message).collect::<Vec<_>>()));
     assert!(takeover.message.contains("takes goal"), "{}", takeover.message);
+    // The goals given out again are in the log, and `skein report` judges the flight as it flew.
+    let goals: Vec<skein_log::assignment::GoalRecord> = reader.decode_all(skein_log::topics::ASSIGNMENT).unwrap();
+    assert!(goals.iter().any(|g| g.name == "cf3" && g.goal.is_none()), "{goals:?}");
+    assert!(goals.iter().filter(|g| g.goal.is_some()).count() >= 1, "{goals:?}");
+    let report = skein(&["report", log.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&report.stdout);
+    assert!(report.status.success() && text.contains("reached      5/5"), "{text}");
 }
 
 #[test]
