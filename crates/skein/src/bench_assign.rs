@@ -74,7 +74,7 @@ fn print(r: &AssignmentBench) {
             );
         }
     }
-    say!("  {:<12} {:<10} {:>8} {:>12} {:>16}", "flight", "goals", "arrived", "transition", "total distance");
+    say!("  {:<12} {:<10} {:>10} {:>10} {:>16}", "flight", "goals", "arrived", "transition", "total distance");
     for f in &r.flights {
         say!("  {}", flight_line(f));
     }
@@ -82,7 +82,7 @@ fn print(r: &AssignmentBench) {
 
 fn flight_line(f: &FlightResult) -> String {
     format!(
-        "{:<12} {:<10} {:>4}/{:<3} {:>10} {:>14.2} m",
+        "{:<12} {:<10} {:>4} of {:<3} {:>10} {:>14.2} m",
         f.scenario,
         f.method.to_string(),
         f.success,
