@@ -64,6 +64,8 @@ pub struct TruthSample {
     pub pos_world: Vec<Vec3>,
     /// Velocities (m/s).
     pub vel_world: Vec<Vec3>,
+    /// Whose motors run.
+    pub motors_on: Vec<bool>,
 }
 
 impl SitlWorld {
@@ -287,12 +289,13 @@ impl SitlWorld {
         self.vel_buf.clear();
         self.pos_buf.extend(self.drones.iter().map(|d| d.state.pos_world));
         self.vel_buf.extend(self.drones.iter().map(|d| d.state.vel_world));
+        let flying: Vec<bool> = self.drones.iter().map(|d| d.motors_on()).collect();
         if let Some(m) = self.metrics.as_mut() {
-            let flying: Vec<bool> = self.drones.iter().map(|d| d.motors_on()).collect();
             m.observe_flying(self.t_ns, &self.pos_buf, &self.vel_buf, &flying);
         }
         if let Some(t) = self.truth.as_mut() {
-            t.push(TruthSample { t_ns: self.t_ns, pos_world: self.pos_buf.clone(), vel_world: self.vel_buf.clone() });
+            let (pos_world, vel_world, motors_on) = (self.pos_buf.clone(), self.vel_buf.clone(), flying);
+            t.push(TruthSample { t_ns: self.t_ns, pos_world, vel_world, motors_on });
         }
     }
 

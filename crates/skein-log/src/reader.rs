@@ -331,6 +331,9 @@ impl Walk {
         }
         let n = messages.len();
         if n > 0 {
+            // Ordered by the messages' own times: the chunk header's start time is outside
+            // the chunk's CRC, and a flipped bit there must not misplace the chunk.
+            let start_ns = messages.iter().map(|m| m.t_ns).min().unwrap_or(start_ns);
             self.groups.push(Group { start_ns, messages });
         }
         problem.map_or(Ok(n), Err)

@@ -139,6 +139,10 @@ pub struct TruthRecord {
     pub pos: Vec<[f64; 3]>,
     /// Velocities (m/s).
     pub vel: Vec<[f64; 3]>,
+    /// SITL ground truth: whose motors run (separation is judged between those); empty for the
+    /// station's estimates and older logs (everyone's).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub motors_on: Vec<bool>,
 }
 
 /// One drone's setpoint.

@@ -33,6 +33,7 @@ fn base_log() -> Vec<u8> {
             t_ns,
             pos: vec![[i as f64 * 0.01, 1.0 / 3.0, 1.0], [0.5, -0.25, 1.0]],
             vel: vec![[0.1, 0.0, 0.0], [0.0; 3]],
+            motors_on: vec![true, i < 300],
         };
         w.write(topics::TRUTH, SchemaId::Truth, t_ns, &truth);
         if i % 50 == 0 {
@@ -179,7 +180,19 @@ fn twelve_hundred_damaged_logs_read_to_what_is_left_or_to_a_typed_error() {
             }
             Ok(r) => {
                 assert!(r.messages.len() <= clean.messages.len(), "seed {seed}: more messages than written");
-                assert!(r.messages.windows(2).all(|w| w[0].t_ns <= w[1].t_ns), "seed {seed}: out of order");
+                let bad: Vec<_> = r
+                    .messages
+                    .windows(2)
+                    .filter(|w| w[0].t_ns > w[1].t_ns)
+                    .map(|w| (w[0].t_ns, w[1].t_ns, w[0].topic.clone(), w[1].topic.clone()))
+                    .take(3)
+                    .collect();
+                assert!(
+                    bad.is_empty(),
+                    "seed {seed} ({kind:?}): out of order {bad:?} damaged {:?} truncated {:?}",
+                    r.damaged,
+                    r.truncated
+                );
                 if r.is_intact() {
                     assert_eq!(r.messages, clean.messages, "seed {seed} ({kind:?}) reads as intact but differs");
                     assert_eq!(r.metadata, clean.metadata, "seed {seed} ({kind:?})");

@@ -22,6 +22,7 @@ fn truth(i: u64) -> TruthRecord {
         t_ns,
         pos: vec![[i as f64 * 0.1, 1.0 / 3.0, 2.0]],
         vel: vec![[0.0; 3]],
+        motors_on: vec![true],
     }
 }
 

@@ -129,6 +129,7 @@ impl FlightLog {
                 t_ns: s.t_ns,
                 pos: s.pos_world.iter().map(|p| [p.x, p.y, p.z]).collect(),
                 vel: s.vel_world.iter().map(|v| [v.x, v.y, v.z]).collect(),
+                motors_on: s.motors_on,
             };
             self.emit(topics::TRUTH, SchemaId::Truth, s.t_ns, &rec);
         }
@@ -352,7 +353,12 @@ impl FlightObserver for FlightLog {
         if let Some(all) = all {
             let pos = all.iter().map(|s| s.pos_world.into()).collect();
             let vel = all.iter().map(|s| s.vel_world.into()).collect();
-            self.emit(topics::ESTIMATES, SchemaId::Estimates, t_ns, &TruthRecord { timestamp: ts, t_ns, pos, vel });
+            self.emit(
+                topics::ESTIMATES,
+                SchemaId::Estimates,
+                t_ns,
+                &TruthRecord { timestamp: ts, t_ns, pos, vel, motors_on: Vec::new() },
+            );
         }
         for (i, est) in estimates.iter().enumerate() {
             let Some(est) = est else { continue };

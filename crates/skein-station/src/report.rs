@@ -164,7 +164,8 @@ impl LoggedFlight {
                 }
                 _ => vec![[0.0; 3]; n],
             };
-            out.push(TruthRecord { timestamp: skein_log::foxglove::Time::from_ns(t_ns), t_ns, pos, vel });
+            let timestamp = skein_log::foxglove::Time::from_ns(t_ns);
+            out.push(TruthRecord { timestamp, t_ns, pos, vel, motors_on: Vec::new() });
         }
         Ok(out)
     }
@@ -237,7 +238,7 @@ impl LoggedFlight {
             let pos: Vec<Vec3> = t.pos.iter().map(|p| Vec3::from(*p)).collect();
             let vel: Vec<Vec3> = t.vel.iter().map(|v| Vec3::from(*v)).collect();
             if pos.len() == self.cfg.drones.len() && vel.len() == pos.len() {
-                metrics.observe(t.t_ns, &pos, &vel);
+                metrics.observe_flying(t.t_ns, &pos, &vel, &t.motors_on);
             }
         }
         let start: Option<StartRecord> = self.log.topic(topics::START).next().map(|m| m.decode()).transpose()?;
