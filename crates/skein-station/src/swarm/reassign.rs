@@ -29,7 +29,7 @@ impl Swarm {
     /// Drone `out` made `tr`: if that takes it out of a mission with assigned goals, give the
     /// goals out again among the drones still flying it.
     pub(super) fn reassign(&mut self, out: usize, tr: &Transition, obs: &mut dyn FlightObserver) {
-        let on_mission = matches!(tr.from, DroneState::Flying | DroneState::Holding);
+        let on_mission = matches!(tr.from, DroneState::TakingOff | DroneState::Flying | DroneState::Holding);
         let left = matches!(
             tr.to,
             DroneState::Landing | DroneState::EmergencyLanding | DroneState::Lost | DroneState::Stopped
@@ -40,7 +40,10 @@ impl Swarm {
         }
         let method = outcome.method;
         let flying: Vec<usize> = (0..self.drones.len())
-            .filter(|&k| k != out && matches!(self.drones[k].sup.state(), DroneState::Flying | DroneState::Holding))
+            .filter(|&k| {
+                let state = self.drones[k].sup.state();
+                k != out && matches!(state, DroneState::TakingOff | DroneState::Flying | DroneState::Holding)
+            })
             .collect();
         if flying.is_empty() {
             return;
