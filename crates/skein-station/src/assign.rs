@@ -48,8 +48,8 @@ pub enum AssignmentError {
 }
 
 /// Assign `goals_world` to drones at `from_world` by `method` (`Fixed`: drone `i` keeps goal
-/// `i`); the auction uses bid increment `epsilon_m2` and a bus like `bus`, losses drawn from
-/// `seed`.
+/// `i`), with the optimum's cost beside it; the auction uses bid increment `epsilon_m2` and a
+/// bus like `bus`, losses drawn from `seed`.
 pub fn assign(
     method: Method,
     from_world: &[Vec3],
@@ -60,24 +60,35 @@ pub fn assign(
 ) -> Result<AssignmentOutcome, AssignmentError> {
     let started = std::time::Instant::now();
     let costs = Costs::squared_distances(from_world, goals_world)?;
-    let (goal_of, stats) = match method {
-        Method::Fixed => ((0..from_world.len()).map(|i| (i < goals_world.len()).then_some(i)).collect(), None),
-        Method::Hungarian => (hungarian(&costs).goal_of, None),
+    let (goal_of, stats) = give_out(method, &costs, epsilon_m2, bus, seed)?;
+    let wall_ms = started.elapsed().as_secs_f64() * 1e3;
+    let cost_m2 = skein_assign::Assignment::from_goals(goal_of.clone(), &costs).cost_m2;
+    let optimal_cost_m2 = if method == Method::Hungarian { cost_m2 } else { hungarian(&costs).cost_m2 };
+    Ok(AssignmentOutcome { method, goal_of, cost_m2, optimal_cost_m2, auction: stats, wall_ms })
+}
+
+/// Each drone's goal under `costs` by `method` (see [`assign`]), and the auction's figures.
+pub fn give_out(
+    method: Method,
+    costs: &Costs,
+    epsilon_m2: f64,
+    bus: BusConfig,
+    seed: u64,
+) -> Result<(Vec<Option<usize>>, Option<AuctionStats>), AssignmentError> {
+    Ok(match method {
+        Method::Fixed => ((0..costs.drones()).map(|i| (i < costs.goals()).then_some(i)).collect(), None),
+        Method::Hungarian => (hungarian(costs).goal_of, None),
         Method::Auction => {
-            let mut exchange: LazyBus<skein_assign::Claim> = LazyBus::new(from_world.len(), bus, seed);
+            let mut exchange: LazyBus<skein_assign::Claim> = LazyBus::new(costs.drones(), bus, seed);
             let delay = u64::from(bus.delay_rounds);
-            let schedule = Schedule::for_costs(&costs, epsilon_m2, delay);
-            let (a, stats) = auction(&costs, schedule, &mut exchange, delay + 2, MAX_AUCTION_ROUNDS);
+            let schedule = Schedule::for_costs(costs, epsilon_m2, delay);
+            let (a, stats) = auction(costs, schedule, &mut exchange, delay + 2, MAX_AUCTION_ROUNDS);
             if !stats.converged {
                 return Err(AssignmentError::Stuck(stats.rounds));
             }
             (a.goal_of, Some(stats))
         }
-    };
-    let wall_ms = started.elapsed().as_secs_f64() * 1e3;
-    let cost_m2 = skein_assign::Assignment::from_goals(goal_of.clone(), &costs).cost_m2;
-    let optimal_cost_m2 = if method == Method::Hungarian { cost_m2 } else { hungarian(&costs).cost_m2 };
-    Ok(AssignmentOutcome { method, goal_of, cost_m2, optimal_cost_m2, auction: stats, wall_ms })
+    })
 }
 
 #[cfg(test)]

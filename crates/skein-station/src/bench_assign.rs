@@ -117,40 +117,36 @@ pub fn run_sizes(
     Ok(out)
 }
 
-/// `cfg` flown with each method: the goals of its drones given out from their starts.
+/// `flights` (each with its seed) flown with each method: the goals of their drones given out
+/// from their starts.
 pub fn fly_methods(
-    cfg: &FlightConfig,
+    flights: &[(FlightConfig, u64)],
     scenario: &str,
-    seeds: &[u64],
     epsilon_m2: f64,
     mut progress: impl FnMut(),
 ) -> Result<Vec<FlightResult>, BenchError> {
     let mut out = Vec::new();
     for method in [Method::Fixed, Method::Hungarian, Method::Auction] {
-        let mut r = FlightResult {
-            scenario: scenario.into(),
-            method,
-            trials: 0,
-            success: 0,
-            transition_time_s: None,
-            total_distance_m: 0.0,
-        };
-        let mut times = Vec::new();
-        for &seed in seeds {
-            let flight = with_method(cfg, method, epsilon_m2, seed)?;
-            let sim = run_sim(&flight, seed, None)?;
-            let m = &sim.metrics;
-            r.trials += 1;
-            r.total_distance_m += m.total_distance_m();
+        let (mut success, mut times, mut distance_m) = (0, Vec::new(), 0.0);
+        for (cfg, seed) in flights {
+            let flight = with_method(cfg, method, epsilon_m2, *seed)?;
+            let m = run_sim(&flight, *seed, None)?.metrics;
+            distance_m += m.total_distance_m();
             if m.reached() == flight.drones.len() && m.collisions() == 0 {
-                r.success += 1;
+                success += 1;
                 times.extend(m.transition_time_s());
             }
             progress();
         }
-        r.total_distance_m /= r.trials.max(1) as f64;
-        r.transition_time_s = (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64);
-        out.push(r);
+        let trials = flights.len();
+        out.push(FlightResult {
+            scenario: scenario.into(),
+            method,
+            trials,
+            success,
+            transition_time_s: (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64),
+            total_distance_m: distance_m / trials.max(1) as f64,
+        });
     }
     Ok(out)
 }
@@ -175,28 +171,15 @@ pub fn random_transitions(
     trials: usize,
     seed: u64,
     epsilon_m2: f64,
-    mut progress: impl FnMut(),
+    progress: impl FnMut(),
 ) -> Result<Vec<FlightResult>, BenchError> {
     let spec = TransitionSpec::default();
     let cfg = bench_config(template, &spec);
-    let mut per_method: Vec<FlightResult> = Vec::new();
-    for trial in 0..trials {
-        let s = trial_seed(seed, n, trial);
-        let flight = cfg.with_drones(random_drones(&cfg, &spec, n, s)?)?;
-        let rs = fly_methods(&flight, &format!("random-{n}"), &[s], epsilon_m2, &mut progress)?;
-        if per_method.is_empty() {
-            per_method = rs;
-            continue;
-        }
-        for (acc, r) in per_method.iter_mut().zip(rs) {
-            let t = acc.transition_time_s.map(|t| t * acc.success as f64).unwrap_or(0.0)
-                + r.transition_time_s.map(|t| t * r.success as f64).unwrap_or(0.0);
-            acc.total_distance_m =
-                (acc.total_distance_m * acc.trials as f64 + r.total_distance_m) / (acc.trials + 1) as f64;
-            acc.trials += 1;
-            acc.success += r.success;
-            acc.transition_time_s = (acc.success > 0).then(|| t / acc.success as f64);
-        }
-    }
-    Ok(per_method)
+    let flights = (0..trials)
+        .map(|trial| {
+            let s = trial_seed(seed, n, trial);
+            Ok((cfg.with_drones(random_drones(&cfg, &spec, n, s)?)?, s))
+        })
+        .collect::<Result<Vec<_>, BenchError>>()?;
+    fly_methods(&flights, &format!("random-{n}"), epsilon_m2, progress)
 }

@@ -295,7 +295,7 @@ impl SitlRig {
             }
             None => self.signals.then(|| tokio::spawn(crate::fly::forward_signals(swarm.commands()))),
         };
-        let flown = swarm.run_observed(&mut GoalSync { inner: obs, sitl: self.sitl.clone() }).await;
+        let flown = swarm.run_observed(&mut crate::observer::Tee(obs, &mut SitlGoals(self.sitl.clone()))).await;
         if let Some(s) = signals {
             s.abort();
         }
@@ -440,44 +440,14 @@ pub async fn fly_sitl(cfg: &FlightConfig, seed: u64) -> Result<SimOutcome, SimEr
     SitlRig::new(cfg, seed)?.fly(cfg, seed).await
 }
 
-/// Forwards everything to `inner`, and tells the SITL's ground-truth metrics of goals
-/// re-assigned in flight.
-struct GoalSync<'a> {
-    inner: &'a mut dyn FlightObserver,
-    sitl: Sitl,
-}
+/// Tells the SITL's ground-truth metrics of goals re-assigned in flight (teed with the caller's
+/// observer).
+struct SitlGoals(Sitl);
 
-impl FlightObserver for GoalSync<'_> {
-    fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<skein_mpc::Plan>]) {
-        self.inner.on_start(t0_ns, hold_plans);
-    }
-    fn on_round(&mut self, round: &crate::observer::RoundView<'_>) {
-        self.inner.on_round(round);
-    }
-    fn on_transition(&mut self, drone: usize, transition: &skein_supervisor::Transition) {
-        self.inner.on_transition(drone, transition);
-    }
-    fn on_telemetry(&mut self, drone: usize, telemetry: &skein_link::Telemetry) {
-        self.inner.on_telemetry(drone, telemetry);
-    }
-    fn on_tick(
-        &mut self,
-        t_ns: u64,
-        setpoints: &[Option<skein_types::Setpoint>],
-        estimates: &[Option<skein_types::State>],
-    ) {
-        self.inner.on_tick(t_ns, setpoints, estimates);
-    }
-    fn on_event(&mut self, t_ns: u64, level: crate::observer::EventLevel, source: &str, message: &str) {
-        self.inner.on_event(t_ns, level, source, message);
-    }
-    fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
-        self.inner.on_goal(t_ns, drone, goal_world);
-        if let Some(m) = self.sitl.world().metrics_mut() {
+impl FlightObserver for SitlGoals {
+    fn on_goal(&mut self, _t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
+        if let Some(m) = self.0.world().metrics_mut() {
             m.set_goal(drone, goal_world);
         }
-    }
-    fn on_end(&mut self, report: &FlightReport) {
-        self.inner.on_end(report);
     }
 }

@@ -35,7 +35,8 @@ pub(crate) fn assignment(a: &AssignArgs<'_>) -> Result<()> {
     let r = tracing::subscriber::with_default(quiet, || -> Result<AssignmentBench> {
         let agents = run_sizes(a.agents, bus, a.epsilon, a.seed, |_| bar.inc(1))?;
         let poster = shipped::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
-        let mut flights = fly_methods(&poster, &poster.name, &[a.seed], a.epsilon, || bar.inc(1))?;
+        let name = poster.name.clone();
+        let mut flights = fly_methods(&[(poster, a.seed)], &name, a.epsilon, || bar.inc(1))?;
         if a.trials > 0 {
             let template = shipped::load_template(Path::new(BENCH_CONFIG)).map_err(anyhow::Error::msg)?;
             flights.extend(random_transitions(&template, a.transition_agents, a.trials, a.seed, a.epsilon, || {

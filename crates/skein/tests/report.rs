@@ -4,26 +4,11 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::{
-    path::{Path, PathBuf},
-    process::{Command, Output},
-};
+mod common;
+use common::{root, scratch, skein};
+use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn skein(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_skein")).args(args).current_dir(root()).output().expect("skein runs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("skein-report-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
 
 /// `skein report LOG --json JSON`: exit code, stdout, stderr and the JSON written (if any).
 fn report(log: &Path) -> (Option<i32>, String, String, Option<Value>) {

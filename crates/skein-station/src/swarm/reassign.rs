@@ -7,7 +7,7 @@ use skein_types::Vec3;
 
 use super::Swarm;
 use crate::{
-    assign::assign,
+    assign::give_out,
     config::AUCTION_SEED,
     observer::{EventLevel, FlightObserver},
 };
@@ -53,17 +53,20 @@ impl Swarm {
         let m = &self.cfg.mission;
         let seed = AUCTION_SEED ^ tr.t_ns;
         let name = self.drones[out].name.clone();
-        let again = match assign(method, &at, &goals, m.auction_epsilon_m2, self.cfg.bus, seed) {
-            Ok(a) => a,
+        let given = skein_assign::Costs::squared_distances(&at, &goals)
+            .map_err(Into::into)
+            .and_then(|costs| give_out(method, &costs, m.auction_epsilon_m2, self.cfg.bus, seed));
+        let (goal_of, stats) = match given {
+            Ok(g) => g,
             Err(e) => {
                 let msg = format!("{name} is out ({}); its goal could not be given out again: {e}", tr.reason);
                 self.event(tr.t_ns, EventLevel::Warning, out, &msg, obs);
                 return;
             }
         };
-        let rounds = again.auction.map_or(String::new(), |s| format!(", {} rounds, {} messages", s.rounds, s.messages));
+        let rounds = stats.map_or(String::new(), |s| format!(", {} rounds, {} messages", s.rounds, s.messages));
         let mut changes = Vec::new();
-        for (idx, (&k, g)) in flying.iter().zip(&again.goal_of).enumerate() {
+        for (idx, (&k, g)) in flying.iter().zip(&goal_of).enumerate() {
             // A drone left without a goal keeps waiting where it waited (a spare), or waits
             // where it is.
             let current = self.cfg.drones[k].goal_world;
