@@ -9,9 +9,9 @@ use skein_log::{
         SpherePrimitive, Time, Vector3,
     },
     records::{
-        BodyMocapEntry, ConstraintRecord, DroneRound, EndRecord, LinkStatsEntry, LinkStatsRecord, MocapStatsRecord,
-        PlanRef, RoundRecord, SetpointEntry, SetpointsRecord, SharedPlan, StartRecord, StateRecord, SupervisorEntry,
-        SupervisorRecord, TelemetryRecord, TruthRecord,
+        BodyMocapEntry, ConstraintRecord, DroneRound, EndRecord, FormationEndRecord, LinkStatsEntry, LinkStatsRecord,
+        MocapStatsRecord, PlanRef, RoundRecord, SetpointEntry, SetpointsRecord, SharedPlan, StartRecord, StateRecord,
+        SupervisorEntry, SupervisorRecord, TelemetryRecord, TruthRecord,
     },
     topics,
 };
@@ -39,7 +39,14 @@ pub struct FlightLog {
     truth: Vec<TruthSample>,
     error_reported: bool,
     config: (String, String, u64),
+    /// A formation flight's formation config.
+    formation: Option<Box<crate::formation_sim::FormationConfig>>,
 }
+
+/// The config metadata key holding a formation flight's formation config (effective TOML).
+pub const FORMATION_TOML_KEY: &str = "formation_toml";
+/// The config metadata key holding its name.
+pub const FORMATION_NAME_KEY: &str = "formation_name";
 
 impl FlightLog {
     /// A recorder for a flight of `cfg` with noise seed `seed`, writing nowhere yet.
@@ -55,6 +62,7 @@ impl FlightLog {
             truth: Vec::new(),
             error_reported: false,
             config: (cfg.name.clone(), cfg.source_toml.clone(), seed),
+            formation: cfg.formation.clone(),
         }
     }
 
@@ -64,7 +72,14 @@ impl FlightLog {
     pub fn with_file(mut self, path: &Path) -> Result<Self, LogError> {
         let mut w = LogWriter::create(path)?;
         let (name, toml, seed) = self.config.clone();
-        w.metadata(topics::META_CONFIG, BTreeMap::from([("name".to_string(), name), ("toml".to_string(), toml)]));
+        let mut config = BTreeMap::from([("name".to_string(), name), ("toml".to_string(), toml)]);
+        if let Some(f) = &self.formation {
+            // The formation itself, read back by `skein report` (`LoggedFlight::formation`).
+            let formation = f.effective_toml().map_err(|e| LogError::Encode("formation config".into(), e))?;
+            config.insert(FORMATION_TOML_KEY.into(), formation);
+            config.insert(FORMATION_NAME_KEY.into(), f.name.clone());
+        }
+        w.metadata(topics::META_CONFIG, config);
         w.metadata(
             topics::META_SOFTWARE,
             BTreeMap::from([
@@ -103,6 +118,11 @@ impl FlightLog {
             summary: summary.clone(),
         };
         self.emit(topics::END, SchemaId::End, report.t_end_ns, &end);
+        if let (Some(f), Some(fr)) = (self.formation.as_deref(), report.formation.as_ref()) {
+            let summary = crate::formation_station::summary(f, &fr.records, fr.messages, summary.wall_time_s);
+            let end = FormationEndRecord { timestamp: Time::from_ns(report.t_end_ns), t_ns: report.t_end_ns, summary };
+            self.emit(topics::FORMATION_SUMMARY, SchemaId::FormationSummary, report.t_end_ns, &end);
+        }
         self.file.take().map_or(Ok(0), LogWriter::finish)
     }
 
@@ -420,6 +440,19 @@ impl FlightObserver for FlightLog {
             line: 0,
         };
         self.emit(topics::EVENTS, SchemaId::Log, t_ns, &log);
+    }
+
+    fn on_formation(&mut self, records: &crate::formation_log::FormationRecords) {
+        let (Some(r), Some(st), Some(step), Some(cmd)) =
+            (records.references.last(), records.states.last(), records.steps.last(), records.commands.last())
+        else {
+            return;
+        };
+        let t = step.t_ns;
+        self.emit(topics::FORMATION_REFERENCE, SchemaId::FormationReference, t, r);
+        self.emit(topics::FORMATION_STATE, SchemaId::FormationState, t, st);
+        self.emit(topics::FORMATION, SchemaId::FormationStep, t, step);
+        self.emit(topics::FORMATION_COMMANDS, SchemaId::FormationCommands, t, cmd);
     }
 
     fn on_end(&mut self, _report: &FlightReport) {

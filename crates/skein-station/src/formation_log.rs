@@ -354,11 +354,12 @@ pub fn write(
     w.finish()
 }
 
-/// True if `log` is a formation flight's (its config metadata says `mode = formation`, or it
-/// has a `/formation` topic).
+/// True if `log` is a pure closed-loop formation flight's (its config metadata says
+/// `mode = formation`). A formation flown through the station is a swarm flight's log that
+/// also has the `/formation` topics ([`LoggedFormation::of_station_log`]).
 pub fn is_formation_log(log: &LogReader) -> bool {
     let mode = log.metadata.get(topics::META_CONFIG).and_then(|m| m.get("mode"));
-    mode.is_some_and(|m| m == "formation") || log.topic(topics::FORMATION).next().is_some()
+    mode.is_some_and(|m| m == "formation")
 }
 
 /// A formation flight log with its config.
@@ -372,6 +373,8 @@ pub struct LoggedFormation {
     pub end: Option<FormationEndRecord>,
     /// What the log holds.
     pub contents: LogContents,
+    /// Flown through the station (a swarm log with `/formation` topics), not the pure loop.
+    pub through_station: bool,
 }
 
 impl LoggedFormation {
@@ -394,7 +397,30 @@ impl LoggedFormation {
             samples: records.states.len(),
             end_ns: end.as_ref().map(|e| e.t_ns),
         };
-        Ok(Self { contents: LogContents::new(log, counts), cfg, records, end })
+        Ok(Self { contents: LogContents::new(log, counts), cfg, records, end, through_station: false })
+    }
+
+    /// The formation of a swarm log flown through the station (`None` if it is not one): its
+    /// formation config from the config metadata, its `/formation` records.
+    pub fn of_station_log(log: &LogReader, path: &Path) -> Result<Option<Self>, ReportError> {
+        let meta = config_metadata(log)?;
+        let Some(toml) = meta.get(crate::flightlog::FORMATION_TOML_KEY) else { return Ok(None) };
+        let name = meta.get(crate::flightlog::FORMATION_NAME_KEY).cloned().unwrap_or_else(|| "formation".into());
+        let cfg =
+            FormationConfig::parse(toml, &format!("{} (formation config)", path.display()), Path::new("."), &name)?;
+        let end: Option<FormationEndRecord> =
+            log.topic(topics::FORMATION_SUMMARY).next().map(|m| m.decode()).transpose()?;
+        let records = FormationRecords::read(log)?;
+        let steps = cfg.steps().ok();
+        let counts = Counts {
+            kind: FlightKind::Formation,
+            mission_s: steps.map_or(0.0, |n| n as f64 * cfg.scenario.dt_s),
+            rounds: records.steps.len(),
+            planned_rounds: steps,
+            samples: records.states.len(),
+            end_ns: end.as_ref().map(|e| e.t_ns),
+        };
+        Ok(Some(Self { contents: LogContents::new(log, counts), cfg, records, end, through_station: true }))
     }
 
     /// The summary, recomputed from the records with [`summarize`]; messages and wall time
@@ -404,6 +430,10 @@ impl LoggedFormation {
             .end
             .as_ref()
             .map_or((MessageCounters::default(), 0.0), |e| (e.summary.messages, e.summary.wall_time_s));
-        summarize(&self.cfg, &self.records, messages, wall)
+        if self.through_station {
+            crate::formation_station::summary(&self.cfg, &self.records, messages, wall)
+        } else {
+            summarize(&self.cfg, &self.records, messages, wall)
+        }
     }
 }

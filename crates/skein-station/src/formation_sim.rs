@@ -93,6 +93,10 @@ pub struct FormationConfig {
     pub scenario_path: Option<PathBuf>,
     /// The config text as written.
     pub source_toml: String,
+    /// `[station]`: how the formation flies through the station (links, mocap, lifecycle,
+    /// supervisor) when it does (`skein sim --transport`, `skein sitl`, `skein fly`), as a
+    /// swarm config's sections ([`crate::formation_station`]); `None`: defaults.
+    pub station: Option<toml::Table>,
 }
 
 impl FormationConfig {
@@ -108,7 +112,7 @@ impl FormationConfig {
     /// `scenario_file` is looked for, `name` is the config's name.
     pub fn parse(text: &str, file: &str, dir: &Path, name: &str) -> Result<Self, ConfigError> {
         let err = |key: &str, reason: String| ConfigError::new(file, key, reason);
-        let spec: FormationFlightSpec = parse_toml(text, file)?;
+        let (spec, station) = split_station(text, file)?;
         spec.validate().map_err(|e| match e {
             FlightSpecError::Mode(m) => {
                 err("mode", format!("expected \"formation\", got {m:?} (swarm configs have no `mode`)"))
@@ -128,7 +132,7 @@ impl FormationConfig {
             }
             (None, None) => return Err(err("scenario_file", "missing (or give an inline `[scenario]`)".into())),
         };
-        let cfg = Self { name: name.into(), spec, scenario, scenario_path, source_toml: text.into() };
+        let cfg = Self { name: name.into(), spec, scenario, scenario_path, source_toml: text.into(), station };
         cfg.check(file)?;
         Ok(cfg)
     }
@@ -206,8 +210,33 @@ impl FormationConfig {
     pub fn effective_toml(&self) -> Result<String, String> {
         let spec =
             FormationFlightSpec { scenario_file: None, scenario: Some(self.scenario.clone()), ..self.spec.clone() };
-        toml::to_string(&spec).map_err(|e| e.to_string())
+        let mut table = toml::Table::try_from(&spec).map_err(|e| e.to_string())?;
+        if let Some(station) = &self.station {
+            table.insert(STATION_KEY.into(), toml::Value::Table(station.clone()));
+        }
+        toml::to_string(&table).map_err(|e| e.to_string())
     }
+}
+
+/// The table of a formation config that says how it flies through the station.
+pub const STATION_KEY: &str = "station";
+
+/// The formation flight of config text, and its `[station]` table if it has one. Without one
+/// the text is read as it is (errors with line and column); with one, the rest is read on its
+/// own (errors name file and key).
+fn split_station(text: &str, file: &str) -> Result<(FormationFlightSpec, Option<toml::Table>), ConfigError> {
+    let mut table: toml::Table = match toml::from_str(text) {
+        Ok(t) => t,
+        Err(_) => return parse_toml(text, file).map(|spec| (spec, None)),
+    };
+    let station = match table.remove(STATION_KEY) {
+        None => return parse_toml(text, file).map(|spec| (spec, None)),
+        Some(toml::Value::Table(t)) => t,
+        Some(_) => return Err(ConfigError::new(file, STATION_KEY, "must be a table ([station])")),
+    };
+    let rest = toml::to_string(&table).map_err(|e| ConfigError::new(file, "", e.to_string()))?;
+    let spec = parse_toml(&rest, file).map_err(|e| ConfigError { line_col: None, ..e })?;
+    Ok((spec, Some(station)))
 }
 
 /// Options of a formation flight.

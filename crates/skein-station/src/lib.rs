@@ -19,6 +19,7 @@ pub mod flightlog;
 pub mod fly;
 pub mod formation_log;
 pub mod formation_sim;
+pub mod formation_station;
 pub mod live;
 pub mod observer;
 pub mod replay;

@@ -7,7 +7,7 @@ use skein_mpc::{ActiveConstraint, Outcome, Plan};
 use skein_supervisor::{BatteryLevel, DroneState, Reason, Transition};
 use skein_types::{DroneId, Setpoint, State};
 
-use crate::swarm::FlightReport;
+use crate::{formation_log::FormationRecords, swarm::FlightReport};
 
 /// One drone's part of a round, as the observer sees it (drones flying their mission only).
 #[derive(Debug, Clone, Copy)]
@@ -123,6 +123,9 @@ pub trait FlightObserver: Send {
     /// Drone `drone` flies to `goal_world` from `t_ns` on (a goal re-assigned in flight);
     /// `None`: it was taken out of the mission and others took its goal.
     fn on_goal(&mut self, _t_ns: u64, _drone: usize, _goal_world: Option<skein_types::Vec3>) {}
+    /// A formation step was flown (formation flights through the station): its records so
+    /// far, the newest last.
+    fn on_formation(&mut self, _records: &FormationRecords) {}
     /// The flight ended.
     fn on_end(&mut self, _report: &FlightReport) {}
 }
@@ -164,6 +167,10 @@ impl FlightObserver for Tee<'_> {
     fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
         self.0.on_goal(t_ns, drone, goal_world);
         self.1.on_goal(t_ns, drone, goal_world);
+    }
+    fn on_formation(&mut self, records: &FormationRecords) {
+        self.0.on_formation(records);
+        self.1.on_formation(records);
     }
     fn on_end(&mut self, report: &FlightReport) {
         self.0.on_end(report);

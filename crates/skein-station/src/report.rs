@@ -121,6 +121,11 @@ impl LoggedFlight {
         Ok(Self { cfg, log })
     }
 
+    /// The formation of a formation flight through the station, if this is one.
+    pub fn formation(&self) -> Result<Option<LoggedFormation>, ReportError> {
+        LoggedFormation::of_station_log(&self.log, Path::new(&self.cfg.file))
+    }
+
     /// The logged rounds.
     pub fn rounds(&self) -> Result<Vec<RoundRecord>, LogError> {
         self.log.decode_all(topics::ROUNDS)

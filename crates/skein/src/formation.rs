@@ -5,10 +5,47 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use skein_station::{
-    ConfigError, FormationConfig, FormationOptions, FormationSummary,
+    ConfigError, FlightConfig, FormationConfig, FormationOptions, FormationSummary,
     formation_log::DEGRADATION_EPS_M,
     formation_sim::{self, ConfigKind},
+    formation_station::{self, Sensing},
+    swarm::FlightReport,
 };
+
+/// A formation config as the swarm config it flies through the station as (`skein sim
+/// --transport`, `skein sitl`, `skein fly`).
+pub(crate) fn station_config(config: &Path) -> Result<FlightConfig> {
+    let cfg = FormationConfig::load(config).map_err(anyhow::Error::msg)?;
+    formation_station::flight_config(&cfg, &config.display().to_string()).map_err(anyhow::Error::msg)
+}
+
+/// `skein fly` flies what the drones sense: Table 4.1's simulated sensor noise is for SITL.
+pub(crate) fn refuse_simulated_sensing(cfg: &FlightConfig) -> Result<()> {
+    let Some(f) = cfg.formation.as_deref() else { return Ok(()) };
+    if formation_station::sensing(f, &cfg.file).map_err(anyhow::Error::msg)? == Sensing::Table41 {
+        bail!(
+            "{}: station.sensing = \"table41\" adds simulated sensor noise, for SITL flights only \
+             (`skein sim --transport ...`); remove it to fly",
+            cfg.file
+        );
+    }
+    Ok(())
+}
+
+/// After a formation flight through the station: its formation summary (eq. 4.1-4.5 from the
+/// station's mocap estimates); nothing for a point-to-point flight.
+pub(crate) fn print_station(cfg: &FlightConfig, report: &FlightReport, wall_time_s: f64) -> Result<()> {
+    let (Some(f), Some(r)) = (cfg.formation.as_deref(), report.formation.as_ref()) else { return Ok(()) };
+    let s = formation_station::summary(f, &r.records, r.messages, wall_time_s);
+    say!(
+        "  formation    {} ({}), {} of {} steps flown, from the station's mocap estimates",
+        s.controller,
+        s.agents.join(", "),
+        s.steps,
+        r.planned_steps
+    );
+    print_summary(&s, true)
+}
 
 /// `skein sim` options that a formation flight cannot honour, by flag name, if given.
 pub(crate) struct Unsupported {
@@ -39,8 +76,9 @@ pub(crate) fn sim(
     .collect();
     if !given.is_empty() {
         bail!(
-            "{} is a formation config: {} not apply (a formation flight is one in-process closed loop \
-             on simulated time, with no station, links or mocap; see docs/formation.md)",
+            "{} is a formation config: {} not apply to its pure closed loop (one in-process loop on \
+             simulated time, with no station, links or mocap); add --transport in-process|udp|mavlink \
+             to fly it through the station (docs/formation.md)",
             config.display(),
             if given.len() == 1 { format!("{} does", given[0]) } else { format!("{} do", given.join(", ")) }
         );

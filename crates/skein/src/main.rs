@@ -214,7 +214,7 @@ fn run(cli: Cli) -> Result<()> {
             natnet,
         } => {
             let log = if no_log { None } else { Some(log) };
-            if is_formation_config(&config) {
+            if is_formation_config(&config) && transport.is_none() {
                 let unsupported = formation::Unsupported {
                     threads: threads.is_some(),
                     realtime,
@@ -296,12 +296,10 @@ enum Transport {
 fn load_swarm(config: &Path, command: &str) -> Result<FlightConfig> {
     match ConfigKind::of_file(config) {
         ConfigKind::Swarm => shipped::load(config).map_err(anyhow::Error::msg),
-        ConfigKind::Formation => bail!(
-            "{} is a formation config: `skein {command}` takes swarm configs; formation flights fly in SITL \
-             with `skein sim {}`",
-            config.display(),
-            config.display()
-        ),
+        ConfigKind::Formation if command == "replay --config" => {
+            bail!("{} is a formation config: `skein replay` re-runs point-to-point controllers only", config.display())
+        }
+        ConfigKind::Formation => formation::station_config(config),
         ConfigKind::Scenario => bail!("{}", formation::scenario_not_a_flight(config)),
     }
 }
@@ -330,6 +328,7 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
     })?;
     let out = flown.with_context(|| format!("flying {}", config.display()))?;
     print_summary(&out.summary, cfg.mpc.r_min_m)?;
+    formation::print_station(&cfg, &out.report, out.summary.wall_time_s)?;
     let r = &out.report;
     say!(
         "  rounds {}: {} optimal, {} reduced accuracy, {} kept previous plan, {} braked; max near-term slack {:.4} m",
@@ -513,6 +512,7 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
 
 fn fly(config: &Path, log: Option<Option<PathBuf>>, console: bool, verbose: bool) -> Result<()> {
     let cfg = load_swarm(config, "fly")?;
+    formation::refuse_simulated_sensing(&cfg)?;
     say!("skein fly: {} ({} drones, mocap {:?})", cfg.name, cfg.drones.len(), cfg.mocap.kind);
     let log = log.map(|l| l.unwrap_or_else(|| default_log_path(&cfg.name)));
     let flown = watched(&cfg, console, verbose, |obs, commands| {
@@ -522,6 +522,7 @@ fn fly(config: &Path, log: Option<Option<PathBuf>>, console: bool, verbose: bool
     let out = flown.with_context(|| format!("flying {}", config.display()))?;
     say!("  (from the station's mocap estimates, not ground truth)");
     print_summary(&out.summary, cfg.mpc.r_min_m)?;
+    formation::print_station(&cfg, &out.report, out.summary.wall_time_s)?;
     let r = &out.report;
     say!(
         "  rounds {}, completed {}, mocap frames {}, tracker events {}",

@@ -38,6 +38,17 @@ fn swarm(flight: &LoggedFlight, log: &Path, json: Option<&Path>, plots: Option<&
     print_contents(&r.contents)?;
     print_summary(&r.summary, flight.cfg.mpc.r_min_m, &r.contents)?;
     print_lifecycle(flight, &r.lifecycle);
+    let formation = flight.formation().with_context(|| format!("reading the formation of {}", log.display()))?;
+    if let Some(f) = &formation {
+        let s = f.summary();
+        say!(
+            "  formation    {} ({}), {} steps, from the station's mocap estimates",
+            s.controller,
+            s.agents.join(", "),
+            s.steps
+        );
+        crate::formation::print_summary(&s, f.end.is_some())?;
+    }
     if let Some(path) = json {
         crate::write_json(path, &r.summary)?;
         say!("  summary written to {}", path.display());

@@ -27,10 +27,10 @@ mod estimator;
 mod teams;
 
 use estimator::Estimator;
-use teams::{FollowerObservation, Observation};
+pub use teams::{FollowerObservation, Observation};
 
 use crate::channel::{ChannelError, ChannelParams, ChannelStats};
-use crate::controller::{AdmmParams, ControlError, DmpcParams, PsoParams};
+use crate::controller::{AdmmParams, ControlError, ControlOutput, DmpcParams, PsoParams};
 use crate::ekf::{EkfError, EkfParams};
 use crate::metrics::{FormationMetrics, MetricsError};
 use crate::model::{
@@ -163,6 +163,43 @@ pub struct ClosedLoopResult {
     /// freedom when the filter is consistent: mean 3; below 3 it is conservative, above it
     /// overconfident). Empty with perfect state.
     pub ekf_velocity_nees: Vec<f64>,
+}
+
+/// The agents of one architecture and the eq. 4.6 channels between them, stepped from outside
+/// the closed loop: the station's formation flights through real links, where the states come
+/// from motion capture and the plant is a real (or SITL) drone.
+pub struct FormationTeam {
+    team: Box<dyn teams::Team>,
+    horizon: usize,
+}
+
+impl FormationTeam {
+    /// The team of `cfg` (its architecture, parameters, channel and seed; the scenario's
+    /// formation and step), as [`run`] builds it.
+    pub fn new(cfg: &ClosedLoopConfig) -> Result<Self, ClosedLoopError> {
+        let scenario = Scenario::from_spec(&cfg.scenario)?;
+        let mut params = cfg.params.clone();
+        params.dt_s = scenario.dt_s;
+        let model = PredictionModel::new(cfg.model)?;
+        let heading0_rad = scenario.reference_at_step(0).heading_rad;
+        let team = teams::build(cfg, &params, model, &scenario.formation, heading0_rad)?;
+        Ok(Self { team, horizon: params.horizon })
+    }
+
+    /// Every agent's control step at `k` (index 0 = leader), messages sent and received.
+    pub fn control(&mut self, k: u64, obs: &Observation) -> Result<Vec<ControlOutput>, ClosedLoopError> {
+        self.team.control(k, obs)
+    }
+
+    /// Messages over all links so far, summed.
+    pub fn messages(&self) -> ChannelStats {
+        self.team.messages()
+    }
+
+    /// The MPC horizon `N` (an observation holds `N + 1` reference samples).
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
 }
 
 /// Run the experiment.

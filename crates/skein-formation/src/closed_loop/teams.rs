@@ -15,21 +15,23 @@ use crate::model::{FollowerState, LeaderState, PredictionModel};
 use crate::scenario::{Formation, ReferenceSample};
 
 /// What a follower knows at step `k`.
-pub(super) struct FollowerObservation {
+#[derive(Debug, Clone, PartialEq)]
+pub struct FollowerObservation {
     /// Own `[v, t]` and the relative positions of its neighbours.
-    pub(super) state: FollowerState,
+    pub state: FollowerState,
     /// Own estimate of each neighbour's current velocity (used only by the decentralized MPC).
-    pub(super) neighbour_vel_world: Vec<Vec3>,
+    pub neighbour_vel_world: Vec<Vec3>,
 }
 
 /// What every agent knows at step `k`.
-pub(super) struct Observation {
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
     /// The leader's `[x, v, t]`.
-    pub(super) leader: LeaderState,
+    pub leader: LeaderState,
     /// Reference samples `k..=k+N`.
-    pub(super) reference: Vec<ReferenceSample>,
+    pub reference: Vec<ReferenceSample>,
     /// Followers `f_1..f_M`.
-    pub(super) followers: Vec<FollowerObservation>,
+    pub followers: Vec<FollowerObservation>,
 }
 
 /// A team of agents of one architecture.

@@ -168,6 +168,9 @@ pub struct FlightConfig {
     pub drones: Vec<DroneConfig>,
     /// How `[mission] goals` were given out, when they were (the drones' goals are the result).
     pub assignment: Option<crate::assign::AssignmentOutcome>,
+    /// The formation this flight flies, when it is a formation config flown through the
+    /// station ([`crate::formation_station::flight_config`]); `None`: a point-to-point swarm.
+    pub formation: Option<Box<crate::formation_sim::FormationConfig>>,
     /// The TOML text this config was parsed from (flight logs keep it, for replays).
     pub source_toml: String,
     /// The file it was read from (or the name it was parsed under), for errors.
@@ -427,6 +430,7 @@ fn validate(raw: FileConfig, default_name: &str, template: bool) -> (FlightConfi
         sitl: raw.sitl,
         drones,
         assignment,
+        formation: None,
         source_toml: String::new(),
         file: String::new(),
         dir: std::path::PathBuf::new(),

@@ -11,6 +11,7 @@
 
 mod air;
 mod drone;
+mod formation;
 mod landing;
 mod mission;
 mod mocap_in;
@@ -37,6 +38,7 @@ use self::{
 use crate::{
     bus::{Bus, BusStats},
     config::{FlightConfig, StartOn},
+    formation_station::mission::FormationMission,
     observer::{BodyMocapStats, EventLevel, FlightObserver, NoObserver, SupervisorView},
 };
 
@@ -66,6 +68,9 @@ pub enum FlightError {
     /// An operator cancelled the flight before take-off.
     #[error("cancelled before take-off")]
     Cancelled,
+    /// The formation of a formation flight could not be set up.
+    #[error("formation")]
+    Formation(#[source] crate::config::ConfigError),
 }
 
 fn lines(failures: &[PreflightFailure]) -> String {
@@ -138,6 +143,19 @@ pub struct FlightReport {
     pub aborted: Option<String>,
     /// Per drone, how much of its time in the air its estimate rested on fresh mocap.
     pub mocap_coverage: Vec<MocapCoverage>,
+    /// A formation flight's records and messages (`None` for point-to-point flights).
+    pub formation: Option<FormationReport>,
+}
+
+/// What a formation flown through the station did.
+#[derive(Debug, Clone, Default)]
+pub struct FormationReport {
+    /// One record of each kind per step flown (the log's `/formation` topics).
+    pub records: crate::formation_log::FormationRecords,
+    /// Messages between the agents.
+    pub messages: skein_log::records::MessageCounters,
+    /// Steps the scenario has.
+    pub planned_steps: usize,
 }
 
 /// How much of a drone's time in the air its estimate rested on fresh mocap: link ticks while
@@ -198,6 +216,10 @@ pub struct Swarm {
     /// Goals re-assigned in flight, not yet sent to their tasks.
     pending_goals: Vec<(usize, Vec3)>,
     transitions: Vec<(usize, Transition)>,
+    /// The formation, in a formation flight.
+    formation: Option<FormationMission>,
+    /// The formation was ended early (a drone left it, its controllers failed).
+    formation_ended: bool,
 }
 
 /// The event level of a drone's text by MAVLink's severities: 0-3 (emergency to error) error,
@@ -237,7 +259,16 @@ impl Swarm {
                 .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
             drones.push(Drone::new(&cfg, i, link, spawn_controller(ctrl), now));
         }
+        let formation = match cfg.formation.as_deref() {
+            None => None,
+            Some(f) => {
+                let sensing = crate::formation_station::sensing(f, &cfg.file).map_err(FlightError::Formation)?;
+                Some(FormationMission::new(f, sensing, seed).map_err(FlightError::Formation)?)
+            }
+        };
         Ok(Self {
+            formation,
+            formation_ended: false,
             lifecycle: Lifecycle::of(&cfg),
             mocap: MocapIn::new(&cfg, mocap),
             bus: Bus::new(cfg.drones.len(), cfg.bus, seed),
@@ -296,6 +327,11 @@ impl Swarm {
         report.mocap_timeline = self.mocap.timeline_stats();
         report.transitions = std::mem::take(&mut self.transitions);
         report.final_states = self.drones.iter().map(|d| (d.sup.state(), d.sup.reason())).collect();
+        report.formation = self.formation.as_ref().map(|m| FormationReport {
+            records: m.records().clone(),
+            messages: m.messages(),
+            planned_steps: m.steps(),
+        });
         obs.on_end(&report);
         Ok(report)
     }
@@ -326,7 +362,10 @@ impl Swarm {
                 t = (t + poll_ns).min(next_tick);
             }
             arrived_since = if self.all_arrived(next_round) { arrived_since.or(Some(next_round)) } else { None };
-            let settled = arrived_since.is_some_and(|s| next_round - s >= s_to_ns(self.cfg.mission.settle_s));
+            let settled = match &self.formation {
+                Some(m) => m.finished(),
+                None => arrived_since.is_some_and(|s| next_round - s >= s_to_ns(self.cfg.mission.settle_s)),
+            };
             if self.mission_step(t0, next_round, settled, report, obs) {
                 self.clock.sleep_until(next_round).await;
                 report.t_end_ns = next_round;

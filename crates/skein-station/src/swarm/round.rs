@@ -24,7 +24,10 @@ pub(crate) enum TaskMsg {
 }
 
 /// A controller step's result: plan, outcome, active constraints, near-term slack.
-type StepResult = (Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64);
+pub(super) type StepResult = (Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64);
+
+/// One drone's round: which, the state it was given, its inbox, its step, the step's time (us).
+pub(super) type Solved = (usize, State, Vec<(DroneId, Arc<Plan>)>, StepResult, f64);
 
 /// What a drone task answers.
 pub(crate) struct RoundOutput {
@@ -108,7 +111,7 @@ impl Swarm {
     }
 
     /// One round at `t_ns`: obstacles shared, the flying drones' controllers stepped in
-    /// parallel (the barrier), their plans published.
+    /// parallel (the barrier), or the formation's step, their plans published.
     pub(super) async fn run_round(
         &mut self,
         round: u64,
@@ -118,32 +121,8 @@ impl Swarm {
     ) {
         let shared = self.share_obstacles(round, t_ns);
         self.bus.advance(round);
-        let mut inputs = Vec::new();
-        for i in 0..self.drones.len() {
-            if self.drones[i].sup.state() != DroneState::Flying {
-                continue;
-            }
-            let est = self.mocap.estimate(i, t_ns);
-            let measured = self.drones[i].measured(t_ns, est.as_ref());
-            let inbox = self.bus.inbox(i);
-            let msg = TaskMsg::Round { t_ns, measured, inbox: inbox.clone() };
-            if self.drones[i].tx.send(msg).await.is_ok() {
-                inputs.push((i, measured, inbox));
-            } else {
-                self.controller_lost(i, t_ns, obs, "its controller task stopped");
-            }
-        }
-        let mut outputs = Vec::with_capacity(inputs.len());
-        for (i, measured, inbox) in inputs {
-            let Some(out) = self.drones[i].rx.recv().await else {
-                self.controller_lost(i, t_ns, obs, "its controller task stopped");
-                continue;
-            };
-            match out.result {
-                Ok(step) => outputs.push((i, measured, inbox, step, out.step_us)),
-                Err(e) => self.controller_lost(i, t_ns, obs, &format!("its controller failed: {e}")),
-            }
-        }
+        let outputs =
+            if self.formation.is_some() { self.formation_round(t_ns, obs) } else { self.dmpc_round(t_ns, obs).await };
         for (i, _, _, (plan, outcome, _, slack), step_us) in &outputs {
             report.step_us.push(*step_us);
             report.max_slack_m = report.max_slack_m.max(*slack);
@@ -183,6 +162,37 @@ impl Swarm {
             supervisors: &supervisors,
         };
         obs.on_round(&view);
+    }
+
+    /// The flying drones' controllers, stepped in parallel against what the bus delivered.
+    async fn dmpc_round(&mut self, t_ns: u64, obs: &mut dyn FlightObserver) -> Vec<Solved> {
+        let mut inputs = Vec::new();
+        for i in 0..self.drones.len() {
+            if self.drones[i].sup.state() != DroneState::Flying {
+                continue;
+            }
+            let est = self.mocap.estimate(i, t_ns);
+            let measured = self.drones[i].measured(t_ns, est.as_ref());
+            let inbox = self.bus.inbox(i);
+            let msg = TaskMsg::Round { t_ns, measured, inbox: inbox.clone() };
+            if self.drones[i].tx.send(msg).await.is_ok() {
+                inputs.push((i, measured, inbox));
+            } else {
+                self.controller_lost(i, t_ns, obs, "its controller task stopped");
+            }
+        }
+        let mut outputs = Vec::with_capacity(inputs.len());
+        for (i, measured, inbox) in inputs {
+            let Some(out) = self.drones[i].rx.recv().await else {
+                self.controller_lost(i, t_ns, obs, "its controller task stopped");
+                continue;
+            };
+            match out.result {
+                Ok(step) => outputs.push((i, measured, inbox, step, out.step_us)),
+                Err(e) => self.controller_lost(i, t_ns, obs, &format!("its controller failed: {e}")),
+            }
+        }
+        outputs
     }
 
     /// A drone whose controller cannot plan any more lands.
