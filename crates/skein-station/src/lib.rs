@@ -7,6 +7,7 @@ pub mod bench;
 pub mod bench_assign;
 pub mod bench_faults;
 pub mod bench_formation;
+pub mod bench_formation_links;
 pub mod bench_garbage;
 pub mod bench_links;
 pub mod bench_logging;

@@ -138,6 +138,25 @@ pub(crate) enum BenchCmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// A formation config flown every way, side by side over seeds: the pure closed loop
+    /// (perfect state; the config's feedback) and through the station (SITL drones in process,
+    /// behind CRTP sockets, as PX4 vehicles over MAVLink; mocap states, and with Table 4.1's
+    /// relative-sensing noise): e (eq. 4.1), max e(k), P_ij, the leader's tracking, clean
+    /// landings. Build with `--release`.
+    FormationLinks {
+        /// Formation configs.
+        #[arg(default_values = ["configs/formation/lab-circle.toml", "configs/formation/velocity-sharing.toml"])]
+        configs: Vec<PathBuf>,
+        /// Seeds per way: 1..=N.
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Transports through the station (in-process, udp, mavlink).
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values = ["in-process", "udp", "mavlink"])]
+        transports: Vec<String>,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// The report's formation benchmark (issue 6): Table 4.2 (constant delays) and Table 4.3
     /// (Gaussian delays) of the overall formation error, solve times, and plots. Slow: build
     /// with `--release`.
@@ -184,6 +203,9 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
         BenchCmd::Transitions { agents, trials, seed, json, config } => {
             transitions(&config, &agents, trials, seed, json.as_deref())
+        }
+        BenchCmd::FormationLinks { configs, seeds, transports, json } => {
+            crate::bench_formation_links::formation_links(&configs, seeds, &transports, json.as_deref())
         }
         BenchCmd::Assignment { agents, delay, loss, epsilon, seed, trials, transition_agents, json } => {
             crate::bench_assign::assignment(&crate::bench_assign::AssignArgs {

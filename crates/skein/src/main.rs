@@ -16,6 +16,7 @@ mod out;
 mod bench;
 mod bench_assign;
 mod bench_formation;
+mod bench_formation_links;
 mod bench_garbage;
 mod formation;
 mod report_cmd;

@@ -3,7 +3,8 @@
 //!
 //! 1. every agent's state comes from the station's mocap estimates at the round's time: the
 //!    leader's `[x, v, t]`, each follower's `[v, t]` and the relative positions `x_j - x_i` of
-//!    its neighbours (with [`Sensing::Table41`], plus Table 4.1's noise); attitudes are the
+//!    its neighbours (with [`Sensing::Table41`], plus Table 4.1's relative-localisation noise,
+//!    0.025 m per axis, drawn afresh each step); attitudes are the
 //!    tracked bodies' (ZYX Euler of the mocap quaternion);
 //! 2. the team of the config's architecture steps (skein-formation's [`FormationTeam`]: the
 //!    same controllers as the pure closed loop, their messages over the same eq. 4.6 channels,
@@ -11,7 +12,10 @@
 //! 3. each agent's MPC prediction becomes the plan its drone streams until the next round: the
 //!    cubic Hermite spline through the predicted velocities `v_bar_i[k+n|k]`, integrated from
 //!    the agent's estimated position (position, velocity and acceleration setpoints for the
-//!    drone's own position controller, which stands in for the report's attitude loop);
+//!    drone's own position controller, which stands in for the report's attitude loop). Each
+//!    plan starts at the estimate, not where the previous plan is: continuing the plan lets
+//!    the drone's controller correct its lag too, on top of the MPC, and the double correction
+//!    overshoots (scenario 1: e 0.074 instead of 0.030; docs/formation.md);
 //! 4. eq. 4.2's `e(k)` and every `e_ij(k)` are computed from the same estimates, against the
 //!    reference at step `k`, and kept as the log's `/formation` records.
 
@@ -150,19 +154,18 @@ impl FormationMission {
         let reference = (0..=self.team.horizon()).map(|n| self.scenario.reference_at_step(k + n)).collect();
         let mut followers = Vec::with_capacity(f.followers());
         for i in 1..f.agents() {
-            let (mut vel, mut rel) = (est[i].vel_world, Vec::new());
+            let mut rel = Vec::new();
             let nbs = f.neighbours(i);
             for &j in nbs {
                 rel.push(est[j].pos_world - est[i].pos_world);
             }
             if let Some((noise, rng)) = self.noise.as_mut() {
-                vel += Self::gauss(rng, noise.optic_flow_mps);
                 for r in &mut rel {
                     *r += Self::gauss(rng, noise.rel_pos_m);
                 }
             }
             followers.push(FollowerObservation {
-                state: FollowerState { vel_world: vel, att_rad: est[i].att_rad, rel_pos_world: rel },
+                state: FollowerState { vel_world: est[i].vel_world, att_rad: est[i].att_rad, rel_pos_world: rel },
                 neighbour_vel_world: nbs.iter().map(|&j| est[j].vel_world).collect(),
             });
         }

@@ -38,8 +38,10 @@ pub enum Sensing {
     /// The station's mocap estimates, as they are (relative positions, velocities, attitudes).
     #[default]
     Mocap,
-    /// Mocap estimates with Table 4.1's sensor noise added (relative position 0.025 m and
-    /// velocity 0.25 m/s per axis, seeded): the report's conditions, in SITL only.
+    /// Mocap estimates with Table 4.1's relative-sensing noise on each follower's relative
+    /// positions (0.025 m per axis, seeded, drawn afresh each step): the report's relative
+    /// localisation, in SITL only. Own velocities stay the mocap tracker's (the report's 0.25 m/s
+    /// optic flow needs its EKF, which models the report's airframe, not the one flown).
     Table41,
 }
 
