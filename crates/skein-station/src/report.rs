@@ -121,6 +121,13 @@ impl LoggedFlight {
         Ok(Self { cfg, log })
     }
 
+    /// True if this is a formation flight through the station (its config metadata holds the
+    /// formation).
+    pub fn is_formation(&self) -> bool {
+        let meta = self.log.metadata.get(skein_log::topics::META_CONFIG);
+        meta.is_some_and(|m| m.contains_key(crate::flightlog::FORMATION_TOML_KEY))
+    }
+
     /// The formation of a formation flight through the station, if this is one.
     pub fn formation(&self) -> Result<Option<LoggedFormation>, ReportError> {
         LoggedFormation::of_station_log(&self.log, Path::new(&self.cfg.file))

@@ -401,6 +401,13 @@ fn replay(log: &Path, check: bool, config: Option<&Path>) -> Result<()> {
         ),
         AnyLog::Swarm(f) => f,
     };
+    if flight.is_formation() {
+        bail!(
+            "{} is a formation flight through the station: replay re-runs point-to-point controllers only \
+             (`skein report` recomputes its e, e_ij and P_ij from the log)",
+            log.display()
+        );
+    }
     let cfg = match config {
         Some(path) => load_swarm(path, "replay --config")?,
         None => flight.cfg.clone(),
