@@ -147,6 +147,9 @@ impl<O: FlightObserver> FlightObserver for Timed<O> {
     fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
         self.time(|o| o.on_goal(t_ns, drone, goal_world));
     }
+    fn on_formation(&mut self, records: &crate::formation_log::FormationRecords) {
+        self.time(|o| o.on_formation(records));
+    }
     fn on_end(&mut self, report: &FlightReport) {
         self.time(|o| o.on_end(report));
     }

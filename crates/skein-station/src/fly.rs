@@ -9,8 +9,6 @@ use std::{path::PathBuf, sync::Arc, time::Instant};
 use skein_link::{Link, LinkUri};
 use skein_metrics::{FlightMetrics, Summary};
 use skein_mocap::MocapSource;
-use skein_mpc::Plan;
-use skein_supervisor::Transition;
 use skein_transport::{
     Transports,
     mocap::{
@@ -28,7 +26,7 @@ use crate::{
     clock::WallClock,
     config::{FlightConfig, MocapKind, StartOn},
     flightlog::FlightLog,
-    observer::{EventLevel, FlightObserver, RoundView, Tee},
+    observer::{FlightObserver, Tee},
     sim::metrics_config,
     swarm::{FlightError, FlightReport, Swarm},
 };
@@ -155,7 +153,7 @@ pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcom
         if let Some(path) = &log {
             rec = rec.with_file(path)?;
         }
-        let mut obs = EstimateMetrics { inner: rec, metrics: FlightMetrics::new(metrics_config(cfg)) };
+        let mut measured = EstimateMetrics { metrics: FlightMetrics::new(metrics_config(cfg)) };
         let started = Instant::now();
         let mut swarm = Swarm::new(cfg.clone(), Arc::new(clock), mocap, links, 0)?;
         let signals = match commands {
@@ -165,9 +163,10 @@ pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcom
             }
             None => Some(tokio::spawn(forward_signals(swarm.commands()))),
         };
+        let mut logged = Tee(&mut rec, &mut measured);
         let flown = match observer {
-            Some(extra) => swarm.run_observed(&mut Tee(&mut obs, extra)).await,
-            None => swarm.run_observed(&mut obs).await,
+            Some(extra) => swarm.run_observed(&mut Tee(&mut logged, extra)).await,
+            None => swarm.run_observed(&mut logged).await,
         };
         if let Some(s) = signals {
             s.abort();
@@ -176,19 +175,17 @@ pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcom
             Ok(report) => report,
             Err(e) => {
                 // Nothing flew (preflight, a cancel): still close the log, with what it saw.
-                let _ = obs
-                    .inner
-                    .finish(&obs.metrics.summary(&[], started.elapsed().as_secs_f64()), &FlightReport::default());
+                let _ = rec.finish(&measured.metrics.summary(&[], started.elapsed().as_secs_f64()), &FlightReport::default());
                 return Err(e.into());
             }
         };
-        let mut metrics = obs.metrics;
+        let mut metrics = measured.metrics;
         metrics.set_start_ns(report.mission_start_ns.unwrap_or(report.t0_ns));
         if let Some(end) = report.mission_end_ns {
             metrics.set_mission_end_ns(end);
         }
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
-        let written = obs.inner.finish(&summary, &report);
+        let written = rec.finish(&summary, &report);
         Ok(FlyOutcome { summary, report, log: log.map(|p| (p, written)) })
     })
 }
@@ -237,31 +234,14 @@ pub fn forward_signals_in_thread(tx: std::sync::mpsc::Sender<OperatorCommand>) {
     });
 }
 
-/// The flight log, plus flight metrics computed from the station's estimates at each tick.
+/// Flight metrics computed from the station's estimates at each tick (teed with the log: it
+/// watches ticks and goals only).
 struct EstimateMetrics {
-    inner: FlightLog,
     metrics: FlightMetrics,
 }
 
 impl FlightObserver for EstimateMetrics {
-    fn on_start(&mut self, t0_ns: u64, hold_plans: &[Arc<Plan>]) {
-        self.inner.on_start(t0_ns, hold_plans);
-    }
-
-    fn on_round(&mut self, round: &RoundView<'_>) {
-        self.inner.on_round(round);
-    }
-
-    fn on_transition(&mut self, drone: usize, transition: &Transition) {
-        self.inner.on_transition(drone, transition);
-    }
-
-    fn on_telemetry(&mut self, drone: usize, telemetry: &skein_link::Telemetry) {
-        self.inner.on_telemetry(drone, telemetry);
-    }
-
-    fn on_tick(&mut self, t_ns: u64, setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
-        self.inner.on_tick(t_ns, setpoints, estimates);
+    fn on_tick(&mut self, t_ns: u64, _setpoints: &[Option<Setpoint>], estimates: &[Option<State>]) {
         let states: Option<Vec<State>> = estimates.iter().copied().collect();
         if let Some(s) = states {
             let pos: Vec<_> = s.iter().map(|x| x.pos_world).collect();
@@ -270,16 +250,7 @@ impl FlightObserver for EstimateMetrics {
         }
     }
 
-    fn on_event(&mut self, t_ns: u64, level: EventLevel, source: &str, message: &str) {
-        self.inner.on_event(t_ns, level, source, message);
-    }
-
-    fn on_goal(&mut self, t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
-        self.inner.on_goal(t_ns, drone, goal_world);
+    fn on_goal(&mut self, _t_ns: u64, drone: usize, goal_world: Option<skein_types::Vec3>) {
         self.metrics.set_goal(drone, goal_world);
-    }
-
-    fn on_end(&mut self, report: &FlightReport) {
-        self.inner.on_end(report);
     }
 }
