@@ -221,3 +221,6 @@ fn extent(scenario: &Scenario, steps: usize) -> (Vec3, Vec3) {
     lo.z = lo.z.max(WORKSPACE_FLOOR_M);
     (lo, hi + m)
 }
+
+#[cfg(test)]
+mod tests;
