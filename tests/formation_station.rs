@@ -9,9 +9,7 @@ use std::path::PathBuf;
 
 use skein_e2e::root;
 use skein_log::{LogReader, foxglove, topics};
-use skein_station::{
-    FormationConfig, SimOptions, SimOutcome, SimTransport, formation_station, report::LoggedFlight,
-};
+use skein_station::{FormationConfig, SimOptions, SimOutcome, SimTransport, formation_station, report::LoggedFlight};
 use skein_supervisor::{DroneState, Reason};
 
 fn scratch(name: &str) -> PathBuf {
@@ -98,7 +96,8 @@ fn the_same_seed_repeats_a_formation_flight_and_table41_noise_degrades_it() {
 fn a_drone_that_leaves_the_formation_lands_every_drone() {
     // f1's body vanishes from the mocap 6 s into the flight (mid-circle) for good: held, then
     // landed blind; the formation has a hole, so the others land too.
-    let fault = "\n[station.sitl]\nmocap_faults = [{ kind = \"dropout\", body = \"f1\", at_s = 9.0, duration_s = 60.0 }]\n";
+    let fault =
+        "\n[station.sitl]\nmocap_faults = [{ kind = \"dropout\", body = \"f1\", at_s = 9.0, duration_s = 60.0 }]\n";
     let log = scratch("hole.mcap");
     let out = fly(&lab(fault), 1, SimTransport::InProcess, Some(log.clone()));
     let r = out.report.formation.as_ref().unwrap();

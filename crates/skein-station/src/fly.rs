@@ -175,7 +175,8 @@ pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcom
             Ok(report) => report,
             Err(e) => {
                 // Nothing flew (preflight, a cancel): still close the log, with what it saw.
-                let _ = rec.finish(&measured.metrics.summary(&[], started.elapsed().as_secs_f64()), &FlightReport::default());
+                let _ = rec
+                    .finish(&measured.metrics.summary(&[], started.elapsed().as_secs_f64()), &FlightReport::default());
                 return Err(e.into());
             }
         };

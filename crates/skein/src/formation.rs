@@ -52,7 +52,6 @@ pub(crate) struct Unsupported {
     pub(crate) threads: bool,
     pub(crate) realtime: bool,
     pub(crate) live: bool,
-    pub(crate) transport: bool,
     pub(crate) natnet: bool,
 }
 
@@ -68,7 +67,6 @@ pub(crate) fn sim(
         (unsupported.threads, "--threads"),
         (unsupported.realtime, "--realtime"),
         (unsupported.live, "--live"),
-        (unsupported.transport, "--transport"),
         (unsupported.natnet, "--natnet"),
     ]
     .into_iter()
@@ -119,23 +117,28 @@ pub(crate) fn scenario_not_a_flight(path: &Path) -> String {
     )
 }
 
-/// `skein validate` of one formation config or scenario file: what it holds, or the first problem.
+/// `skein validate` of one formation config or scenario file: what it holds (with the drones
+/// it flies through the station as), or the first problem.
 pub(crate) fn validate(path: &Path) -> Result<String, ConfigError> {
     if ConfigKind::of_file(path) == ConfigKind::Scenario {
         let (spec, scenario) = formation_sim::load_scenario(path)?;
         return Ok(format!(
-            "formation scenario, leader + {} followers, {} steps of {} s",
+            "(formation scenario, leader + {} followers, {} steps of {} s)",
             spec.formation.slots_m.len(),
             scenario.steps(),
             scenario.dt_s
         ));
     }
     let cfg = FormationConfig::load(path)?;
-    let steps = cfg.steps().map_err(|e| ConfigError::new(&path.display().to_string(), "scenario", e.to_string()))?;
+    let file = path.display().to_string();
+    let steps = cfg.steps().map_err(|e| ConfigError::new(&file, "scenario", e.to_string()))?;
+    let station = formation_station::flight_config(&cfg, &file)?;
+    let drones: Vec<String> = station.drones.iter().map(|d| format!("{} {}", d.name, d.uri)).collect();
     Ok(format!(
-        "formation, {}, leader + {} followers, {steps} steps",
+        "(formation, {}, leader + {} followers, {steps} steps); through the station: {}",
         cfg.spec.controller.name(),
-        cfg.agent_names().len().saturating_sub(1)
+        cfg.agent_names().len().saturating_sub(1),
+        drones.join(", ")
     ))
 }
 

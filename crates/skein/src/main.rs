@@ -216,13 +216,8 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let log = if no_log { None } else { Some(log) };
             if is_formation_config(&config) && transport.is_none() {
-                let unsupported = formation::Unsupported {
-                    threads: threads.is_some(),
-                    realtime,
-                    live: live.is_some(),
-                    transport: transport.is_some(),
-                    natnet,
-                };
+                let unsupported =
+                    formation::Unsupported { threads: threads.is_some(), realtime, live: live.is_some(), natnet };
                 return formation::sim(&config, seed, summary_json.as_deref(), log, &unsupported);
             }
             let transport = match transport.unwrap_or(Transport::InProcess) {
@@ -456,7 +451,7 @@ fn validate(configs: &[PathBuf]) -> Result<()> {
     for path in configs {
         if ConfigKind::of_file(path) != ConfigKind::Swarm {
             match formation::validate(path) {
-                Ok(what) => say!("{}: ok ({what})", path.display()),
+                Ok(what) => say!("{}: ok {what}", path.display()),
                 Err(e) => {
                     tell!("{e}");
                     bad += 1;

@@ -349,20 +349,23 @@ fn sim_flies_a_formation_config_and_report_recomputes_its_summary() {
 fn formation_configs_refuse_what_they_cannot_do_and_validate() {
     let cfg = short_formation("formation-flags.toml", 0.2);
     let c = cfg.to_str().unwrap();
-    let out = skein(&["sim", c, "--no-log", "--realtime", "--transport", "udp"]);
+    let out = skein(&["sim", c, "--no-log", "--realtime", "--live"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("is a formation config: --realtime, --transport do not apply"), "{err}");
+    assert!(err.contains("is a formation config: --realtime, --live do not apply to its pure closed loop"), "{err}");
+    assert!(err.contains("add --transport in-process|udp|mavlink"), "{err}");
     for args in [["sim", c, "--natnet"].as_slice(), &["sim", c, "--live"], &["sim", c, "--threads", "2"]] {
         let out = skein(args);
         assert!(!out.status.success(), "{args:?}");
         assert!(String::from_utf8_lossy(&out.stderr).contains("does not apply"), "{args:?}");
     }
-    for cmd in ["sitl", "fly"] {
-        let out = skein(&[cmd, c]);
-        assert!(!out.status.success());
-        assert!(String::from_utf8_lossy(&out.stderr).contains("is a formation config"), "{cmd}");
-    }
+    // Its drones are sitl:// ones: `skein sitl` and `skein fly` say which URIs they need.
+    let out = skein(&["sitl", c, "--duration", "1"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("`sitl://leader` cannot be hosted: use udp://"));
+    let out = skein(&["fly", c, "--no-log", "--no-console"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("use `skein sim` for sitl:// drones"));
     // A formation log is reported, not replayed, and has no swarm plots.
     let log = scratch("formation-flags.mcap");
     assert!(skein(&["sim", c, "--log", log.to_str().unwrap()]).status.success());
@@ -385,7 +388,10 @@ fn formation_configs_refuse_what_they_cannot_do_and_validate() {
     assert!(!out.status.success());
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        stdout.contains("wedge-4.toml: ok (formation, velocity_sharing, leader + 4 followers, 566 steps)"),
+        stdout.contains(
+            "wedge-4.toml: ok (formation, velocity_sharing, leader + 4 followers, 566 steps); through the station: \
+             leader sitl://leader, f1 sitl://f1, f2 sitl://f2, f3 sitl://f3, f4 sitl://f4"
+        ),
         "{stdout}"
     );
     assert!(stdout.contains("pso.toml: ok (formation, pso"), "{stdout}");
@@ -399,6 +405,50 @@ fn formation_configs_refuse_what_they_cannot_do_and_validate() {
     let out = skein(&["sim", "configs/formation/scenario-1.toml"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("is a formation scenario, not a flight config"));
+}
+
+/// `skein sim configs/formation/lab-circle.toml --transport T`: from the floor, through the
+/// station, back to the floor; its log's report recomputes the same e, e_ij and P_ij.
+fn formation_through(transport: &str) {
+    let log = scratch(&format!("lab-circle-{transport}.mcap"));
+    let l = log.to_str().unwrap();
+    let out = skein(&["sim", "configs/formation/lab-circle.toml", "--transport", transport, "--log", l]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    for want in [
+        "skein sim: lab-circle (3 drones, seed 1)",
+        "  reached      3/3",
+        "  formation    velocity_sharing (leader, f1, f2), 337 of 337 steps flown, from the station's mocap estimates",
+        "feedback mocap",
+        "  pair f1-f2 ",
+        "> landing (mission_complete) > landed (touchdown) > stopped (motors_stopped)",
+    ] {
+        assert!(stdout.contains(want), "{want}: {stdout}");
+    }
+    let formation_lines = |s: &str| -> Vec<String> {
+        s.lines().filter(|l| l.starts_with("  formation    e ") || l.starts_with("  pair ")).map(String::from).collect()
+    };
+    let e_line = formation_lines(&stdout);
+    let e: f64 = e_line[0].split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!(e < 0.025, "mocap states: below the pure loop's 0.033: {e}");
+    let report = skein(&["report", l]);
+    let rtext = String::from_utf8_lossy(&report.stdout);
+    assert!(report.status.success(), "{rtext}");
+    assert_eq!(formation_lines(&rtext), e_line, "{rtext}");
+    let out = skein(&["replay", l]);
+    assert!(
+        !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("formation flight through the station")
+    );
+}
+
+#[test]
+fn a_formation_flies_through_the_station_over_crtp_sockets() {
+    formation_through("udp");
+}
+
+#[test]
+fn a_formation_flies_through_the_station_as_px4_vehicles_over_mavlink() {
+    formation_through("mavlink");
 }
 
 #[test]

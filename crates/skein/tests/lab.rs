@@ -253,3 +253,75 @@ fn a_flight_whose_estimates_rest_on_held_mocap_is_not_called_clean() {
     assert!(mocap.contains("lowest d1"), "{mocap}");
     assert!(crashes.is_empty(), "{crashes:?}");
 }
+
+/// A lab formation config (configs/formation/scenario-lab.toml, 1 step of delay, 5 % loss) on
+/// three drones at `uris`, with a NatNet mocap, at ports picked now.
+fn formation_config(name: &str, uris: [String; 3]) -> PathBuf {
+    let natnet = free_port();
+    let scenario = root().join("configs/formation/scenario-lab.toml");
+    let drones: String = ["leader", "f1", "f2"]
+        .iter()
+        .zip(&uris)
+        .map(|(n, u)| format!("[[station.drones]]\nname = \"{n}\"\nuri = \"{u}\"\n"))
+        .collect();
+    let path = scratch(name);
+    std::fs::write(
+        &path,
+        format!(
+            "mode = \"formation\"\ncontroller = \"velocity_sharing\"\nscenario_file = \"{}\"\n\
+             [channel]\ndelay = {{ kind = \"constant\", steps = 1 }}\nloss_probability = 0.05\n\
+             [station.mocap]\nkind = \"natnet\"\nserver = \"127.0.0.1:{natnet}\"\nmulticast = false\n{drones}",
+            scenario.display()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+/// `skein sitl` + `skein fly` on a formation: preflight, take-off to the first slots, the
+/// formation over real sockets on wall time, landing below the last slots; `skein report`
+/// recomputes e, e_ij and P_ij from the log exactly as `fly` printed them.
+fn formation_from_the_floor_and_back(name: &str, uris: [String; 3]) {
+    let cfg = formation_config(&format!("{name}.toml"), uris);
+    let sitl = host(&cfg);
+    let log = scratch(&format!("{name}.mcap"));
+    let out = skein().args(["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]).output().unwrap();
+    let (hosted, crashes) = stop(sitl);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("337 of 337 steps flown, from the station's mocap estimates"), "{stdout}");
+    for d in ["leader", "f1", "f2"] {
+        let line = stdout.lines().find(|l| l.contains(&format!("drone {d} "))).unwrap_or_else(|| panic!("{stdout}"));
+        assert!(line.ends_with(LANDED), "{line}");
+    }
+    let formation = |s: &str| -> Vec<String> {
+        s.lines().filter(|l| l.starts_with("  formation    e ") || l.starts_with("  pair ")).map(String::from).collect()
+    };
+    let lines = formation(&stdout);
+    assert_eq!(lines.len(), 5, "{stdout}");
+    let e: f64 = lines[0].split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!(e < 0.03, "{stdout}");
+    assert!(crashes.is_empty(), "{crashes:?}");
+    assert_eq!(hosted.len(), 3, "{hosted:?}");
+    // Below their last slots: the leader at (1, -1), the followers 1 m behind, 0.5 m aside.
+    for (h, goal) in hosted.iter().zip([[1.0, -1.0], [0.0, -1.5], [0.0, -0.5]]) {
+        assert!((h.pos[0] - goal[0]).hypot(h.pos[1] - goal[1]) < 0.15 && h.pos[2] < 0.02 && !h.motors_on, "{h:?}");
+    }
+    let report = skein().args(["report", log.to_str().unwrap()]).output().unwrap();
+    let (rtext, rerr) = text(&report);
+    assert!(report.status.success(), "{rerr}");
+    assert_eq!(formation(&rtext), lines, "{rtext}");
+}
+
+#[test]
+fn fly_takes_a_formation_of_crazyflies_hosted_by_sitl_from_the_floor_and_back() {
+    let uris = [0, 1, 2].map(|_| format!("udp://127.0.0.1:{}", free_port()));
+    formation_from_the_floor_and_back("formation-crazyflies", uris);
+}
+
+#[test]
+fn fly_takes_a_formation_of_px4_vehicles_hosted_by_sitl_from_the_floor_and_back() {
+    let station = free_port();
+    let uris = [1, 2, 3].map(|id| format!("mavlink+udp://127.0.0.1:{station}?sysid={id}"));
+    formation_from_the_floor_and_back("formation-px4", uris);
+}

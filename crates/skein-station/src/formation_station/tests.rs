@@ -68,7 +68,8 @@ fn station_sections_are_a_swarm_configs_and_their_keys_are_kept() {
 #[test]
 fn bad_station_sections_name_file_and_key() {
     let key = |extra: &str| flight(extra).unwrap_err().key;
-    let drone = |name: &str, more: &str| format!("[[station.drones]]\nname = \"{name}\"\nuri = \"sitl://{name}\"\n{more}");
+    let drone =
+        |name: &str, more: &str| format!("[[station.drones]]\nname = \"{name}\"\nuri = \"sitl://{name}\"\n{more}");
     assert_eq!(key(&drone("a", "")), "station.drones");
     let three = format!("{}{}{}", drone("a", "start = [0.0, 0.0, 1.0]\n"), drone("b", ""), drone("c", ""));
     assert_eq!(key(&three), "station.drones[0].start");
