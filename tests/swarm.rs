@@ -51,3 +51,20 @@ fn a_full_disk_stops_the_log_not_the_flight() {
     let (_, written) = out.log.unwrap();
     assert!(written.is_err(), "the write error must be reported");
 }
+
+#[test]
+fn the_poster_flight_is_the_same_with_either_qp_solver() {
+    // The poster's ten drones swapping across a circle, with skein-qp's active set (the
+    // default) and with clarabel: the same problem to 1e-7, so the same flight.
+    let text = std::fs::read_to_string(skein_e2e::root().join("configs/sim/poster-10.toml")).unwrap();
+    let active = skein_station::FlightConfig::parse(&text, "poster-10.toml", "poster-10").unwrap();
+    assert_eq!(active.mpc.solver.kind, skein_mpc::SolverKind::ActiveSet);
+    let mut clarabel = active.clone();
+    clarabel.mpc.solver.kind = skein_mpc::SolverKind::Clarabel;
+    let (a, c) = (run_sim(&active, 1, Some(2)).unwrap().summary, run_sim(&clarabel, 1, Some(2)).unwrap().summary);
+    assert_eq!((a.reached, c.reached), (10, 10));
+    assert_eq!((a.collisions, c.collisions), (0, 0));
+    let (ta, tc) = (a.transition_time_s.unwrap(), c.transition_time_s.unwrap());
+    assert!((ta - tc).abs() <= 0.011, "transition {ta} s vs {tc} s");
+    assert!((a.min_distance_m - c.min_distance_m).abs() < 2e-3, "{} vs {}", a.min_distance_m, c.min_distance_m);
+}

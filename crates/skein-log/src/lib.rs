@@ -10,6 +10,7 @@ pub mod assignment;
 pub mod formation_plots;
 pub mod foxglove;
 pub mod plots;
+pub mod qp;
 mod reader;
 pub mod records;
 mod scan;
@@ -84,6 +85,8 @@ pub enum SchemaId {
     Telemetry,
     /// `skein.Goal`.
     Goal,
+    /// `skein.Qp`.
+    Qp,
 }
 
 impl SchemaId {
@@ -110,6 +113,7 @@ impl SchemaId {
             Self::Supervisor => "skein.Supervisor",
             Self::Telemetry => "skein.Telemetry",
             Self::Goal => "skein.Goal",
+            Self::Qp => "skein.Qp",
         }
     }
 
@@ -164,6 +168,11 @@ impl SchemaId {
                 "skein.Goal",
                 "A goal given to a drone in flight (null: taken out, its goal flown by another)",
                 &["timestamp", "t_ns", "drone", "name", "goal"],
+            ),
+            Self::Qp => s(
+                "skein.Qp",
+                "A controller's QP, min 1/2 x'Hx + g'x s.t. Ax <= b, sparse (skein bench qp --record)",
+                &["t_ns", "drone", "n", "h", "g", "a", "b"],
             ),
         }
     }

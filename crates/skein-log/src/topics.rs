@@ -22,6 +22,8 @@ pub const MOCAP_STATS: &str = "/mocap_stats";
 pub const SUPERVISOR: &str = "/supervisor";
 /// `skein.Goal`: goals given out again in flight.
 pub const ASSIGNMENT: &str = "/assignment";
+/// `skein.Qp`: recorded controller QPs (`skein bench qp --record`).
+pub const QP: &str = "/qp";
 /// `foxglove.Log`: supervisor transitions and other events.
 pub const EVENTS: &str = "/events";
 /// `skein.End`.

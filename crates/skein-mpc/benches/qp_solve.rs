@@ -1,16 +1,18 @@
-//! One controller step (conflict check + QP build + clarabel solve) at the poster's size:
-//! 10 drones on a circle swapping antipodally, measured at a round with active conflicts.
+//! One controller step (conflict check + QP build + solve) at the poster's size: 10 drones on
+//! a circle swapping antipodally, measured at a round with active conflicts, with each QP
+//! solver side by side (skein-qp's active set, clarabel).
 //! Run: `cargo bench -p skein-mpc --bench qp_solve`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use skein_mpc::{DmpcController, DmpcParams, Neighbour, Plan, StepInput};
+use skein_mpc::{DmpcController, DmpcParams, Neighbour, Plan, SolverKind, StepInput};
 use skein_types::{DroneId, State, Vec3, s_to_ns};
 
 /// Fly the ideal swarm to `rounds` and return the controllers and shared plans.
-fn swarm_at(rounds: u64) -> (Vec<DmpcController>, Vec<Plan>, Vec<State>) {
-    let p = DmpcParams::default();
+fn swarm_at(rounds: u64, kind: SolverKind) -> (Vec<DmpcController>, Vec<Plan>, Vec<State>) {
+    let mut p = DmpcParams::default();
+    p.solver.kind = kind;
     let n = 10;
     let pts: Vec<Vec3> = (0..n)
         .map(|i| {
@@ -45,23 +47,25 @@ fn swarm_at(rounds: u64) -> (Vec<DmpcController>, Vec<Plan>, Vec<State>) {
 
 fn bench(c: &mut Criterion) {
     let rounds = 8;
-    let (ctrls, plans, states) = swarm_at(rounds);
     let t = rounds * s_to_ns(0.2);
-    let nbs: Vec<Neighbour> =
-        plans.iter().enumerate().map(|(i, plan)| Neighbour { id: DroneId(i as u32), plan }).collect();
     let mut g = c.benchmark_group("dmpc_step");
-    g.bench_function("poster_10_drones_with_conflicts", |b| {
-        b.iter(|| {
-            let mut ctrl = ctrls[0].clone();
-            ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &nbs }).unwrap()
-        })
-    });
-    g.bench_function("poster_no_neighbours", |b| {
-        b.iter(|| {
-            let mut ctrl = ctrls[0].clone();
-            ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &[] }).unwrap()
-        })
-    });
+    for (name, kind) in [("active_set", SolverKind::ActiveSet), ("clarabel", SolverKind::Clarabel)] {
+        let (ctrls, plans, states) = swarm_at(rounds, kind);
+        let nbs: Vec<Neighbour> =
+            plans.iter().enumerate().map(|(i, plan)| Neighbour { id: DroneId(i as u32), plan }).collect();
+        g.bench_function(format!("{name}/poster_10_drones_with_conflicts"), |b| {
+            b.iter(|| {
+                let mut ctrl = ctrls[0].clone();
+                ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &nbs }).unwrap()
+            })
+        });
+        g.bench_function(format!("{name}/poster_no_neighbours"), |b| {
+            b.iter(|| {
+                let mut ctrl = ctrls[0].clone();
+                ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &[] }).unwrap()
+            })
+        });
+    }
     g.finish();
 }
 

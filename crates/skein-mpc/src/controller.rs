@@ -95,6 +95,8 @@ pub struct StepOutput {
     /// True when the initial state came from the measurement (the drone had drifted from
     /// its plan, or there was none) rather than from the previous plan.
     pub reset: bool,
+    /// Every QP solved this round, when `params.solver.record` is set (else empty).
+    pub qps: Vec<skein_qp::DenseQp>,
 }
 
 /// Errors of [`DmpcController`].
@@ -190,8 +192,10 @@ impl DmpcController {
             input.neighbours,
         );
         let mut sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Hard);
+        let mut qps: Vec<skein_qp::DenseQp> = sol.qp.take().into_iter().collect();
         if sol.status == QpStatus::Infeasible {
             sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Soft);
+            qps.extend(sol.qp.take());
         }
         let max_slack_m = sol.slacks.iter().copied().fold(0.0, f64::max);
         let constraints = conflicts
@@ -224,6 +228,7 @@ impl DmpcController {
             detouring,
             giving_way: self.give_way.active(),
             reset,
+            qps,
         })
     }
 

@@ -19,6 +19,7 @@ mod qp;
 pub use controller::{
     ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, StepError, StepInput, StepOutput,
 };
-pub use params::{DmpcParams, ParamError, SolverParams};
+pub use params::{DmpcParams, ParamError, SolverKind, SolverParams};
 pub use plan::{Intent, IntentRecord, Plan, PlanRecord, PlanSample};
-pub use qp::QpStatus;
+pub use qp::{QpStatus, clarabel_dense, clarabel_dense_with};
+pub use skein_qp::DenseQp;

@@ -92,10 +92,28 @@ pub struct DmpcParams {
     pub solver: SolverParams,
 }
 
-/// Settings handed to clarabel (`[mpc.solver]` in a config).
+/// Which QP solver a controller uses (`[mpc.solver] kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// skein-qp's dense dual active-set method (Goldfarb-Idnani), `docs/qp.md`.
+    #[default]
+    ActiveSet,
+    /// clarabel's interior-point method: the reference.
+    Clarabel,
+}
+
+/// QP solver settings (`[mpc.solver]` in a config); `tol`, `max_iter` and `refine` are
+/// clarabel's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SolverParams {
+    /// The solver.
+    pub kind: SolverKind,
+    /// Keep every QP a controller builds in its step's output (`StepOutput::qps`): for
+    /// `skein bench qp --record`, not settable from a config.
+    #[serde(skip)]
+    pub record: bool,
     /// Absolute and relative duality-gap and feasibility tolerance.
     pub tol: f64,
     /// Iteration limit. There is no time limit: outcomes must not depend on machine load.
@@ -109,13 +127,13 @@ pub struct SolverParams {
 impl SolverParams {
     /// Clarabel's own defaults (tolerance 1e-8, 200 iterations, refinement on).
     pub fn reference() -> Self {
-        Self { tol: 1e-8, max_iter: 200, refine: true }
+        Self { kind: SolverKind::Clarabel, record: false, tol: 1e-8, max_iter: 200, refine: true }
     }
 }
 
 impl Default for SolverParams {
     fn default() -> Self {
-        Self { tol: 1e-7, max_iter: 50, refine: false }
+        Self { kind: SolverKind::ActiveSet, record: false, tol: 1e-7, max_iter: 50, refine: false }
     }
 }
 

@@ -10,12 +10,16 @@
 //! infeasible: a box on control points is stricter than one on the curve, and a drone pushed
 //! towards a wall by its neighbours can have a stoppable curve whose control points poke
 //! out. The controller then solves again with the workspace slack free ([`Walls::Soft`]).
+//!
+//! The QP goes to skein-qp's dense dual active-set solver ([`SolverKind::ActiveSet`], the
+//! default) or to clarabel ([`SolverKind::Clarabel`], the reference): the same problem, the
+//! same optimum (`docs/qp.md`).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use skein_types::{State, Vec3};
 
-use crate::{DmpcParams, collision::Conflict, horizon::Horizon};
+use crate::{DmpcParams, SolverKind, collision::Conflict, horizon::Horizon};
 
 /// How a QP solve ended, clarabel's `SolverStatus` folded into what the controller needs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -64,6 +68,8 @@ pub(crate) struct QpSolution {
     /// Workspace slack (m): how far control points lie outside the (shrunk) workspace.
     pub wall_slack: f64,
     pub iterations: u32,
+    /// The QP as solved, when `solver.record` is set.
+    pub qp: Option<skein_qp::DenseQp>,
 }
 
 /// Dense rows `a x <= b` and a dense upper-triangular cost, converted to CSC at the end.
@@ -95,6 +101,25 @@ impl Builder {
     fn boxed(&mut self, coefs: &[(usize, f64)], c0: f64, lo: f64, hi: f64) {
         self.row(coefs.iter().copied(), hi - c0);
         self.row(coefs.iter().map(|&(i, v)| (i, -v)), c0 - lo);
+    }
+
+    /// The problem as a dense QP (`H` symmetric from its upper triangle, `A` row-major).
+    fn dense(&self) -> skein_qp::DenseQp {
+        let (n, m) = (self.n_var, self.b.len());
+        let mut h = vec![0.0; n * n];
+        for &(i, j, v) in &self.hess {
+            h[i * n + j] += v;
+            if i != j {
+                h[j * n + i] += v;
+            }
+        }
+        let mut a = vec![0.0; m * n];
+        for (j, col) in self.a_cols.iter().enumerate() {
+            for &(r, v) in col {
+                a[r * n + j] += v;
+            }
+        }
+        skein_qp::DenseQp { n, h, g: self.q.clone(), a, b: self.b.clone() }
     }
 
     fn csc_upper(&self) -> CscMatrix<f64> {
@@ -147,7 +172,9 @@ pub(crate) fn solve(
     let mut fixed = [[0.0; 2]; 3];
     for d in 0..3 {
         fixed[d] = [x0.pos_world[d], x0.pos_world[d] + h.p1_gain * x0.vel_world[d]];
-        axis_terms(h, p, d, (&fixed[d], x0.vel_world[d]), goal[d], (&var, wall), &mut bld);
+        // Hard walls: the workspace rows leave the slack out, and its own cost holds it at 0.
+        let wall_col = (walls == Walls::Soft).then_some(wall);
+        axis_terms(h, p, d, (&fixed[d], x0.vel_world[d]), goal[d], (&var, wall_col), &mut bld);
     }
     for s in 3 * nf..=wall {
         let far = s >= 3 * nf + nc && s < wall;
@@ -155,9 +182,6 @@ pub(crate) fn solve(
         bld.hess.push((s, s, 2.0 * p.eta * weight));
         bld.q[s] = p.slack_linear * weight;
         bld.row([(s, -1.0)], 0.0);
-    }
-    if walls == Walls::Hard {
-        bld.row([(wall, 1.0)], 0.0);
     }
     for (c, conflict) in conflicts.iter().enumerate() {
         for row in &conflict.rows {
@@ -175,7 +199,13 @@ pub(crate) fn solve(
             bld.row(coefs.into_iter().chain([(s, -1.0)]), fixed_part - row.rhs);
         }
     }
-    let mut sol = run_clarabel(h, p, &bld, &fixed, 2 * nc);
+    let mut sol = match p.solver.kind {
+        SolverKind::Clarabel => run_clarabel(h, p, &bld, &fixed, 2 * nc),
+        SolverKind::ActiveSet => run_active_set(h, &bld, &fixed, 2 * nc),
+    };
+    if p.solver.record {
+        sol.qp = Some(bld.dense());
+    }
     if sol.slacks.len() == 2 * nc {
         sol.far_slacks = sol.slacks.split_off(nc);
     }
@@ -183,14 +213,15 @@ pub(crate) fn solve(
 }
 
 /// Cost and box constraints of one axis; `(fixed, v0)` are the pinned control points and the
-/// initial velocity, `(var, wall)` the variable index map and the workspace slack.
+/// initial velocity, `(var, wall)` the variable index map and the workspace slack (`None`:
+/// hard walls).
 fn axis_terms(
     h: &Horizon,
     p: &DmpcParams,
     d: usize,
     (fixed, v0): (&[f64; 2], f64),
     goal: f64,
-    (var, wall): (&dyn Fn(usize, usize) -> usize, usize),
+    (var, wall): (&dyn Fn(usize, usize) -> usize, Option<usize>),
     bld: &mut Builder,
 ) {
     let n = h.n;
@@ -228,22 +259,109 @@ fn axis_terms(
         let centre = fixed[0] + v0 * h.greville[l];
         let reach = a_max * h.pos_reach[l];
         if centre - reach < lo || centre + reach > hi {
-            bld.row([(var(d, l), 1.0), (wall, -1.0)], hi);
-            bld.row([(var(d, l), -1.0), (wall, -1.0)], -lo);
+            let slack = wall.map(|w| (w, -1.0));
+            bld.row([(var(d, l), 1.0)].into_iter().chain(slack), hi);
+            bld.row([(var(d, l), -1.0)].into_iter().chain(slack), -lo);
         }
     }
 }
 
-fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
-    let nf = h.n_free();
-    let failed = |status| QpSolution {
+/// A solve that gave nothing usable.
+fn failed(status: QpStatus, iterations: u32) -> QpSolution {
+    QpSolution {
         status,
         ctrl: [vec![], vec![], vec![]],
         slacks: vec![],
         far_slacks: vec![],
         wall_slack: 0.0,
-        iterations: 0,
-    };
+        iterations,
+        qp: None,
+    }
+}
+
+/// The controller's solution from the QP's `x`.
+fn solution(
+    h: &Horizon,
+    x: &[f64],
+    fixed: &[[f64; 2]; 3],
+    n_slack: usize,
+    status: QpStatus,
+    iterations: u32,
+) -> QpSolution {
+    let nf = h.n_free();
+    let ctrl = std::array::from_fn(|d| {
+        let mut c = fixed[d].to_vec();
+        c.extend_from_slice(&x[d * nf..(d + 1) * nf]);
+        c
+    });
+    let slacks = x[3 * nf..3 * nf + n_slack].iter().map(|s| s.max(0.0)).collect();
+    let wall_slack = x[3 * nf + n_slack].max(0.0);
+    QpSolution { status, ctrl, slacks, far_slacks: vec![], wall_slack, iterations, qp: None }
+}
+
+/// Solve with skein-qp's dual active-set method.
+fn run_active_set(h: &Horizon, bld: &Builder, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
+    use skein_qp::QpError;
+    let settings = skein_qp::Settings { tol: 1e-9, max_iter: 50 * (bld.n_var as u32 + bld.b.len() as u32) };
+    match skein_qp::solve(&bld.dense(), &settings) {
+        Ok(s) => solution(h, &s.x, fixed, n_slack, QpStatus::Solved, s.iterations),
+        Err(QpError::Infeasible) => failed(QpStatus::Infeasible, 0),
+        Err(QpError::MaxIterations) => failed(QpStatus::MaxIterations, settings.max_iter),
+        Err(QpError::Dimension) => failed(QpStatus::SetupError, 0),
+        Err(QpError::NotConvex | QpError::NonFinite | QpError::Numerical) => failed(QpStatus::NumericalError, 0),
+    }
+}
+
+/// Solve a dense QP with clarabel at its reference settings (tolerance 1e-8, refinement on):
+/// the primal `x` and the multipliers `z` of `A x <= b`, or the status it ended with. For
+/// validating other solvers on recorded QPs (`skein bench qp`, `docs/qp.md`).
+pub fn clarabel_dense(qp: &skein_qp::DenseQp) -> Result<(Vec<f64>, Vec<f64>), QpStatus> {
+    clarabel_dense_with(qp, &crate::SolverParams::reference())
+}
+
+/// [`clarabel_dense`] at `settings` (the controller's own, for timing).
+pub fn clarabel_dense_with(
+    qp: &skein_qp::DenseQp,
+    settings: &crate::SolverParams,
+) -> Result<(Vec<f64>, Vec<f64>), QpStatus> {
+    let (n, m) = (qp.n, qp.m());
+    let mut hcols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    let mut acols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for j in 0..n {
+        for i in 0..=j {
+            let v = qp.h[i * n + j];
+            if v != 0.0 {
+                hcols[j].push((i, v));
+            }
+        }
+        for r in 0..m {
+            let v = qp.a[r * n + j];
+            if v != 0.0 {
+                acols[j].push((r, v));
+            }
+        }
+    }
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(settings.max_iter)
+        .tol_gap_abs(settings.tol)
+        .tol_gap_rel(settings.tol)
+        .tol_feas(settings.tol)
+        .iterative_refinement_enable(settings.refine)
+        .build()
+        .map_err(|_| QpStatus::SetupError)?;
+    let cones = [SupportedConeT::NonnegativeConeT(m)];
+    let mut solver = DefaultSolver::new(&to_csc(n, hcols), &qp.g, &to_csc(m, acols), &qp.b, &cones, settings)
+        .map_err(|_| QpStatus::SetupError)?;
+    solver.solve();
+    let status = QpStatus::from_clarabel(solver.solution.status);
+    if !status.is_usable() {
+        return Err(status);
+    }
+    Ok((solver.solution.x.clone(), solver.solution.z.clone()))
+}
+
+fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(p.solver.max_iter)
@@ -252,11 +370,11 @@ fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3
         .tol_feas(p.solver.tol)
         .iterative_refinement_enable(p.solver.refine)
         .build();
-    let Ok(settings) = settings else { return failed(QpStatus::SetupError) };
+    let Ok(settings) = settings else { return failed(QpStatus::SetupError, 0) };
     let a = to_csc(bld.b.len(), bld.a_cols.clone());
     let cones = [SupportedConeT::NonnegativeConeT(bld.b.len())];
     let Ok(mut solver) = DefaultSolver::new(&bld.csc_upper(), &bld.q, &a, &bld.b, &cones, settings) else {
-        return failed(QpStatus::SetupError);
+        return failed(QpStatus::SetupError, 0);
     };
     solver.solve();
     let sol = &solver.solution;
@@ -265,16 +383,9 @@ fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3
         status = QpStatus::NumericalError;
     }
     if !status.is_usable() {
-        return QpSolution { iterations: sol.iterations, ..failed(status) };
+        return failed(status, sol.iterations);
     }
-    let ctrl = std::array::from_fn(|d| {
-        let mut c = fixed[d].to_vec();
-        c.extend_from_slice(&sol.x[d * nf..(d + 1) * nf]);
-        c
-    });
-    let slacks = sol.x[3 * nf..3 * nf + n_slack].iter().map(|s| s.max(0.0)).collect();
-    let wall_slack = sol.x[3 * nf + n_slack].max(0.0);
-    QpSolution { status, ctrl, slacks, far_slacks: vec![], wall_slack, iterations: sol.iterations }
+    solution(h, &sol.x, fixed, n_slack, status, sol.iterations)
 }
 
 #[cfg(test)]

@@ -88,6 +88,9 @@ pub enum BenchError {
     /// Goals could not be given out.
     #[error("assignment: {0}")]
     Assign(String),
+    /// A benchmark file could not be written or read.
+    #[error("benchmark file")]
+    Log(#[from] skein_log::LogError),
 }
 
 /// Run `trials` trials for each size in `agents`; `progress(done, total)` after each trial.

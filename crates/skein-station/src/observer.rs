@@ -26,6 +26,8 @@ pub struct DroneRoundView<'a> {
     pub step_us: f64,
     /// Active collision constraints.
     pub constraints: &'a [ActiveConstraint],
+    /// The QPs it solved, when the flight records them (`mpc.solver.record`; else empty).
+    pub qps: &'a [skein_mpc::DenseQp],
 }
 
 /// A round as the observer sees it.

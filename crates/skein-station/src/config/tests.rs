@@ -209,8 +209,15 @@ fn shipped_configs_are_valid() {
     ];
     for (sub, load) in subs {
         for e in std::fs::read_dir(dir.join(sub)).unwrap().flatten() {
-            if e.path().extension().is_some_and(|x| x == "toml") {
-                load(&e.path()).unwrap_or_else(|err| panic!("{err}"));
+            let path = e.path();
+            if path.extension().is_some_and(|x| x == "toml") {
+                if crate::formation_sim::is_formation_config(&path) {
+                    // A formation flown through the station (configs/sitl/formation-udp.toml).
+                    let f = crate::FormationConfig::load(&path).unwrap_or_else(|err| panic!("{err}"));
+                    crate::formation_station::flight_config(&f, "f").unwrap_or_else(|err| panic!("{err}"));
+                } else {
+                    load(&path).unwrap_or_else(|err| panic!("{err}"));
+                }
                 n += 1;
             }
         }

@@ -85,7 +85,13 @@ impl Swarm {
             .filter(|(i, _)| flying[*i])
             .map(|(i, (plan, out))| {
                 let measured = State { pos_world: est[i].pos_world, vel_world: est[i].vel_world };
-                (i, measured, Vec::new(), (Arc::new(plan), Outcome::Optimal, Vec::new(), 0.0), out.solve_us as f64)
+                (
+                    i,
+                    measured,
+                    Vec::new(),
+                    (Arc::new(plan), Outcome::Optimal, Vec::new(), 0.0, Vec::new()),
+                    out.solve_us as f64,
+                )
             })
             .collect()
     }

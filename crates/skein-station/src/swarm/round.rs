@@ -23,8 +23,9 @@ pub(crate) enum TaskMsg {
     Round { t_ns: u64, measured: State, inbox: Vec<(DroneId, Arc<Plan>)> },
 }
 
-/// A controller step's result: plan, outcome, active constraints, near-term slack.
-pub(super) type StepResult = (Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64);
+/// A controller step's result: plan, outcome, active constraints, near-term slack, and the
+/// QPs it solved when recording (`mpc.solver.record`).
+pub(super) type StepResult = (Arc<Plan>, Outcome, Vec<ActiveConstraint>, f64, Vec<skein_mpc::DenseQp>);
 
 /// One drone's round: which, the state it was given, its inbox, its step, the step's time (us).
 pub(super) type Solved = (usize, State, Vec<(DroneId, Arc<Plan>)>, StepResult, f64);
@@ -57,7 +58,7 @@ pub(crate) fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<TaskMs
             let started = Instant::now();
             let result = ctrl.step(&StepInput { t_ns, measured, neighbours: &neighbours });
             let step_us = started.elapsed().as_secs_f64() * 1e6;
-            let result = result.map(|o| (Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m));
+            let result = result.map(|o| (Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m, o.qps));
             if out_tx.send(RoundOutput { result, step_us }).await.is_err() {
                 break;
             }
@@ -123,7 +124,7 @@ impl Swarm {
         self.bus.advance(round);
         let outputs =
             if self.formation.is_some() { self.formation_round(t_ns, obs) } else { self.dmpc_round(t_ns, obs).await };
-        for (i, _, _, (plan, outcome, _, slack), step_us) in &outputs {
+        for (i, _, _, (plan, outcome, _, slack, _), step_us) in &outputs {
             report.step_us.push(*step_us);
             report.max_slack_m = report.max_slack_m.max(*slack);
             count(&mut report.outcomes, *outcome);
@@ -137,7 +138,7 @@ impl Swarm {
         }
         let views: Vec<DroneRoundView<'_>> = outputs
             .iter()
-            .map(|(i, measured, inbox, (plan, outcome, constraints, _), step_us)| DroneRoundView {
+            .map(|(i, measured, inbox, (plan, outcome, constraints, _, qps), step_us)| DroneRoundView {
                 drone: *i,
                 measured: *measured,
                 inbox,
@@ -145,6 +146,7 @@ impl Swarm {
                 outcome: *outcome,
                 step_us: *step_us,
                 constraints,
+                qps,
             })
             .collect();
         let seeds = std::mem::take(&mut self.seeds);

@@ -1,0 +1,144 @@
+//! The factors of Goldfarb-Idnani's method: `J = L^-T Q` (`H = L L'`, `Q` orthogonal) and the
+//! upper-triangular `R` with `J' N = [R; 0]`, `N` the active constraints' normals as columns.
+//! Adding or deleting a column keeps that identity with Givens rotations.
+
+/// `J` and `R`, `n x n` row-major each; `R` uses its leading `q x q` block.
+#[derive(Debug, Clone)]
+pub(crate) struct Factor {
+    n: usize,
+    j: Vec<f64>,
+    r: Vec<f64>,
+    /// Largest |diagonal| of `R` so far, for the dependence test.
+    r_norm: f64,
+}
+
+/// Rotation `(c, s, h)` taking `(a, b)` to `(h, 0)`; `None` if both are zero.
+fn givens(a: f64, b: f64) -> Option<(f64, f64, f64)> {
+    let h = a.hypot(b);
+    (h > 0.0).then(|| (a / h, b / h, h))
+}
+
+impl Factor {
+    /// Factor `h` (`n x n`, symmetric); `None` unless it is positive definite.
+    pub(crate) fn new(h: &[f64], n: usize) -> Option<Self> {
+        // Cholesky H = L L' (lower, row-major).
+        let mut l = vec![0.0; n * n];
+        for i in 0..n {
+            for k in 0..=i {
+                let s: f64 = h[i * n + k] - (0..k).map(|m| l[i * n + m] * l[k * n + m]).sum::<f64>();
+                if i == k {
+                    if !(s > 0.0 && s.is_finite()) {
+                        return None;
+                    }
+                    l[i * n + i] = s.sqrt();
+                } else {
+                    l[i * n + k] = s / l[k * n + k];
+                }
+            }
+        }
+        // J = L^-T: column c of L^-1 by forward substitution, stored as row c of J... i.e.
+        // J[k][c] = (L^-1)[c][k].
+        let mut j = vec![0.0; n * n];
+        for c in 0..n {
+            // Solve L y = e_c; y = column c of L^-1, nonzero from row c on.
+            let mut y = vec![0.0; n];
+            for i in c..n {
+                let rhs = if i == c { 1.0 } else { 0.0 };
+                let s: f64 = (c..i).map(|m| l[i * n + m] * y[m]).sum();
+                y[i] = (rhs - s) / l[i * n + i];
+            }
+            // (L^-1)[i][c] = y[i]  =>  J[c][i] = y[i].
+            j[c * n..(c + 1) * n].copy_from_slice(&y);
+        }
+        Some(Self { n, j, r: vec![0.0; n * n], r_norm: 1.0 })
+    }
+
+    /// `out = scale J' v`.
+    pub(crate) fn jt_times_into(&self, v: &[f64], scale: f64, out: &mut [f64]) {
+        let n = self.n;
+        out.fill(0.0);
+        for (i, vi) in v.iter().enumerate() {
+            if *vi != 0.0 {
+                let w = scale * vi;
+                let row = &self.j[i * n..(i + 1) * n];
+                for (o, jik) in out.iter_mut().zip(row) {
+                    *o += jik * w;
+                }
+            }
+        }
+    }
+
+    /// `out = sum_{k >= q} J[:, k] w_k`: the step in the null space of the `q` active normals.
+    pub(crate) fn j_tail_times_into(&self, w: &[f64], q: usize, out: &mut [f64]) {
+        let n = self.n;
+        for (i, o) in out.iter_mut().enumerate() {
+            let row = &self.j[i * n + q..(i + 1) * n];
+            *o = row.iter().zip(&w[q..]).map(|(a, b)| a * b).sum();
+        }
+    }
+
+    /// `out[..q] = R^-1 d[..q]` (back substitution on the leading `q x q` block).
+    pub(crate) fn r_solve_into(&self, d: &[f64], q: usize, out: &mut [f64]) {
+        let n = self.n;
+        for i in (0..q).rev() {
+            let s: f64 = (i + 1..q).map(|k| self.r[i * n + k] * out[k]).sum();
+            out[i] = (d[i] - s) / self.r[i * n + i];
+        }
+    }
+
+    /// Rotate columns `a` and `b` of `J` by `(c, s)`.
+    fn rotate_j(&mut self, a: usize, b: usize, c: f64, s: f64) {
+        let n = self.n;
+        for row in self.j.chunks_exact_mut(n) {
+            let (x, y) = (row[a], row[b]);
+            row[a] = c * x + s * y;
+            row[b] = -s * x + c * y;
+        }
+    }
+
+    /// Append the column whose `J' a` is `d` as the `q`-th active one: zero `d[q+1..]` by
+    /// rotations (applied to `J`), then `R[..=q, q] = d[..=q]`. False if it depends on the
+    /// active columns.
+    pub(crate) fn add_column(&mut self, d: &mut [f64], q: usize) -> bool {
+        let n = self.n;
+        for k in (q + 1..n).rev() {
+            let Some((c, s, h)) = givens(d[k - 1], d[k]) else { continue };
+            d[k - 1] = h;
+            d[k] = 0.0;
+            self.rotate_j(k - 1, k, c, s);
+        }
+        if d[q].abs() <= 1e-13 * self.r_norm {
+            return false;
+        }
+        for (i, di) in d.iter().enumerate().take(q + 1) {
+            self.r[i * n + q] = *di;
+        }
+        self.r_norm = self.r_norm.max(d[q].abs());
+        true
+    }
+
+    /// Delete active column `l` of `q` (shift the later ones left, restore the triangle by
+    /// rotations on rows of `R`, applied to `J`'s columns too).
+    pub(crate) fn delete_column(&mut self, l: usize, q: usize) {
+        let n = self.n;
+        for col in l..q - 1 {
+            for i in 0..q {
+                self.r[i * n + col] = self.r[i * n + col + 1];
+            }
+        }
+        for i in 0..q {
+            self.r[i * n + q - 1] = 0.0;
+        }
+        for k in l..q - 1 {
+            let Some((c, s, h)) = givens(self.r[k * n + k], self.r[(k + 1) * n + k]) else { continue };
+            self.r[k * n + k] = h;
+            self.r[(k + 1) * n + k] = 0.0;
+            for col in k + 1..q - 1 {
+                let (x, y) = (self.r[k * n + col], self.r[(k + 1) * n + col]);
+                self.r[k * n + col] = c * x + s * y;
+                self.r[(k + 1) * n + col] = -s * x + c * y;
+            }
+            self.rotate_j(k, k + 1, c, s);
+        }
+    }
+}
