@@ -113,6 +113,8 @@ pub(crate) fn conflicts(
     // Relative positions change by at most 2 v_max T over the horizon.
     let reach = 2.0 * t_end * p.vel_max_mps.norm() * (1.0 / p.z_scale).max(1.0);
     let mut out = Vec::new();
+    // Our previous plan on the grid, evaluated once for every neighbour that needs it.
+    let mut own: Option<Vec<Vec3>> = None;
     for nb in neighbours.iter().filter(|nb| nb.id != me) {
         let theirs = Track::of_plan(nb.plan, t_ns);
         let obstacle = nb.plan.intent().and_then(|i| i.obstacle_m).map(|m| m.max(0.0));
@@ -121,10 +123,10 @@ pub(crate) fn conflicts(
         if ellipsoidal_distance(&(own_prev.position(0.0) - theirs.position(0.0)), p.z_scale) > r_detect + reach + 0.5 {
             continue;
         }
-        let own: Vec<Vec3> = grid.iter().map(|&s| own_prev.position(s)).collect();
+        let own = own.get_or_insert_with(|| grid.iter().map(|&s| own_prev.position(s)).collect());
         let predicted_min_m = grid
             .iter()
-            .zip(&own)
+            .zip(own.iter())
             .map(|(&s, o)| ellipsoidal_distance(&(o - theirs.position(s)), p.z_scale))
             .fold(f64::INFINITY, f64::min);
         if predicted_min_m >= r_detect {
