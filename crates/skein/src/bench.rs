@@ -237,9 +237,16 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             crate::bench_formation_links::formation_links(&configs, seeds, &transports, json.as_deref())
         }
         BenchCmd::Qp { fixture, compare_only, record_only, agents, trials, seed, config, json } => {
-            let args =
-                QpArgs { fixture: &fixture, compare_only, record_only, agents: &agents, trials, seed, config: &config };
-            qp(&args, json.as_deref())
+            let args = crate::bench_qp::QpArgs {
+                fixture: &fixture,
+                compare_only,
+                record_only,
+                agents: &agents,
+                trials,
+                seed,
+                config: &config,
+            };
+            crate::bench_qp::qp(&args, json.as_deref())
         }
         BenchCmd::Assignment { agents, delay, loss, epsilon, seed, trials, transition_agents, json } => {
             crate::bench_assign::assignment(&crate::bench_assign::AssignArgs {
@@ -403,77 +410,6 @@ fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: 
     if let Some(path) = json {
         let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
         write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
-        say!("results written to {}", path.display());
-    }
-    Ok(())
-}
-
-struct QpArgs<'a> {
-    fixture: &'a Path,
-    compare_only: bool,
-    record_only: bool,
-    agents: &'a [usize],
-    trials: usize,
-    seed: u64,
-    config: &'a Path,
-}
-
-fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(len as u64);
-    let style = format!("{{bar:40}} {{pos}}/{{len}} {what}, {{elapsed}} elapsed, eta {{eta}}");
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(&style).unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar
-}
-
-fn qp(a: &QpArgs<'_>, json: Option<&Path>) -> Result<()> {
-    use skein_station::bench_qp;
-    if !a.compare_only {
-        let template = shipped::load_template(a.config).map_err(anyhow::Error::msg)?;
-        if let Some(dir) = a.fixture.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        let b = bar(a.agents.len() * a.trials, "flights");
-        let spec = TransitionSpec::default();
-        let n =
-            bench_qp::record(&template, &spec, a.agents, a.trials, a.seed, a.fixture, |d, _| b.set_position(d as u64));
-        b.finish_and_clear();
-        let n = n.context("recording the QPs")?;
-        let sizes: Vec<String> = a.agents.iter().map(usize::to_string).collect();
-        say!(
-            "recorded {n} QPs from {} transition flights ({} drones, seed {}) into {}",
-            a.agents.len() * a.trials,
-            sizes.join(", "),
-            a.seed,
-            a.fixture.display()
-        );
-        if a.record_only {
-            return Ok(());
-        }
-    }
-    let qps = bench_qp::read(a.fixture).with_context(|| format!("reading {}", a.fixture.display()))?;
-    let b = bar(qps.len(), "QPs");
-    let c = bench_qp::compare(&qps, |d, _| b.set_position(d as u64));
-    b.finish_and_clear();
-    say!("{} QPs: n median {} (max {}), m median {} (max {})", c.qps, c.n_median, c.n_max, c.m_median, c.m_max);
-    say!("  {:<12} {:>10} {:>10} {:>10}", "solver", "median us", "p99 us", "max us");
-    for (name, s) in [("active_set", &c.active_set), ("clarabel", &c.clarabel)] {
-        say!("  {name:<12} {:>10.1} {:>10.1} {:>10.1}", s.median_us, s.p99_us, s.max_us);
-    }
-    say!(
-        "  agreement    {} solved by both, {} infeasible for both, {} with different statuses; objective within {:.1e} (relative), constraints within {:.1e}, x within {:.1e}; same active set on {} of {} non-degenerate QPs",
-        c.both_solved,
-        c.both_infeasible,
-        c.status_differs,
-        c.max_objective_rel,
-        c.max_violation,
-        c.max_x_diff,
-        c.same_active_set,
-        c.non_degenerate
-    );
-    if let Some(path) = json {
-        write_json(path, &c)?;
         say!("results written to {}", path.display());
     }
     Ok(())

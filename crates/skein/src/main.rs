@@ -18,6 +18,7 @@ mod bench_assign;
 mod bench_formation;
 mod bench_formation_links;
 mod bench_garbage;
+mod bench_qp;
 mod formation;
 mod report_cmd;
 mod shipped;

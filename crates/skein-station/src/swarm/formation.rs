@@ -15,6 +15,17 @@ use crate::{
     observer::{EventLevel, FlightObserver},
 };
 
+/// What a formation flown through the station did.
+#[derive(Debug, Clone, Default)]
+pub struct FormationReport {
+    /// One record of each kind per step flown (the log's `/formation` topics).
+    pub records: crate::formation_log::FormationRecords,
+    /// Messages between the agents.
+    pub messages: skein_log::records::MessageCounters,
+    /// Steps the scenario has.
+    pub planned_steps: usize,
+}
+
 impl Swarm {
     /// Drone `i`'s state for the formation: the mocap estimate, else at rest where its plan is.
     fn agent_estimate(&self, i: usize, t_ns: u64) -> AgentEstimate {

@@ -19,6 +19,7 @@ mod preflight;
 mod reassign;
 mod round;
 
+pub use formation::FormationReport;
 pub use preflight::PreflightFailure;
 
 use std::sync::{Arc, mpsc as std_mpsc};
@@ -145,17 +146,6 @@ pub struct FlightReport {
     pub mocap_coverage: Vec<MocapCoverage>,
     /// A formation flight's records and messages (`None` for point-to-point flights).
     pub formation: Option<FormationReport>,
-}
-
-/// What a formation flown through the station did.
-#[derive(Debug, Clone, Default)]
-pub struct FormationReport {
-    /// One record of each kind per step flown (the log's `/formation` topics).
-    pub records: crate::formation_log::FormationRecords,
-    /// Messages between the agents.
-    pub messages: skein_log::records::MessageCounters,
-    /// Steps the scenario has.
-    pub planned_steps: usize,
 }
 
 /// How much of a drone's time in the air its estimate rested on fresh mocap: link ticks while
