@@ -229,10 +229,11 @@ pub struct Comparison {
     pub same_active_set: usize,
 }
 
-fn time_us(f: impl Fn()) -> f64 {
+/// `f()` and its wall time (us).
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
     let t = Instant::now();
-    f();
-    t.elapsed().as_secs_f64() * 1e6
+    let out = f();
+    (out, t.elapsed().as_secs_f64() * 1e6)
 }
 
 /// Time both solvers on every QP and compare their solutions.
@@ -262,23 +263,23 @@ pub fn compare(qps: &[DenseQp], mut progress: impl FnMut(usize, usize)) -> Compa
         same_active_set: 0,
     };
     for (k, qp) in qps.iter().enumerate() {
-        mine.push(time_us(|| drop(skein_qp::solve(qp, &skein_qp::Settings::default()))));
-        theirs.push(time_us(|| drop(skein_mpc::clarabel_dense_with(qp, &settings))));
-        let statuses = (skein_qp::solve(qp, &skein_qp::Settings::default()).err(), clarabel_dense(qp).err());
-        match statuses {
-            (None, None) => {}
-            (Some(skein_qp::QpError::Infeasible), Some(skein_mpc::QpStatus::Infeasible)) => c.both_infeasible += 1,
-            _ => c.status_differs += 1,
-        }
-        if let Some(a) = agreement(qp) {
-            c.both_solved += 1;
-            c.max_objective_rel = c.max_objective_rel.max(a.objective_rel);
-            c.max_violation = c.max_violation.max(a.violation);
-            c.max_x_diff = c.max_x_diff.max(a.x_diff);
-            if let Some(same) = a.same_active_set {
-                c.non_degenerate += 1;
-                c.same_active_set += usize::from(same);
+        let (ours, t) = timed(|| skein_qp::solve(qp, &skein_qp::Settings::default()));
+        mine.push(t);
+        theirs.push(timed(|| skein_mpc::clarabel_dense_with(qp, &settings)).1);
+        match (&ours, &clarabel_dense(qp)) {
+            (Ok(m), Ok((x, z))) => {
+                let a = compare_solutions(qp, m, x, z);
+                c.both_solved += 1;
+                c.max_objective_rel = c.max_objective_rel.max(a.objective_rel);
+                c.max_violation = c.max_violation.max(a.violation);
+                c.max_x_diff = c.max_x_diff.max(a.x_diff);
+                if let Some(same) = a.same_active_set {
+                    c.non_degenerate += 1;
+                    c.same_active_set += usize::from(same);
+                }
             }
+            (Err(skein_qp::QpError::Infeasible), Err(skein_mpc::QpStatus::Infeasible)) => c.both_infeasible += 1,
+            _ => c.status_differs += 1,
         }
         progress(k + 1, qps.len());
     }

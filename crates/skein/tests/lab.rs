@@ -130,14 +130,21 @@ fn told(log: &Path) -> (Vec<String>, Vec<(usize, usize)>) {
     (texts, batteries)
 }
 
-fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, Vec<(usize, usize)>) {
-    let cfg = config(&format!("{name}.toml"), uris);
-    let sitl = host(&cfg);
-    let log = scratch(&format!("{name}.mcap"));
+/// `skein sitl CFG` hosting while `skein fly CFG --log LOG` flies (and must succeed): what
+/// `fly` printed, and the drones and crashes as the SITL saw them at the end.
+fn fly_hosted(cfg: &Path, log: &Path) -> (String, Vec<Hosted>, Vec<String>) {
+    let sitl = host(cfg);
     let out = skein().args(["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]).output().unwrap();
     let (hosted, crashes) = stop(sitl);
     let (stdout, stderr) = text(&out);
     assert!(out.status.success(), "{stdout}\n{stderr}");
+    (stdout, hosted, crashes)
+}
+
+fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, Vec<(usize, usize)>) {
+    let cfg = config(&format!("{name}.toml"), uris);
+    let log = scratch(&format!("{name}.mcap"));
+    let (stdout, hosted, crashes) = fly_hosted(&cfg, &log);
     for d in ["d1", "d2"] {
         let line = stdout.lines().find(|l| l.contains(&format!("drone {d} "))).unwrap_or_else(|| panic!("{stdout}"));
         assert!(line.contains("armed (armed) > taking_off (takeoff) > flying (takeoff_complete) > "), "{line}");
@@ -283,12 +290,8 @@ fn formation_config(name: &str, uris: [String; 3]) -> PathBuf {
 /// recomputes e, e_ij and P_ij from the log exactly as `fly` printed them.
 fn formation_from_the_floor_and_back(name: &str, uris: [String; 3]) {
     let cfg = formation_config(&format!("{name}.toml"), uris);
-    let sitl = host(&cfg);
     let log = scratch(&format!("{name}.mcap"));
-    let out = skein().args(["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]).output().unwrap();
-    let (hosted, crashes) = stop(sitl);
-    let (stdout, stderr) = text(&out);
-    assert!(out.status.success(), "{stdout}\n{stderr}");
+    let (stdout, hosted, crashes) = fly_hosted(&cfg, &log);
     assert!(stdout.contains("337 of 337 steps flown, from the station's mocap estimates"), "{stdout}");
     for d in ["leader", "f1", "f2"] {
         let line = stdout.lines().find(|l| l.contains(&format!("drone {d} "))).unwrap_or_else(|| panic!("{stdout}"));
