@@ -15,11 +15,15 @@ mod horizon;
 mod params;
 mod plan;
 mod qp;
+mod robust;
+mod separation;
 
 pub use controller::{
     ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, StepError, StepInput, StepOutput,
 };
-pub use params::{DmpcParams, ParamError, SolverKind, SolverParams};
-pub use plan::{Intent, IntentRecord, Plan, PlanRecord, PlanSample};
+pub use params::{DmpcParams, ParamError, RobustConfig, Sharing, SolverKind, SolverParams};
+pub use plan::{Intent, IntentRecord, Plan, PlanRecord, PlanSample, Proposals, ProposalsRecord};
 pub use qp::{QpStatus, clarabel_dense, clarabel_dense_with};
+pub use robust::{Controller, RobustDmpc, RobustParams, RobustStats};
+pub use separation::{box_distance, separated};
 pub use skein_qp::DenseQp;

@@ -90,6 +90,51 @@ pub struct DmpcParams {
     pub replan_vel_mps: f64,
     /// QP solver settings.
     pub solver: SolverParams,
+    /// Robust sharing (`[mpc.robust]`): when and how plans stay safe under delay and loss.
+    pub robust: RobustConfig,
+    /// Every plan ends at rest (its end velocity within 1e-6 m/s): set by the robust
+    /// controller, whose plans must be safe to hold for ever; not settable from a config.
+    #[serde(skip)]
+    pub end_at_rest: bool,
+}
+
+/// Which controller the drones fly (`[mpc.robust] sharing`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sharing {
+    /// Robust when the bus has any delay, jitter or loss; synchronous otherwise.
+    #[default]
+    Auto,
+    /// The poster's synchronous DMPC, whatever the bus (safe only without delay and loss).
+    Synchronous,
+    /// Propose, wait, check, commit (`robust.rs`), whatever the bus.
+    Robust,
+}
+
+/// `[mpc.robust]`: the robust controller's settings. Unset rounds are worked out from the
+/// bus (`skein_station`'s config loader).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobustConfig {
+    /// Which controller.
+    pub sharing: Sharing,
+    /// Delay (rounds beyond the synchronous one) a proposal waits for; default: the bus's
+    /// delay plus twice its jitter, rounded up.
+    pub delay_bound_rounds: Option<u32>,
+    /// Extra rounds a proposal waits so that lost messages are made up for by later ones;
+    /// default: the fewest with `drop_prob^(rounds + 1) <= 1 %`.
+    pub loss_wait_rounds: Option<u32>,
+    /// Horizon of the robust controller's plans (steps of `h_s`): they end at rest, so they
+    /// need room to move and to stop (8 steps: 1.6 s).
+    pub horizon_steps: usize,
+    /// Control points of its plans.
+    pub n_ctrl: usize,
+}
+
+impl Default for RobustConfig {
+    fn default() -> Self {
+        Self { sharing: Sharing::Auto, delay_bound_rounds: None, loss_wait_rounds: None, horizon_steps: 8, n_ctrl: 6 }
+    }
 }
 
 /// Which QP solver a controller uses (`[mpc.solver] kind`).
@@ -173,6 +218,8 @@ impl Default for DmpcParams {
             replan_pos_m: 0.1,
             replan_vel_mps: 0.3,
             solver: SolverParams::default(),
+            robust: RobustConfig::default(),
+            end_at_rest: false,
         }
     }
 }
@@ -257,6 +304,13 @@ impl DmpcParams {
         c.section("solver", |c| {
             c.above("tol", self.solver.tol, 0.0, 1e-2);
             c.count("max_iter", u64::from(self.solver.max_iter), 1, 10_000);
+        });
+        c.section("robust", |c| {
+            let r = &self.robust;
+            c.count("delay_bound_rounds", u64::from(r.delay_bound_rounds.unwrap_or(0)), 0, 100);
+            c.count("loss_wait_rounds", u64::from(r.loss_wait_rounds.unwrap_or(0)), 0, 100);
+            c.count("horizon_steps", r.horizon_steps as u64, 2, 100);
+            c.count("n_ctrl", r.n_ctrl as u64, self.degree as u64 + 2, 64);
         });
     }
 

@@ -1,5 +1,7 @@
 //! Plans: the time-stamped trajectory a controller commits to and shares with neighbours.
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 use skein_spline::{Knots, Spline3};
 use skein_types::{NonFinite, Setpoint, Vec3, s_to_ns};
@@ -15,6 +17,19 @@ pub struct Plan {
     pub t0_ns: u64,
     traj: Trajectory,
     intent: Option<Intent>,
+    proposals: Option<Arc<Proposals>>,
+}
+
+/// What a drone flying the robust controller shares along with the plan it has committed
+/// to: the round it sent this in, and the plans it has proposed but not yet committed to
+/// (see `robust.rs`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Proposals {
+    /// The round this message was sent in.
+    pub sent_round: u64,
+    /// Outstanding proposals, oldest first: the round each was made in, and the plan (it
+    /// starts when it would be committed).
+    pub pending: Vec<(u64, Plan)>,
 }
 
 /// What a drone tells its neighbours along with its plan: where it is going and whether it
@@ -50,6 +65,9 @@ pub enum PlanRecord {
         /// Goal and stuck flag shared with the plan.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         intent: Option<IntentRecord>,
+        /// Proposals shared with the plan (robust sharing).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        proposals: Option<ProposalsRecord>,
         /// Degree.
         degree: usize,
         /// Knots (local time, s).
@@ -64,6 +82,9 @@ pub enum PlanRecord {
         /// Goal and stuck flag shared with the plan.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         intent: Option<IntentRecord>,
+        /// Proposals shared with the plan (robust sharing).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        proposals: Option<ProposalsRecord>,
         /// Start position (m).
         p0: [f64; 3],
         /// Start velocity (m/s).
@@ -73,6 +94,16 @@ pub enum PlanRecord {
         /// Time of the stop (s).
         t_stop_s: f64,
     },
+}
+
+/// The stored form of [`Proposals`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProposalsRecord {
+    /// The round the message was sent in.
+    pub sent_round: u64,
+    /// `(round made, plan)`, oldest first.
+    pub pending: Vec<(u64, PlanRecord)>,
 }
 
 /// The stored form of an [`Intent`].
@@ -101,17 +132,28 @@ impl From<Plan> for PlanRecord {
     fn from(p: Plan) -> Self {
         let intent =
             p.intent.map(|i| IntentRecord { goal: i.goal_world.into(), stuck: i.stuck, obstacle_m: i.obstacle_m });
+        let proposals = p.proposals.map(|q| ProposalsRecord {
+            sent_round: q.sent_round,
+            pending: q.pending.iter().map(|(r, plan)| (*r, PlanRecord::from(plan.clone()))).collect(),
+        });
         match p.traj {
             Trajectory::Spline { pos, .. } => PlanRecord::Spline {
                 t0_ns: p.t0_ns,
                 intent,
+                proposals,
                 degree: pos.knots().degree(),
                 knots: pos.knots().as_slice().to_vec(),
                 ctrl: pos.ctrl().iter().map(|c| [c.x, c.y, c.z]).collect(),
             },
-            Trajectory::Brake { p0, v0, acc, t_stop_s } => {
-                PlanRecord::Brake { t0_ns: p.t0_ns, intent, p0: p0.into(), v0: v0.into(), acc: acc.into(), t_stop_s }
-            }
+            Trajectory::Brake { p0, v0, acc, t_stop_s } => PlanRecord::Brake {
+                t0_ns: p.t0_ns,
+                intent,
+                proposals,
+                p0: p0.into(),
+                v0: v0.into(),
+                acc: acc.into(),
+                t_stop_s,
+            },
         }
     }
 }
@@ -127,19 +169,24 @@ impl TryFrom<PlanRecord> for Plan {
                 obstacle_m: i.obstacle_m.filter(|m| m.is_finite() && *m >= 0.0),
             })
         };
+        let to_proposals = |q: Option<ProposalsRecord>| -> Result<_, Self::Error> {
+            let Some(q) = q else { return Ok(None) };
+            let pending = q.pending.into_iter().map(|(r, p)| Ok((r, Plan::try_from(p)?))).collect::<Result<_, _>>()?;
+            Ok(Some(Arc::new(Proposals { sent_round: q.sent_round, pending })))
+        };
         match r {
-            PlanRecord::Spline { t0_ns, intent, degree, knots, ctrl } => {
+            PlanRecord::Spline { t0_ns, intent, proposals, degree, knots, ctrl } => {
                 let knots = Knots::new(degree, knots)?;
                 let plan = Plan::from_spline(t0_ns, Spline3::new(knots, ctrl.into_iter().map(Vec3::from).collect())?)?;
-                Ok(Plan { intent: to_intent(intent), ..plan })
+                Ok(Plan { intent: to_intent(intent), proposals: to_proposals(proposals)?, ..plan })
             }
-            PlanRecord::Brake { t0_ns, intent, p0, v0, acc, t_stop_s } => {
+            PlanRecord::Brake { t0_ns, intent, proposals, p0, v0, acc, t_stop_s } => {
                 let finite = p0.iter().chain(&v0).chain(&acc).chain([&t_stop_s]).all(|v| v.is_finite());
                 if !finite || t_stop_s < 0.0 {
                     return Err(skein_spline::SplineError::InvalidArgument("brake plan must be finite".into()));
                 }
                 let traj = Trajectory::Brake { p0: p0.into(), v0: v0.into(), acc: acc.into(), t_stop_s };
-                Ok(Plan { t0_ns, traj, intent: to_intent(intent) })
+                Ok(Plan { t0_ns, traj, intent: to_intent(intent), proposals: to_proposals(proposals)? })
             }
         }
     }
@@ -164,7 +211,7 @@ impl Plan {
     pub fn from_spline(t0_ns: u64, pos: Spline3) -> Result<Self, skein_spline::SplineError> {
         let vel = pos.derivative()?;
         let acc = vel.derivative()?;
-        Ok(Self { t0_ns, traj: Trajectory::Spline { pos, vel, acc }, intent: None })
+        Ok(Self { t0_ns, traj: Trajectory::Spline { pos, vel, acc }, intent: None, proposals: None })
     }
 
     /// A plan that brakes from `(p0, v0)` along the velocity with per-axis deceleration
@@ -177,6 +224,7 @@ impl Plan {
                 t0_ns,
                 traj: Trajectory::Brake { p0, v0: Vec3::zeros(), acc: Vec3::zeros(), t_stop_s: 0.0 },
                 intent: None,
+                proposals: None,
             };
         }
         let dir = v0 / speed;
@@ -186,7 +234,7 @@ impl Plan {
             .map(|d| acc_max_mps2[d] / dir[d].abs())
             .fold(f64::INFINITY, f64::min);
         let t_stop_s = speed / decel;
-        Self { t0_ns, traj: Trajectory::Brake { p0, v0, acc: -dir * decel, t_stop_s }, intent: None }
+        Self { t0_ns, traj: Trajectory::Brake { p0, v0, acc: -dir * decel, t_stop_s }, intent: None, proposals: None }
     }
 
     /// A smooth move from the state `from` (position, velocity, acceleration) to rest at
@@ -221,6 +269,45 @@ impl Plan {
     /// The intent shared with this plan, if any.
     pub fn intent(&self) -> Option<&Intent> {
         self.intent.as_ref()
+    }
+
+    /// This plan, sharing `proposals` (robust sharing).
+    pub fn with_proposals(mut self, proposals: Proposals) -> Self {
+        self.proposals = Some(Arc::new(proposals));
+        self
+    }
+
+    /// The proposals shared with this plan, if its drone flies the robust controller.
+    pub fn proposals(&self) -> Option<&Proposals> {
+        self.proposals.as_deref()
+    }
+
+    /// This plan without its proposals.
+    pub fn without_proposals(mut self) -> Self {
+        self.proposals = None;
+        self
+    }
+
+    /// A box (world frame, m) that holds the whole trajectory, its hold after the end
+    /// included (the convex hull of the control points).
+    pub fn bounds_world(&self) -> (Vec3, Vec3) {
+        let pts: Vec<Vec3> = match &self.traj {
+            Trajectory::Spline { pos, .. } => pos.ctrl().to_vec(),
+            Trajectory::Brake { .. } => vec![self.sample_local(0.0).pos_world, self.sample_local(f64::MAX).pos_world],
+        };
+        let lo = pts.iter().fold(Vec3::repeat(f64::INFINITY), |a, p| a.inf(p));
+        let hi = pts.iter().fold(Vec3::repeat(f64::NEG_INFINITY), |a, p| a.sup(p));
+        (lo, hi)
+    }
+
+    /// An upper bound on the speed in the ellipsoid-scaled metric `diag(1, 1, 1/z_scale)`
+    /// (m/s): the largest velocity control point.
+    pub fn speed_bound(&self, z_scale: f64) -> f64 {
+        let scaled = |v: &Vec3| Vec3::new(v.x, v.y, v.z / z_scale).norm();
+        match &self.traj {
+            Trajectory::Spline { vel, .. } => vel.ctrl().iter().map(scaled).fold(0.0, f64::max),
+            Trajectory::Brake { v0, .. } => scaled(v0),
+        }
     }
 
     /// Local time (s) of `t_ns`, clamped at 0.
@@ -280,6 +367,15 @@ impl Plan {
                     acc_world: if moving { *acc } else { Vec3::zeros() },
                 }
             }
+        }
+    }
+
+    /// Position at `t_ns` (before the start: the start; after the end: the end point).
+    pub fn position(&self, t_ns: u64) -> Vec3 {
+        let s = self.local_s(t_ns);
+        match &self.traj {
+            Trajectory::Spline { pos, .. } => pos.eval(s.min(pos.knots().t_end())),
+            Trajectory::Brake { .. } => self.sample_local(s).pos_world,
         }
     }
 

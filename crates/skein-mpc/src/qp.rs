@@ -247,9 +247,12 @@ fn axis_terms(
     // Velocity control point 0 is v0 itself; tolerate an initial overspeed while braking.
     // Rows the input bounds already imply are left out: they cannot bind.
     let v_max = p.vel_max_mps[d].max(v0.abs());
+    let last = h.m1.ncols() - 1;
     for j in 1..h.m1.ncols() {
         let bound = if j == 1 { v_max } else { p.vel_max_mps[d] };
-        if v0.abs() + a_max * h.vel_reach[j] > bound {
+        // Ending at rest: the last velocity control point is the end velocity.
+        let (bound, always) = if p.end_at_rest && j == last { (END_REST_MPS, true) } else { (bound, false) };
+        if always || v0.abs() + a_max * h.vel_reach[j] > bound {
             let (coefs, c0) = split(&h.m1, j);
             bld.boxed(&coefs, c0, -bound, bound);
         }
@@ -265,6 +268,9 @@ fn axis_terms(
         }
     }
 }
+
+/// How slow a plan that ends at rest may still move at its end (m/s).
+const END_REST_MPS: f64 = 1e-6;
 
 /// A solve that gave nothing usable.
 fn failed(status: QpStatus, iterations: u32) -> QpSolution {

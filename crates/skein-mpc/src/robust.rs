@@ -1,0 +1,346 @@
+//! Robust sharing: propose, wait, check, commit. Collision-free under any delay and loss.
+//!
+//! Every drone flies a *committed* plan that ends at rest and is held for ever after. Each
+//! round `k` it *proposes* a new plan that branches off its newest proposal (or its committed
+//! plan) at the round `k + L` in which it will be committed, `L = delay bound + loss wait +
+//! 1`, and shares its committed plan with every outstanding proposal, stamped with round `k`.
+//! In round `k + L` it commits the proposal of round `k` only if, for every neighbour `j`:
+//! - it has heard `j` in a message sent in round `k` or later, or `j` cannot come near
+//!   whatever it may have done since it was last heard (a reach bound); and
+//! - the proposal is separated by `r_plan` at every instant, for ever, from `j`'s committed
+//!   plan in that message and from each of `j`'s proposals made before round `k` (and in
+//!   round `k` itself when `j` has the smaller id: ties go to the smaller id).
+//!
+//! A rejected proposal is dropped with every later one (they branch off it); the drone flies
+//! on its committed plan, which ends at rest. Why this is safe: of any two plans two drones
+//! commit, the one proposed later (or, proposed in the same round, by the larger id) was
+//! checked against the other, because its drone had heard the round the other was proposed
+//! in. `docs/dmpc.md` gives the argument and its assumptions.
+
+use std::collections::VecDeque;
+
+use skein_types::{DroneId, State, Vec3, s_to_ns};
+
+use crate::{
+    DmpcController, DmpcParams, FallbackAction, Intent, Neighbour, Outcome, Plan, Proposals, StepError, StepInput,
+    StepOutput,
+    separation::{box_distance, separated},
+};
+
+/// Settings of robust sharing (a config's `[bus]` gives them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RobustParams {
+    /// Delay (rounds beyond the synchronous one) that a proposal waits for before it is
+    /// committed. Later messages only make proposals wait or fail, never unsafe.
+    pub delay_bound_rounds: u32,
+    /// Extra rounds a proposal waits, so that a neighbour's lost message can be made up for
+    /// by a later one (each message carries every outstanding proposal).
+    pub loss_wait_rounds: u32,
+    /// Horizon of the plans (steps of `h_s`).
+    pub horizon_steps: usize,
+    /// Control points of the plans.
+    pub n_ctrl: usize,
+}
+
+impl RobustParams {
+    /// Rounds from a proposal to its commit: `delay_bound + loss_wait + 1`.
+    pub fn lead_rounds(&self) -> u64 {
+        u64::from(self.delay_bound_rounds) + u64::from(self.loss_wait_rounds) + 1
+    }
+}
+
+/// Solves per proposal at most (see [`RobustDmpc::step`]).
+const RESOLVES: u32 = 3;
+
+/// What happened to proposals so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RobustStats {
+    /// Proposals made.
+    pub proposed: u64,
+    /// Proposals committed.
+    pub committed: u64,
+    /// Proposals rejected because they conflicted with a neighbour's plan.
+    pub conflicts: u64,
+    /// Proposals rejected because a neighbour that might come near was not heard in time.
+    pub unheard: u64,
+    /// Rounds in which no proposal could be solved.
+    pub unsolved: u64,
+    /// Proposals not made because the solution came too close to a known plan (it used
+    /// collision slack).
+    pub precheck: u64,
+}
+
+/// One drone's robust controller (see the module docs).
+#[derive(Debug, Clone)]
+pub struct RobustDmpc {
+    inner: DmpcController,
+    robust: RobustParams,
+    committed: Option<Plan>,
+    pending: VecDeque<(u64, Plan)>,
+    stats: RobustStats,
+}
+
+impl RobustDmpc {
+    /// Controller for drone `id` flying to `goal_world`; its plans always end at rest.
+    pub fn new(id: DroneId, params: DmpcParams, goal_world: Vec3, robust: RobustParams) -> Result<Self, StepError> {
+        let params =
+            DmpcParams { end_at_rest: true, horizon_steps: robust.horizon_steps, n_ctrl: robust.n_ctrl, ..params };
+        let inner = DmpcController::new(id, params, goal_world)?;
+        Ok(Self { inner, robust, committed: None, pending: VecDeque::new(), stats: RobustStats::default() })
+    }
+
+    /// The inner controller (parameters, goal).
+    pub fn inner(&self) -> &DmpcController {
+        &self.inner
+    }
+
+    /// Change the goal; proposals from the next round on aim at it.
+    pub fn set_goal(&mut self, goal_world: Vec3) {
+        self.inner.set_goal(goal_world);
+    }
+
+    /// Commit to `plan` now (the initial hold, or the take-off flown before the mission);
+    /// outstanding proposals are dropped.
+    pub fn seed(&mut self, plan: Plan) {
+        let plan = plan.without_proposals();
+        self.inner.seed(plan.clone());
+        self.committed = Some(plan);
+        self.pending.clear();
+    }
+
+    /// The committed plan.
+    pub fn plan(&self) -> Option<&Plan> {
+        self.committed.as_ref()
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> RobustStats {
+        self.stats
+    }
+
+    /// Round `round` at `input.t_ns`: commit the proposal due now if it is safe, propose the
+    /// next one. The output's plan is the committed plan, carrying the proposals to share.
+    pub fn step(&mut self, round: u64, input: &StepInput<'_>) -> Result<StepOutput, StepError> {
+        let p = self.inner.params().clone();
+        let committed = match self.committed.take() {
+            Some(plan) => plan,
+            None if input.measured.is_finite() => {
+                Plan::brake(input.t_ns, input.measured.pos_world, input.measured.vel_world, p.acc_max_mps2)
+            }
+            None => return Err(StepError::NonFiniteState),
+        };
+        let committed = self.decide(round, input, committed);
+        let head = self.pending.back().map_or(&committed, |(_, plan)| plan).clone();
+        let t_branch = input.t_ns + self.robust.lead_rounds() * s_to_ns(p.h_s);
+        let at = head.sample(t_branch);
+        let obstacles = obstacle_plans(self.inner.id(), input.neighbours);
+        let neighbours: Vec<Neighbour<'_>> = obstacles.iter().map(|(id, plan)| Neighbour { id: *id, plan }).collect();
+        let measured = State { pos_world: at.pos_world, vel_world: at.vel_world };
+        let step_input = StepInput { t_ns: t_branch, measured, neighbours: &neighbours };
+        // The conflict check predicts with the previous plan; a proposal that turns into a
+        // neighbour is solved again with itself as the prediction, so the check sees it.
+        let mut guess = head;
+        let mut out;
+        let mut tries = 0;
+        let usable = loop {
+            self.inner.seed(guess);
+            out = self.inner.step(&step_input)?;
+            let usable = matches!(out.outcome, Outcome::Optimal | Outcome::ReducedAccuracy);
+            tries += 1;
+            if !usable || tries == RESOLVES || self.clear_of_known(&out.plan, input.neighbours) {
+                break usable;
+            }
+            guess = out.plan.clone();
+        };
+        if usable && !self.clear_of_known(&out.plan, input.neighbours) {
+            self.stats.precheck += 1;
+        } else if usable {
+            self.pending.push_back((round, out.plan.clone()));
+            self.stats.proposed += 1;
+        } else if let Outcome::Fallback { status, .. } = out.outcome {
+            self.stats.unsolved += 1;
+            out.outcome = Outcome::Fallback { status, action: FallbackAction::KeepPrevious };
+        }
+        let proposals = Proposals { sent_round: round, pending: self.pending.iter().cloned().collect() };
+        out.plan = committed.clone().with_proposals(proposals);
+        self.committed = Some(committed);
+        Ok(out)
+    }
+
+    /// The plan flown from this round on: the proposal due now if it passes the check,
+    /// else `committed` (and every outstanding proposal is dropped).
+    fn decide(&mut self, round: u64, input: &StepInput<'_>, committed: Plan) -> Plan {
+        let lead = self.robust.lead_rounds();
+        let Some(&(made, _)) = self.pending.front() else { return committed };
+        if made + lead < round {
+            self.pending.clear(); // a round was skipped: the chain no longer branches in time
+            return committed;
+        }
+        if made + lead > round {
+            return committed;
+        }
+        let Some((made, proposal)) = self.pending.pop_front() else { return committed };
+        match self.check(made, &proposal, input) {
+            Ok(()) => {
+                self.stats.committed += 1;
+                proposal
+            }
+            Err(Rejection::Conflict) => {
+                self.stats.conflicts += 1;
+                self.pending.clear();
+                committed
+            }
+            Err(Rejection::Unheard) => {
+                self.stats.unheard += 1;
+                self.pending.clear();
+                committed
+            }
+        }
+    }
+
+    /// The commit check of the proposal made in round `made`, against every neighbour.
+    fn check(&self, made: u64, proposal: &Plan, input: &StepInput<'_>) -> Result<(), Rejection> {
+        let p = self.inner.params();
+        let (me, r, z) = (self.inner.id(), check_radius_m(p), p.z_scale);
+        let from = proposal.t0_ns;
+        let clear = |other: &Plan| separated(proposal, other, from, r, z);
+        for nb in input.neighbours.iter().filter(|nb| nb.id != me) {
+            let obstacle = nb.plan.intent().and_then(|i| i.obstacle_m);
+            match (nb.plan.proposals(), obstacle) {
+                // Not in the protocol: a take-off, hold or landing the supervisor flies.
+                (None, Some(extra)) => {
+                    if !separated(proposal, nb.plan, from, r + extra.max(0.0), z) {
+                        return Err(Rejection::Conflict);
+                    }
+                }
+                (Some(q), _) if q.sent_round >= made => {
+                    let before = |(k, _): &&(u64, Plan)| *k < made || (*k == made && nb.id < me);
+                    if !clear(nb.plan) || !q.pending.iter().filter(before).all(|(_, plan)| clear(plan)) {
+                        return Err(Rejection::Conflict);
+                    }
+                }
+                (q, _) => {
+                    let heard = q.map(|q| q.sent_round);
+                    if self.may_come_near(made, proposal, nb.plan, heard) {
+                        return Err(Rejection::Unheard);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether `plan` keeps clear of every plan the neighbours have shared (a proposal that
+    /// does not would only fail its commit check, and take its successors with it).
+    fn clear_of_known(&self, plan: &Plan, neighbours: &[Neighbour<'_>]) -> bool {
+        let p = self.inner.params();
+        let (me, r, z) = (self.inner.id(), check_radius_m(p), p.z_scale);
+        neighbours.iter().filter(|nb| nb.id != me).all(|nb| {
+            let extra = nb.plan.intent().and_then(|i| i.obstacle_m).unwrap_or(0.0).max(0.0);
+            let pending = nb.plan.proposals().map_or(&[][..], |q| &q.pending[..]);
+            separated(plan, nb.plan, plan.t0_ns, r + extra, z)
+                && pending.iter().all(|(_, other)| separated(plan, other, plan.t0_ns, r, z))
+        })
+    }
+
+    /// Whether a neighbour last heard in round `heard` (`None`: never, in this protocol)
+    /// could come within `r_plan` of `proposal` with what it may have proposed since: each
+    /// of its plans moves at most `|v_max|` and lasts the horizon, branching off the plans
+    /// it had shared, so it stays within that reach of their bounding box.
+    fn may_come_near(&self, made: u64, proposal: &Plan, shared: &Plan, heard: Option<u64>) -> bool {
+        let Some(heard) = heard else { return true };
+        let p = self.inner.params();
+        let v = Vec3::new(p.vel_max_mps.x, p.vel_max_mps.y, p.vel_max_mps.z / p.z_scale).norm();
+        let unknown = made.saturating_sub(heard) as f64;
+        let reach = v * (unknown * p.h_s + p.horizon_s());
+        let mut plans = std::iter::once(shared)
+            .chain(shared.proposals().into_iter().flat_map(|q| q.pending.iter().map(|(_, p)| p)));
+        plans.any(|plan| box_distance(proposal.bounds_world(), plan.bounds_world(), p.z_scale) < p.r_plan_m() + reach)
+    }
+}
+
+/// The distance committed plans keep (m): `r_min` plus half the tracking margin. Proposals
+/// are planned `r_plan = r_min + margin` clear; the sampled check's own Lipschitz margin
+/// (about 1 cm) comes out of the other half.
+fn check_radius_m(p: &DmpcParams) -> f64 {
+    p.r_min_m + 0.5 * p.margin_m
+}
+
+/// Why a proposal was not committed.
+enum Rejection {
+    /// It conflicts with a plan a neighbour has committed or may commit first.
+    Conflict,
+    /// A neighbour that may come near was not heard from recently enough.
+    Unheard,
+}
+
+/// Every plan a neighbour may fly, as an obstacle for the proposal's QP: its committed plan
+/// and each outstanding proposal, each kept `r_plan` away in full (which of them it will fly
+/// is not known yet, so the avoidance cannot be shared half and half).
+fn obstacle_plans(me: DroneId, neighbours: &[Neighbour<'_>]) -> Vec<(DroneId, Plan)> {
+    let mut out = Vec::new();
+    for nb in neighbours.iter().filter(|nb| nb.id != me) {
+        let as_obstacle = |plan: &Plan| {
+            let intent = plan.intent().copied().unwrap_or(Intent {
+                goal_world: plan.position(0),
+                stuck: false,
+                obstacle_m: None,
+            });
+            let extra = intent.obstacle_m.unwrap_or(0.0).max(0.0);
+            plan.clone().without_proposals().with_intent(Intent { obstacle_m: Some(extra), ..intent })
+        };
+        out.push((nb.id, as_obstacle(nb.plan)));
+        for (_, plan) in nb.plan.proposals().map_or(&[][..], |q| &q.pending[..]) {
+            out.push((nb.id, as_obstacle(plan)));
+        }
+    }
+    out
+}
+
+/// A drone's controller: the poster's synchronous one, or the robust one.
+#[derive(Debug, Clone)]
+pub enum Controller {
+    /// [`DmpcController`]: safe when plans are shared every round without loss.
+    Synchronous(Box<DmpcController>),
+    /// [`RobustDmpc`]: safe under any delay and loss.
+    Robust(Box<RobustDmpc>),
+}
+
+impl Controller {
+    /// A controller for drone `id`: robust when `robust` is given.
+    pub fn new(
+        id: DroneId,
+        params: DmpcParams,
+        goal_world: Vec3,
+        robust: Option<RobustParams>,
+    ) -> Result<Self, StepError> {
+        Ok(match robust {
+            None => Controller::Synchronous(Box::new(DmpcController::new(id, params, goal_world)?)),
+            Some(r) => Controller::Robust(Box::new(RobustDmpc::new(id, params, goal_world, r)?)),
+        })
+    }
+
+    /// Run round `round` (see [`DmpcController::step`] and [`RobustDmpc::step`]).
+    pub fn step(&mut self, round: u64, input: &StepInput<'_>) -> Result<StepOutput, StepError> {
+        match self {
+            Controller::Synchronous(c) => c.step(input),
+            Controller::Robust(c) => c.step(round, input),
+        }
+    }
+
+    /// Adopt `plan` as the controller's own.
+    pub fn seed(&mut self, plan: Plan) {
+        match self {
+            Controller::Synchronous(c) => c.seed(plan),
+            Controller::Robust(c) => c.seed(plan),
+        }
+    }
+
+    /// Change the goal.
+    pub fn set_goal(&mut self, goal_world: Vec3) {
+        match self {
+            Controller::Synchronous(c) => c.set_goal(goal_world),
+            Controller::Robust(c) => c.set_goal(goal_world),
+        }
+    }
+}

@@ -1,0 +1,116 @@
+//! Exact-enough separation checks between two plans, for all time.
+//!
+//! Plans hold their end point after their end, so two plans are checked from a start time
+//! to the later of their ends and are then known for ever. Between samples `dt` apart, the
+//! (ellipsoidal) distance changes at most at the sum of the two speed bounds `v`, so a
+//! sampled distance of at least `r + v dt / 2` at every sample proves at least `r` at every
+//! instant in between (the distance is `v`-Lipschitz).
+
+use skein_types::Vec3;
+
+use crate::Plan;
+
+/// Sample spacing of [`separated`] (ns): 5 ms, a margin of about 1 cm at 1.5 m/s each.
+const CHECK_DT_NS: u64 = 5_000_000;
+
+/// The distance between two axis-aligned boxes in the metric `diag(1, 1, 1/z_scale)`.
+pub fn box_distance((alo, ahi): (Vec3, Vec3), (blo, bhi): (Vec3, Vec3), z_scale: f64) -> f64 {
+    let gap = |d: usize| (blo[d] - ahi[d]).max(alo[d] - bhi[d]).max(0.0);
+    Vec3::new(gap(0), gap(1), gap(2) / z_scale).norm()
+}
+
+/// The ellipsoidal distance `|diag(1, 1, 1/z_scale) d|`.
+fn scaled_norm(d: Vec3, z_scale: f64) -> f64 {
+    Vec3::new(d.x, d.y, d.z / z_scale).norm()
+}
+
+/// True when plans `a` and `b` stay at least `r_m` apart (ellipsoidal metric) at every
+/// instant from `from_ns` on (from the later start, when a plan starts after `from_ns`:
+/// before its start, a plan is not flown).
+pub fn separated(a: &Plan, b: &Plan, from_ns: u64, r_m: f64, z_scale: f64) -> bool {
+    if box_distance(a.bounds_world(), b.bounds_world(), z_scale) >= r_m {
+        return true;
+    }
+    let from = from_ns.max(a.t0_ns).max(b.t0_ns);
+    let end = a.end_ns().max(b.end_ns()).max(from);
+    let v = a.speed_bound(z_scale) + b.speed_bound(z_scale);
+    if !v.is_finite() {
+        return false;
+    }
+    let need = r_m + 0.5 * v * CHECK_DT_NS as f64 * 1e-9;
+    let mut t = from;
+    loop {
+        if scaled_norm(a.position(t) - b.position(t), z_scale) < need {
+            return false;
+        }
+        if t >= end {
+            return true;
+        }
+        t = (t + CHECK_DT_NS).min(end);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PlanSample;
+
+    fn at_rest(p: Vec3) -> PlanSample {
+        PlanSample { pos_world: p, vel_world: Vec3::zeros(), acc_world: Vec3::zeros() }
+    }
+
+    fn transfer(t0_ns: u64, from: Vec3, to: Vec3, s: f64) -> Plan {
+        Plan::transfer(t0_ns, at_rest(from), to, s).unwrap()
+    }
+
+    /// The smallest distance on a 0.1 ms grid: the truth the check is held to.
+    fn min_distance(a: &Plan, b: &Plan, from_ns: u64) -> f64 {
+        let end = a.end_ns().max(b.end_ns());
+        (from_ns..=end).step_by(100_000).map(|t| (a.position(t) - b.position(t)).norm()).fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn crossing_paths_are_caught_between_samples_and_parallel_ones_pass() {
+        // Two drones crossing the same point 1 ms apart in time: no sample needs to land
+        // on the crossing for the check to see it.
+        let a = transfer(0, Vec3::new(-1.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 1.0), 2.0);
+        let b = transfer(1_000_000, Vec3::new(0.0, -1.0, 1.0), Vec3::new(0.0, 1.0, 1.0), 2.0);
+        assert!(min_distance(&a, &b, 0) < 0.01);
+        assert!(!separated(&a, &b, 0, 0.25, 1.0));
+        let c = transfer(0, Vec3::new(-1.0, 0.5, 1.0), Vec3::new(1.0, 0.5, 1.0), 2.0);
+        assert!(separated(&a, &c, 0, 0.25, 1.0));
+        assert!(!separated(&a, &c, 0, 0.55, 1.0));
+    }
+
+    #[test]
+    fn a_pass_is_never_closer_than_r_and_a_plan_not_yet_started_is_ignored_before_its_start() {
+        // Random-ish pairs: whenever the check passes, the fine-grid minimum is at least r.
+        let mut passed = 0;
+        for k in 0..200u64 {
+            let f = |i: u64| ((k * 7919 + i * 104_729) % 1000) as f64 / 1000.0 * 2.0 - 1.0;
+            let a = transfer(0, Vec3::new(f(1), f(2), 1.0), Vec3::new(f(3), f(4), 1.0), 1.0 + f(5).abs());
+            let b = transfer(k * 1_000_000, Vec3::new(f(6), f(7), 1.0), Vec3::new(f(8), f(9), 1.0), 1.0);
+            if separated(&a, &b, 0, 0.3, 1.0) {
+                passed += 1;
+                assert!(min_distance(&a, &b, b.t0_ns) >= 0.3, "pair {k}");
+            }
+        }
+        assert!(passed > 20, "only {passed} pairs passed");
+        // b sits on a's start until it starts, after a has left.
+        let a = transfer(0, Vec3::new(0.0, 0.0, 1.0), Vec3::new(2.0, 0.0, 1.0), 1.0);
+        let b = transfer(2_000_000_000, Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0), 1.0);
+        assert!(separated(&a, &b, 0, 0.25, 1.0));
+        let b_now = transfer(0, Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 1.0, 1.0), 1.0);
+        assert!(!separated(&a, &b_now, 0, 0.25, 1.0));
+    }
+
+    #[test]
+    fn the_z_scale_stretches_vertical_distance() {
+        let a = transfer(0, Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, 1.0), 1.0);
+        let b = transfer(0, Vec3::new(0.0, 0.0, 1.4), Vec3::new(0.0, 0.0, 1.4), 1.0);
+        assert!(separated(&a, &b, 0, 0.3, 1.0));
+        assert!(!separated(&a, &b, 0, 0.3, 2.0));
+        let d = box_distance(a.bounds_world(), b.bounds_world(), 2.0);
+        assert!((d - 0.2).abs() < 1e-9, "{d}");
+    }
+}
