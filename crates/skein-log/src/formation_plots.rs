@@ -42,36 +42,49 @@ pub struct FormationPlotData {
     pub eps_m: Vec<f64>,
 }
 
-/// One line chart, drawn to both backends.
-struct Chart {
-    file: String,
-    caption: String,
-    x_desc: String,
-    y_desc: String,
-    series: Vec<(String, Vec<(f64, f64)>)>,
+/// One line chart, drawn to both backends (PNG and SVG) by [`write_line_charts`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LineChart {
+    /// File stem.
+    pub file: String,
+    /// Title.
+    pub caption: String,
+    /// X axis label.
+    pub x_desc: String,
+    /// Y axis label.
+    pub y_desc: String,
+    /// `(legend label, points)` per line.
+    pub series: Vec<(String, Vec<(f64, f64)>)>,
     /// Fixed y range (else from the data, from 0).
-    y_range: Option<(f64, f64)>,
+    pub y_range: Option<(f64, f64)>,
 }
+
+type Chart = LineChart;
 
 /// Write, into `dir`, `<name>_error`, `<name>_pair_errors` and `<name>_degradation` for every run
 /// and `error_all` (every run's `e(k)`), each as `.png` and `.svg`; returns the files written.
 pub fn write_formation_plots(runs: &[FormationPlotData], dir: &Path) -> Result<Vec<PathBuf>, LogError> {
+    write_line_charts(&charts(runs), dir)
+}
+
+/// Write each chart into `dir` as `<file>.png` and `<file>.svg`; returns the files written.
+pub fn write_line_charts(charts: &[LineChart], dir: &Path) -> Result<Vec<PathBuf>, LogError> {
     std::fs::create_dir_all(dir).map_err(|e| LogError::Io(dir.display().to_string(), e.to_string()))?;
     // Registering twice is harmless; failing means the shipped font is corrupt.
     register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| LogError::Missing("a usable plot font".into()))?;
     let mut written = Vec::new();
-    for chart in charts(runs) {
-        let png = dir.join(format!("{}.png", chart.file));
-        let svg = dir.join(format!("{}.svg", chart.file));
+    for chart in charts {
+        let png = dir.join(format!("{}.png", file_stem(&chart.file)));
+        let svg = dir.join(format!("{}.svg", file_stem(&chart.file)));
         let err = |p: &Path, e: String| LogError::Io(p.display().to_string(), e);
         {
             let area = BitMapBackend::new(&png, (1200, 800)).into_drawing_area();
-            draw(&chart, &area).map_err(|e| err(&png, e))?;
+            draw(chart, &area).map_err(|e| err(&png, e))?;
             area.present().map_err(|e| err(&png, e.to_string()))?;
         }
         {
             let area = SVGBackend::new(&svg, (1200, 800)).into_drawing_area();
-            draw(&chart, &area).map_err(|e| err(&svg, e))?;
+            draw(chart, &area).map_err(|e| err(&svg, e))?;
             area.present().map_err(|e| err(&svg, e.to_string()))?;
         }
         written.extend([png, svg]);

@@ -16,13 +16,17 @@ pub struct StateRecord {
     pub vel: [f64; 3],
 }
 
-/// Which plan a drone had from a neighbour: the neighbour and the plan's start time.
+/// Which plan a drone had from a neighbour: the neighbour, the plan's start time, and the
+/// round the message was sent in when it carried one (robust sharing).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PlanRef {
     /// Neighbour index.
     pub drone: u32,
     /// The plan's `t0_ns`.
     pub t0_ns: u64,
+    /// The round the neighbour sent it in (robust sharing only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sent_round: Option<u64>,
 }
 
 /// A collision constraint active in a round.

@@ -4,7 +4,8 @@
 //! to the later of their ends and are then known for ever. Between samples `dt` apart, the
 //! (ellipsoidal) distance changes at most at the sum of the two speed bounds `v`, so a
 //! sampled distance of at least `r + v dt / 2` at every sample proves at least `r` at every
-//! instant in between (the distance is `v`-Lipschitz).
+//! instant in between (the distance is `v`-Lipschitz). Where the plans are far apart the
+//! check steps further: a distance `d` cannot fall below `r` sooner than `(d - r) / v`.
 
 use skein_types::Vec3;
 
@@ -37,16 +38,21 @@ pub fn separated(a: &Plan, b: &Plan, from_ns: u64, r_m: f64, z_scale: f64) -> bo
     if !v.is_finite() {
         return false;
     }
-    let need = r_m + 0.5 * v * CHECK_DT_NS as f64 * 1e-9;
+    let dt_s = CHECK_DT_NS as f64 * 1e-9;
+    let need = r_m + 0.5 * v * dt_s;
     let mut t = from;
     loop {
-        if scaled_norm(a.position(t) - b.position(t), z_scale) < need {
+        let d = scaled_norm(a.position(t) - b.position(t), z_scale);
+        if d < need {
             return false;
         }
         if t >= end {
             return true;
         }
-        t = (t + CHECK_DT_NS).min(end);
+        // The distance cannot fall below r_m sooner than (d - r_m) / v from here; closer
+        // than that, the next sample 5 ms on bounds the gap from both sides.
+        let skip_s = if v > 0.0 { ((d - r_m) / v).max(dt_s) } else { f64::INFINITY };
+        t = t.saturating_add((skip_s * 1e9).min(1e18) as u64).min(end);
     }
 }
 

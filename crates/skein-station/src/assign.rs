@@ -99,7 +99,7 @@ mod tests {
     fn the_auction_over_a_lossy_delayed_bus_finds_the_optimum_of_a_swap() {
         let starts: Vec<Vec3> = (0..10).map(|i| Vec3::new(f64::from(i) * 0.5, 0.0, 1.0)).collect();
         let goals: Vec<Vec3> = starts.iter().rev().map(|p| p + Vec3::new(0.0, 1.0, 0.0)).collect();
-        let bus = BusConfig { delay_rounds: 2, drop_prob: 0.3 };
+        let bus = BusConfig { delay_rounds: 2, drop_prob: 0.3, ..BusConfig::default() };
         let a = assign(Method::Auction, &starts, &goals, 1e-4, bus, 7).unwrap();
         let stats = a.auction.unwrap();
         assert!(a.cost_ratio() <= 1.0 + 1e-3, "{a:?}");

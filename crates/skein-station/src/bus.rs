@@ -1,10 +1,12 @@
 //! The in-process prediction bus: how drone tasks share plans, with delay and loss.
 //!
 //! Channel model of the report (eq. 4.6): a message sent in round k arrives in round
-//! `k + 1 + delay` (the synchronous algorithm's own one-round lag plus `delay` rounds) or is
-//! lost with probability `drop_prob`, independently per message (sender, receiver, round).
-//! Loss draws come from a hash of `(seed, round, sender, receiver)`, so the outcome does not
-//! depend on the order tasks finish in. Each receiver keeps the latest plan from each sender.
+//! `k + 1 + d` (the synchronous algorithm's own one-round lag plus a delay `d`) or is lost
+//! with probability `drop_prob`, independently per message (sender, receiver, round). The
+//! delay is `delay_rounds`, plus Gaussian jitter of `delay_std_rounds` (rounded, never
+//! negative), so messages can overtake each other. Loss and jitter draws come from a hash of
+//! `(seed, round, sender, receiver)`, so the outcome does not depend on the order tasks
+//! finish in. Each receiver keeps the most recently *sent* message from each sender.
 
 use std::{collections::VecDeque, sync::Arc};
 
@@ -24,52 +26,64 @@ pub struct BusStats {
     pub delivered: u64,
 }
 
+/// A queued message: due round, `(sent round, sequence)`, sender, receiver, payload.
+type Queued<M> = (u64, (u64, u64), usize, usize, Arc<M>);
+
 /// Delayed, lossy, deterministic all-to-all bus carrying `M` (plans; assignment claims).
 #[derive(Debug)]
 pub struct Bus<M = Plan> {
     cfg: BusConfig,
     seed: u64,
-    pending: VecDeque<(u64, usize, usize, Arc<M>)>,
-    latest: Vec<Vec<Option<Arc<M>>>>,
+    seq: u64,
+    pending: VecDeque<Queued<M>>,
+    latest: Vec<Vec<Option<((u64, u64), Arc<M>)>>>,
     stats: BusStats,
 }
 
 impl<M> Bus<M> {
     /// Bus for `n` drones.
     pub fn new(n: usize, cfg: BusConfig, seed: u64) -> Self {
-        Self { cfg, seed, pending: VecDeque::new(), latest: vec![vec![None; n]; n], stats: BusStats::default() }
+        let latest = (0..n).map(|_| (0..n).map(|_| None).collect()).collect();
+        Self { cfg, seed, seq: 0, pending: VecDeque::new(), latest, stats: BusStats::default() }
     }
 
     /// Send `from`'s message of round `round` to every other drone.
     pub fn publish(&mut self, round: u64, from: usize, plan: Arc<M>) {
-        let due = round + 1 + u64::from(self.cfg.delay_rounds);
+        self.seq += 1;
         for to in 0..self.latest.len() {
             if to == from {
                 continue;
             }
             self.stats.sent += 1;
-            if self.cfg.drop_prob > 0.0 && unit_hash(self.seed, round, from, to) < self.cfg.drop_prob {
+            if lost(&self.cfg, self.seed, round, from, to) {
                 self.stats.dropped += 1;
                 continue;
             }
-            self.pending.push_back((due, from, to, plan.clone()));
+            let due = due_round(&self.cfg, self.seed, round, from, to);
+            let at = self.pending.partition_point(|m| m.0 <= due);
+            self.pending.insert(at, (due, (round, self.seq), from, to, plan.clone()));
         }
     }
 
     /// Put `from`'s message in every other inbox now, bypassing delay and loss (initial state).
     pub fn seed(&mut self, from: usize, plan: Arc<M>) {
+        self.seq += 1;
         for (to, inbox) in self.latest.iter_mut().enumerate() {
             if to != from {
-                inbox[from] = Some(plan.clone());
+                inbox[from] = Some(((0, self.seq), plan.clone()));
             }
         }
     }
 
-    /// Deliver every message due by `round`.
+    /// Deliver every message due by `round`; a message sent before the one a receiver
+    /// already holds (it was overtaken) is delivered but not kept.
     pub fn advance(&mut self, round: u64) {
         while self.pending.front().is_some_and(|m| m.0 <= round) {
-            if let Some((_, from, to, plan)) = self.pending.pop_front() {
-                self.latest[to][from] = Some(plan);
+            if let Some((_, stamp, from, to, plan)) = self.pending.pop_front() {
+                let slot = &mut self.latest[to][from];
+                if slot.as_ref().is_none_or(|(held, _)| *held <= stamp) {
+                    *slot = Some((stamp, plan));
+                }
                 self.stats.delivered += 1;
             }
         }
@@ -80,7 +94,7 @@ impl<M> Bus<M> {
         self.latest[to]
             .iter()
             .enumerate()
-            .filter_map(|(from, p)| p.as_ref().map(|p| (DroneId(from as u32), p.clone())))
+            .filter_map(|(from, p)| p.as_ref().map(|(_, p)| (DroneId(from as u32), p.clone())))
             .collect()
     }
 
@@ -91,8 +105,26 @@ impl<M> Bus<M> {
 
     /// The latest message received by `to` from each other drone, by sender index.
     pub fn latest(&self, to: usize) -> impl Iterator<Item = (usize, &M)> {
-        self.latest[to].iter().enumerate().filter_map(|(from, m)| m.as_deref().map(|m| (from, m)))
+        self.latest[to].iter().enumerate().filter_map(|(from, m)| m.as_ref().map(|(_, m)| (from, m.as_ref())))
     }
+}
+
+/// Whether the message of `round` from `from` to `to` is lost.
+fn lost(cfg: &BusConfig, seed: u64, round: u64, from: usize, to: usize) -> bool {
+    cfg.drop_prob > 0.0 && unit_hash(seed, round, from, to) < cfg.drop_prob
+}
+
+/// The round the message of `round` from `from` to `to` arrives in (eq. 4.6).
+fn due_round(cfg: &BusConfig, seed: u64, round: u64, from: usize, to: usize) -> u64 {
+    let mut delay = f64::from(cfg.delay_rounds);
+    if cfg.delay_std_rounds > 0.0 {
+        // Box-Muller from two more draws on the same message.
+        let u1 = unit_hash(seed ^ 0xD1B5_4A32_D192_ED03, round, from, to).max(1e-300);
+        let u2 = unit_hash(seed ^ 0x8CB9_2BA7_2F3D_8DD7, round, from, to);
+        let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        delay = (delay + cfg.delay_std_rounds * z).round().max(0.0);
+    }
+    round + 1 + delay as u64
 }
 
 /// The [`Bus`]'s channel for small messages that every drone sends every round (assignment
@@ -121,7 +153,8 @@ impl<M: Copy> LazyBus<M> {
 
     /// `from` sends `m` in `round` to every other drone.
     pub fn publish(&mut self, round: u64, from: usize, m: M) {
-        let keep = u64::from(self.cfg.delay_rounds) + 1 + LAZY_HISTORY;
+        let jitter = (4.0 * self.cfg.delay_std_rounds).ceil() as u64;
+        let keep = u64::from(self.cfg.delay_rounds) + jitter + 1 + LAZY_HISTORY;
         let q = &mut self.sent[from];
         q.push_back((round, m));
         while q.front().is_some_and(|(r, _)| r + keep < round) {
@@ -135,15 +168,15 @@ impl<M: Copy> LazyBus<M> {
         self.round = round;
     }
 
-    /// What `to` holds from `from` now: the latest message sent by `round - 1 - delay` that
-    /// was not lost on its way to `to` (the [`Bus`] would have delivered exactly this one).
+    /// What `to` holds from `from` now: the most recently sent message that has arrived
+    /// and was not lost on its way to `to` (the [`Bus`] would have kept exactly this one).
     pub fn latest(&self, to: usize, from: usize) -> Option<&M> {
-        let due = self.round.checked_sub(1 + u64::from(self.cfg.delay_rounds))?;
+        let (cfg, seed, now) = (&self.cfg, self.seed, self.round);
         self.sent[from]
             .iter()
             .rev()
-            .filter(|(r, _)| *r <= due)
-            .find(|(r, _)| !(self.cfg.drop_prob > 0.0 && unit_hash(self.seed, *r, from, to) < self.cfg.drop_prob))
+            .filter(|(r, _)| due_round(cfg, seed, *r, from, to) <= now)
+            .find(|(r, _)| !lost(cfg, seed, *r, from, to))
             .map(|(_, m)| m)
     }
 
@@ -195,7 +228,7 @@ mod tests {
 
     #[test]
     fn delivers_after_one_round_plus_the_delay() {
-        let mut bus: Bus = Bus::new(3, BusConfig { delay_rounds: 2, drop_prob: 0.0 }, 7);
+        let mut bus: Bus = Bus::new(3, BusConfig { delay_rounds: 2, drop_prob: 0.0, ..BusConfig::default() }, 7);
         bus.publish(0, 1, plan(0));
         for r in 0..3 {
             bus.advance(r);
@@ -210,7 +243,7 @@ mod tests {
 
     #[test]
     fn loss_rate_matches_the_probability_and_is_reproducible() {
-        let cfg = BusConfig { delay_rounds: 0, drop_prob: 0.05 };
+        let cfg = BusConfig { delay_rounds: 0, drop_prob: 0.05, ..BusConfig::default() };
         let run = |seed| {
             let mut bus: Bus = Bus::new(10, cfg, seed);
             for r in 0..2000 {
@@ -230,7 +263,7 @@ mod tests {
 
     #[test]
     fn the_lazy_bus_delivers_what_the_bus_delivers() {
-        let cfg = BusConfig { delay_rounds: 2, drop_prob: 0.4 };
+        let cfg = BusConfig { delay_rounds: 2, drop_prob: 0.4, ..BusConfig::default() };
         let (mut bus, mut lazy) = (Bus::<u64>::new(5, cfg, 9), LazyBus::<u64>::new(5, cfg, 9));
         for round in 0..200 {
             bus.advance(round);
@@ -247,6 +280,30 @@ mod tests {
             }
         }
         assert_eq!(bus.stats().sent, lazy.stats().sent);
+    }
+
+    #[test]
+    fn jittered_delays_follow_the_gaussian_and_the_newest_message_is_kept() {
+        let cfg = BusConfig { delay_rounds: 2, delay_std_rounds: 1.0, drop_prob: 0.0 };
+        let delays: Vec<f64> = (0..4000).map(|r| (due_round(&cfg, 5, r, 0, 1) - r - 1) as f64).collect();
+        let mean = delays.iter().sum::<f64>() / delays.len() as f64;
+        let var = delays.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / delays.len() as f64;
+        // N(2, 1) rounded and clamped at 0: mean about 2.01, variance about 1.04.
+        assert!((mean - 2.0).abs() < 0.08 && (var - 1.08).abs() < 0.15, "mean {mean}, variance {var}");
+        assert!(delays.windows(2).any(|w| w[1] + 1.0 < w[0]), "some messages overtake others");
+        let mut bus: Bus<u64> = Bus::new(2, cfg, 5);
+        let mut lazy: LazyBus<u64> = LazyBus::new(2, cfg, 5);
+        for round in 0..300 {
+            bus.advance(round);
+            lazy.advance(round);
+            let held = bus.latest(1).next().map(|(_, m)| *m);
+            assert_eq!(held, lazy.latest(1, 0).copied(), "round {round}");
+            if let Some(m) = held {
+                assert!(m < round, "round {round} holds {m}");
+            }
+            bus.publish(round, 0, Arc::new(round));
+            lazy.publish(round, 0, round);
+        }
     }
 
     #[test]

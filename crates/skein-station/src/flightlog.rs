@@ -277,7 +277,15 @@ impl FlightObserver for FlightLog {
                 .map(|d| DroneRound {
                     drone: d.drone as u32,
                     measured: state(&d.measured),
-                    inbox: d.inbox.iter().map(|(id, p)| PlanRef { drone: id.0, t0_ns: p.t0_ns }).collect(),
+                    inbox: d
+                        .inbox
+                        .iter()
+                        .map(|(id, p)| PlanRef {
+                            drone: id.0,
+                            t0_ns: p.t0_ns,
+                            sent_round: p.proposals().map(|q| q.sent_round),
+                        })
+                        .collect(),
                     plan: d.plan.clone(),
                     outcome: outcome_name(d.outcome),
                     step_us: d.step_us,

@@ -13,6 +13,7 @@ pub mod bench_links;
 pub mod bench_logging;
 pub mod bench_mocap;
 pub mod bench_qp;
+pub mod bench_robustness;
 pub mod bus;
 pub mod clock;
 pub mod config;

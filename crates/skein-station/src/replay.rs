@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 
 use skein_log::{LogError, records::StartRecord, topics};
-use skein_mpc::{DmpcController, Neighbour, Plan, PlanRecord, StepError, StepInput};
+use skein_mpc::{Controller, Neighbour, Plan, PlanRecord, StepError, StepInput};
 use skein_types::{DroneId, State, Vec3};
 
 use crate::{config::FlightConfig, flightlog::outcome_name, report::LoggedFlight};
@@ -81,15 +81,18 @@ pub fn check(flight: &LoggedFlight, cfg: &FlightConfig) -> Result<(u64, Option<D
     }
     let start: StartRecord =
         flight.log.topic(topics::START).next().ok_or_else(|| LogError::Missing("/start record".into()))?.decode()?;
+    let robust = cfg.bus.robust_params(&cfg.mpc.robust);
     let mut ctrls = cfg
         .drones
         .iter()
         .enumerate()
-        .map(|(i, d)| DmpcController::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world))
+        .map(|(i, d)| Controller::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world, robust))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut plans: HashMap<(u32, u64), Plan> = HashMap::new();
+    // Plans by sender, start time and (robust sharing) the round they were sent in.
+    let key = |drone: u32, p: &Plan| (drone, p.t0_ns, p.proposals().map(|q| q.sent_round));
+    let mut plans: HashMap<(u32, u64, Option<u64>), Plan> = HashMap::new();
     for (i, (c, p)) in ctrls.iter_mut().zip(start.plans).enumerate() {
-        plans.insert((i as u32, p.t0_ns), p.clone());
+        plans.insert(key(i as u32, &p), p.clone());
         c.seed(p);
     }
     let mut checked = 0;
@@ -100,7 +103,7 @@ pub fn check(flight: &LoggedFlight, cfg: &FlightConfig) -> Result<(u64, Option<D
             }
         }
         for s in &round.shared {
-            plans.insert((s.drone, s.plan.t0_ns), s.plan.clone());
+            plans.insert(key(s.drone, &s.plan), s.plan.clone());
         }
         let mut made = Vec::with_capacity(round.drones.len());
         for d in &round.drones {
@@ -109,7 +112,7 @@ pub fn check(flight: &LoggedFlight, cfg: &FlightConfig) -> Result<(u64, Option<D
             };
             let mut neighbours = Vec::with_capacity(d.inbox.len());
             for r in &d.inbox {
-                let plan = plans.get(&(r.drone, r.t0_ns)).ok_or(ReplayError::MissingPlan {
+                let plan = plans.get(&(r.drone, r.t0_ns, r.sent_round)).ok_or(ReplayError::MissingPlan {
                     round: round.round,
                     drone: d.drone,
                     of: r.drone,
@@ -118,7 +121,7 @@ pub fn check(flight: &LoggedFlight, cfg: &FlightConfig) -> Result<(u64, Option<D
                 neighbours.push(Neighbour { id: DroneId(r.drone), plan });
             }
             let measured = State { pos_world: Vec3::from(d.measured.pos), vel_world: Vec3::from(d.measured.vel) };
-            let out = ctrl.step(&StepInput { t_ns: round.t_ns, measured, neighbours: &neighbours })?;
+            let out = ctrl.step(round.round, &StepInput { t_ns: round.t_ns, measured, neighbours: &neighbours })?;
             let name = cfg.drones.get(d.drone as usize).map_or_else(|| d.drone.to_string(), |c| c.name.clone());
             if let Some(what) = difference(&out.plan, &d.plan, &outcome_name(out.outcome), &d.outcome) {
                 return Ok((checked, Some(Divergence { round: round.round, drone: name, what })));
@@ -127,7 +130,7 @@ pub fn check(flight: &LoggedFlight, cfg: &FlightConfig) -> Result<(u64, Option<D
             made.push((d.drone, out.plan));
         }
         for (i, p) in made {
-            plans.insert((i, p.t0_ns), p);
+            plans.insert(key(i, &p), p);
         }
     }
     Ok((checked, None))

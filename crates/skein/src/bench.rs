@@ -109,6 +109,51 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value = BENCH_CONFIG)]
         config: PathBuf,
     },
+    /// Collision avoidance under delay and loss: the robust controller beside the synchronous
+    /// one, every delay (constant and Gaussian, eq. 4.6) and loss, SITL flights judged on
+    /// ground truth: colliding pairs, closest approach, drones arrived, transition time.
+    /// Writes plots; build with `--release`.
+    Robustness {
+        /// Delays (rounds of h beyond the synchronous one).
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![0, 1, 2, 3])]
+        delays: Vec<u32>,
+        /// Delay kinds: constant, gaussian (sigma 1 round, as Table 4.3).
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values = ["constant", "gaussian"])]
+        kinds: Vec<String>,
+        /// Loss probabilities.
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![0.0, 0.1, 0.3])]
+        loss: Vec<f64>,
+        /// Seeds per case: 1..=N.
+        #[arg(long, default_value_t = 20)]
+        seeds: u64,
+        /// Controllers: robust, synchronous.
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values = ["robust", "synchronous"])]
+        controllers: Vec<String>,
+        /// Scenarios: poster-10 (the poster's swap), transitions (random, Luis & Schoellig's cube).
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values = ["poster-10", "transitions"])]
+        scenarios: Vec<String>,
+        /// Drones of the transitions scenario.
+        #[arg(long, default_value_t = 20)]
+        transition_agents: usize,
+        /// Longest flight (s).
+        #[arg(long, default_value_t = 60.0)]
+        deadline: f64,
+        /// Flights at once [default: one per core].
+        #[arg(long)]
+        threads: Option<usize>,
+        /// The poster scenario's config.
+        #[arg(long, default_value = crate::bench_robustness::POSTER)]
+        poster_config: PathBuf,
+        /// The transition benchmark's template.
+        #[arg(long, default_value = BENCH_CONFIG)]
+        config: PathBuf,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the plots (PNG and SVG) into this directory.
+        #[arg(long, default_value = crate::bench_robustness::PLOTS)]
+        plots: PathBuf,
+    },
     /// The QP solvers side by side: record every QP the controllers solve in transition
     /// flights (a fixture file), then solve each with skein-qp's active set and with clarabel:
     /// solve times, and agreement (objective, constraints, active set).
@@ -233,6 +278,35 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
         BenchCmd::Transitions { agents, trials, seed, json, config } => {
             transitions(&config, &agents, trials, seed, json.as_deref())
         }
+        BenchCmd::Robustness {
+            delays,
+            kinds,
+            loss,
+            seeds,
+            controllers,
+            scenarios,
+            transition_agents,
+            deadline,
+            threads,
+            poster_config,
+            config,
+            json,
+            plots,
+        } => crate::bench_robustness::robustness(&crate::bench_robustness::RobustnessArgs {
+            delays: &delays,
+            kinds: &kinds,
+            losses: &loss,
+            seeds,
+            controllers: &controllers,
+            scenarios: &scenarios,
+            poster: &poster_config,
+            transitions: &config,
+            agents: transition_agents,
+            deadline_s: deadline,
+            threads,
+            json: json.as_deref(),
+            plots: &plots,
+        }),
         BenchCmd::FormationLinks { configs, seeds, transports, json } => {
             crate::bench_formation_links::formation_links(&configs, seeds, &transports, json.as_deref())
         }

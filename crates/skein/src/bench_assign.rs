@@ -29,7 +29,7 @@ pub(crate) fn assignment(a: &AssignArgs<'_>) -> Result<()> {
     if a.agents.iter().any(|n| !(1..=5000).contains(n)) {
         bail!("--agents: each size in 1..=5000");
     }
-    let bus = BusConfig { delay_rounds: a.delay, drop_prob: a.loss };
+    let bus = BusConfig { delay_rounds: a.delay, drop_prob: a.loss, ..BusConfig::default() };
     let bar = indicatif::ProgressBar::new((a.agents.len() * 2 + 3 + 3 * a.trials) as u64);
     let quiet = tracing::subscriber::NoSubscriber::default();
     let r = tracing::subscriber::with_default(quiet, || -> Result<AssignmentBench> {

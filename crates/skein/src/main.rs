@@ -19,6 +19,7 @@ mod bench_formation;
 mod bench_formation_links;
 mod bench_garbage;
 mod bench_qp;
+mod bench_robustness;
 mod formation;
 mod report_cmd;
 mod shipped;

@@ -10,6 +10,9 @@ pub struct BusConfig {
     /// Extra communication delay (rounds). 0: a plan shared at the end of round k is used
     /// in round k + 1 (the synchronous algorithm's own lag); d: in round k + 1 + d.
     pub delay_rounds: u32,
+    /// Gaussian jitter of the delay (rounds, the report's eq. 4.6): each message is
+    /// delayed by `delay_rounds + N(0, delay_std_rounds^2)` rounds, rounded and at least 0.
+    pub delay_std_rounds: f64,
     /// Probability that a message is lost.
     pub drop_prob: f64,
 }
@@ -18,13 +21,43 @@ impl BusConfig {
     /// Check every key against its documented range.
     pub fn check(&self, c: &mut Checks) {
         c.count("delay_rounds", u64::from(self.delay_rounds), 0, 1000);
+        c.range("delay_std_rounds", self.delay_std_rounds, 0.0, 100.0);
         c.range("drop_prob", self.drop_prob, 0.0, 1.0);
+    }
+
+    /// True when messages can arrive late or not at all.
+    pub fn is_lossy_or_late(&self) -> bool {
+        self.delay_rounds > 0 || self.delay_std_rounds > 0.0 || self.drop_prob > 0.0
+    }
+
+    /// The robust controller's settings for this bus, or `None` for the synchronous one
+    /// (`[mpc.robust] sharing`; `auto`: robust exactly when [`Self::is_lossy_or_late`]).
+    /// Unset rounds follow the bus: the delay bound is the delay plus twice the jitter
+    /// (rounded up), the loss wait the fewest rounds with `drop_prob^(rounds + 1) <= 1 %`.
+    pub fn robust_params(&self, r: &skein_mpc::RobustConfig) -> Option<skein_mpc::RobustParams> {
+        use skein_mpc::Sharing;
+        let robust = match r.sharing {
+            Sharing::Auto => self.is_lossy_or_late(),
+            Sharing::Synchronous => false,
+            Sharing::Robust => true,
+        };
+        let jitter = (2.0 * self.delay_std_rounds).ceil() as u32;
+        let delay_bound_rounds = r.delay_bound_rounds.unwrap_or(self.delay_rounds + jitter);
+        let loss_wait_rounds = r
+            .loss_wait_rounds
+            .unwrap_or_else(|| (0..32u32).find(|w| self.drop_prob.powi(*w as i32 + 1) <= 0.01 + 1e-12).unwrap_or(32));
+        robust.then_some(skein_mpc::RobustParams {
+            delay_bound_rounds,
+            loss_wait_rounds,
+            horizon_steps: r.horizon_steps,
+            n_ctrl: r.n_ctrl,
+        })
     }
 }
 
 impl Default for BusConfig {
     fn default() -> Self {
-        Self { delay_rounds: 0, drop_prob: 0.0 }
+        Self { delay_rounds: 0, delay_std_rounds: 0.0, drop_prob: 0.0 }
     }
 }
 

@@ -27,7 +27,7 @@ use std::sync::{Arc, mpsc as std_mpsc};
 use skein_estimate::TrackEvent;
 use skein_link::{Command, Link, LinkStats, Telemetry};
 use skein_mocap::{MocapError, MocapSource};
-use skein_mpc::{DmpcController, Plan, StepError};
+use skein_mpc::{Controller, Plan, StepError};
 use skein_supervisor::{BatteryLevel, DroneState, Reason, Request, Severity, Transition};
 use skein_types::{Clock, DroneId, State, Vec3, ellipsoidal_distance, s_to_ns};
 
@@ -245,7 +245,8 @@ impl Swarm {
         let now = clock.now_ns();
         let mut drones = Vec::with_capacity(cfg.drones.len());
         for (i, (d, link)) in cfg.drones.iter().zip(links).enumerate() {
-            let ctrl = DmpcController::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world)
+            let robust = cfg.bus.robust_params(&cfg.mpc.robust);
+            let ctrl = Controller::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world, robust)
                 .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
             drones.push(Drone::new(&cfg, i, link, spawn_controller(ctrl), now));
         }

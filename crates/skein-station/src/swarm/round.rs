@@ -4,7 +4,7 @@
 
 use std::{sync::Arc, time::Instant};
 
-use skein_mpc::{ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, Plan, StepError, StepInput};
+use skein_mpc::{ActiveConstraint, Controller, FallbackAction, Neighbour, Outcome, Plan, StepError, StepInput};
 use skein_supervisor::{DroneState, Reason, Request};
 use skein_types::{DroneId, State};
 use tokio::sync::mpsc;
@@ -20,7 +20,7 @@ pub(crate) enum TaskMsg {
     /// Fly to this goal from now on (re-assigned in flight).
     Goal(skein_types::Vec3),
     /// Run a round.
-    Round { t_ns: u64, measured: State, inbox: Vec<(DroneId, Arc<Plan>)> },
+    Round { round: u64, t_ns: u64, measured: State, inbox: Vec<(DroneId, Arc<Plan>)> },
 }
 
 /// A controller step's result: plan, outcome, active constraints, near-term slack, and the
@@ -37,12 +37,12 @@ pub(crate) struct RoundOutput {
 }
 
 /// Spawn the task that owns one controller; it solves each round it is handed.
-pub(crate) fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<TaskMsg>, mpsc::Receiver<RoundOutput>) {
+pub(crate) fn spawn_controller(mut ctrl: Controller) -> (mpsc::Sender<TaskMsg>, mpsc::Receiver<RoundOutput>) {
     let (in_tx, mut in_rx) = mpsc::channel::<TaskMsg>(4);
     let (out_tx, out_rx) = mpsc::channel::<RoundOutput>(1);
     tokio::spawn(async move {
         while let Some(msg) = in_rx.recv().await {
-            let (t_ns, measured, inbox) = match msg {
+            let (round, t_ns, measured, inbox) = match msg {
                 TaskMsg::Seed(plan) => {
                     ctrl.seed(plan.as_ref().clone());
                     continue;
@@ -51,12 +51,12 @@ pub(crate) fn spawn_controller(mut ctrl: DmpcController) -> (mpsc::Sender<TaskMs
                     ctrl.set_goal(goal_world);
                     continue;
                 }
-                TaskMsg::Round { t_ns, measured, inbox } => (t_ns, measured, inbox),
+                TaskMsg::Round { round, t_ns, measured, inbox } => (round, t_ns, measured, inbox),
             };
             let neighbours: Vec<Neighbour<'_>> =
                 inbox.iter().map(|(id, plan)| Neighbour { id: *id, plan: plan.as_ref() }).collect();
             let started = Instant::now();
-            let result = ctrl.step(&StepInput { t_ns, measured, neighbours: &neighbours });
+            let result = ctrl.step(round, &StepInput { t_ns, measured, neighbours: &neighbours });
             let step_us = started.elapsed().as_secs_f64() * 1e6;
             let result = result.map(|o| (Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m, o.qps));
             if out_tx.send(RoundOutput { result, step_us }).await.is_err() {
@@ -122,8 +122,11 @@ impl Swarm {
     ) {
         let shared = self.share_obstacles(round, t_ns);
         self.bus.advance(round);
-        let outputs =
-            if self.formation.is_some() { self.formation_round(t_ns, obs) } else { self.dmpc_round(t_ns, obs).await };
+        let outputs = if self.formation.is_some() {
+            self.formation_round(t_ns, obs)
+        } else {
+            self.dmpc_round(round, t_ns, obs).await
+        };
         for (i, _, _, (plan, outcome, _, slack, _), step_us) in &outputs {
             report.step_us.push(*step_us);
             report.max_slack_m = report.max_slack_m.max(*slack);
@@ -167,7 +170,7 @@ impl Swarm {
     }
 
     /// The flying drones' controllers, stepped in parallel against what the bus delivered.
-    async fn dmpc_round(&mut self, t_ns: u64, obs: &mut dyn FlightObserver) -> Vec<Solved> {
+    async fn dmpc_round(&mut self, round: u64, t_ns: u64, obs: &mut dyn FlightObserver) -> Vec<Solved> {
         let mut inputs = Vec::new();
         for i in 0..self.drones.len() {
             if self.drones[i].sup.state() != DroneState::Flying {
@@ -176,7 +179,7 @@ impl Swarm {
             let est = self.mocap.estimate(i, t_ns);
             let measured = self.drones[i].measured(t_ns, est.as_ref());
             let inbox = self.bus.inbox(i);
-            let msg = TaskMsg::Round { t_ns, measured, inbox: inbox.clone() };
+            let msg = TaskMsg::Round { round, t_ns, measured, inbox: inbox.clone() };
             if self.drones[i].tx.send(msg).await.is_ok() {
                 inputs.push((i, measured, inbox));
             } else {
