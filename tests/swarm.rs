@@ -68,3 +68,39 @@ fn the_poster_flight_is_the_same_with_either_qp_solver() {
     assert!((ta - tc).abs() <= 0.011, "transition {ta} s vs {tc} s");
     assert!((a.min_distance_m - c.min_distance_m).abs() < 2e-3, "{} vs {}", a.min_distance_m, c.min_distance_m);
 }
+
+/// The poster's swap over a bus with `bus` (a `[bus]` table's body), `extra` appended.
+fn poster_over(bus: &str, extra: &str) -> skein_station::FlightConfig {
+    let text = std::fs::read_to_string(skein_e2e::root().join("configs/sim/poster-10.toml")).unwrap();
+    let text = text
+        .replace("delay_rounds = 0          # plans shared in round k are used in round k + 1\ndrop_prob = 0.0", bus);
+    assert!(text.contains(bus), "the poster config's [bus] table moved");
+    skein_station::FlightConfig::parse(&format!("{text}\n{extra}"), "poster-10.toml", "poster-10").unwrap()
+}
+
+#[test]
+fn the_poster_swap_stays_clear_under_jittered_delay_and_loss_and_replays_bit_for_bit() {
+    // Two rounds of delay, Gaussian jitter of one round (messages overtake each other), 30 %
+    // loss: the robust controller (the default for such a bus) keeps every pair clear.
+    let bus = "delay_rounds = 2\ndelay_std_rounds = 1.0\ndrop_prob = 0.3";
+    let cfg = poster_over(bus, "");
+    assert!(cfg.bus.robust_params(&cfg.mpc.robust).is_some());
+    let path = std::env::temp_dir().join(format!("skein-robust-{}.mcap", std::process::id()));
+    let options = skein_station::SimOptions { log: Some(path.clone()), threads: Some(2), ..Default::default() };
+    let out = skein_station::run_sim_with(&cfg, 2, &options).unwrap();
+    let s = &out.summary;
+    assert_eq!((s.reached, s.collisions), (10, 0), "{s:?}");
+    assert!(out.metrics.min_scaled_distance_m() >= cfg.mpc.r_min_m, "{s:?}");
+    let counts = out.report.bus;
+    assert!((0.25..0.35).contains(&(counts.dropped as f64 / counts.sent as f64)), "{counts:?}");
+    // The log carries every proposal and the round it was sent in: a replay remakes every plan.
+    let flight = skein_station::report::LoggedFlight::open(&path).unwrap();
+    let (checked, divergence) = skein_station::replay::check(&flight, &cfg).unwrap();
+    assert_eq!(divergence, None);
+    assert!(checked > 100, "{checked} plans checked");
+    let _ = std::fs::remove_file(&path);
+    // The synchronous controller over the same bus lets drones meet: the test can fail.
+    let sync = poster_over(bus, "[mpc.robust]\nsharing = \"synchronous\"\n");
+    let out = run_sim(&sync, 2, Some(2)).unwrap();
+    assert!(out.summary.collisions > 0, "{:?}", out.summary);
+}

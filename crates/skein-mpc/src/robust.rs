@@ -344,3 +344,95 @@ impl Controller {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+
+    const H_NS: u64 = 200_000_000;
+
+    fn hold(at: Vec3) -> Plan {
+        Plan::brake(0, at, Vec3::zeros(), Vec3::new(2.0, 2.0, 1.0))
+    }
+
+    fn drone(robust: RobustParams) -> RobustDmpc {
+        let mut c = RobustDmpc::new(DroneId(0), DmpcParams::default(), Vec3::new(1.5, 0.0, 1.0), robust).unwrap();
+        c.seed(hold(Vec3::new(-1.5, 0.0, 1.0)));
+        c
+    }
+
+    const PARAMS: RobustParams =
+        RobustParams { delay_bound_rounds: 1, loss_wait_rounds: 1, horizon_steps: 8, n_ctrl: 6 };
+
+    /// Step `c` for `rounds` rounds against one neighbour sharing `neighbour(round)`.
+    fn fly(c: &mut RobustDmpc, rounds: u64, neighbour: impl Fn(u64) -> Plan) {
+        for round in 0..rounds {
+            let shared = neighbour(round);
+            let nbs = [Neighbour { id: DroneId(1), plan: &shared }];
+            let measured = State::at_rest(c.plan().unwrap().position(round * H_NS));
+            c.step(round, &StepInput { t_ns: round * H_NS, measured, neighbours: &nbs }).unwrap();
+        }
+    }
+
+    fn heard(at: Vec3, sent_round: u64) -> Plan {
+        hold(at).with_proposals(Proposals { sent_round, pending: vec![] })
+    }
+
+    #[test]
+    fn a_near_neighbour_not_heard_since_the_proposal_blocks_its_commit() {
+        // Heard once, in round 0, 1 m away: the proposal of round 0 was checked against that
+        // message and commits; every later one could meet what it may have done since.
+        let mut c = drone(PARAMS);
+        fly(&mut c, 12, |_| heard(Vec3::new(-0.5, 1.0, 1.0), 0));
+        let s = c.stats();
+        assert_eq!(s.committed, 1, "{s:?}");
+        assert!(s.unheard >= 2, "{s:?}");
+        assert_eq!(c.plan().unwrap().t0_ns, PARAMS.lead_rounds() * H_NS, "the proposal of round 0");
+        // Heard every round: it holds still, out of the way, and every proposal commits.
+        let mut c = drone(PARAMS);
+        fly(&mut c, 12, |round| heard(Vec3::new(-0.5, 1.0, 1.0), round.saturating_sub(2)));
+        let s = c.stats();
+        assert!(s.committed >= 8 && s.unheard == 0 && s.conflicts == 0, "{s:?}");
+        assert!(c.plan().unwrap().position(12 * H_NS).x > -1.0, "it moved towards its goal");
+    }
+
+    #[test]
+    fn a_neighbour_far_out_of_reach_does_not_block_even_unheard() {
+        let mut c = drone(PARAMS);
+        fly(&mut c, 12, |_| heard(Vec3::new(0.0, 30.0, 1.0), 0));
+        let s = c.stats();
+        assert!(s.committed >= 8 && s.unheard == 0, "{s:?}");
+        // A plan without proposals and without an obstacle's intent was never heard in the
+        // protocol at all: it blocks at any distance short of infinity.
+        let mut c = drone(PARAMS);
+        fly(&mut c, 12, |_| hold(Vec3::new(0.0, 30.0, 1.0)));
+        assert_eq!(c.stats().committed, 0, "{:?}", c.stats());
+    }
+
+    #[test]
+    fn proposals_wait_the_lead_and_the_committed_plan_ends_at_rest() {
+        let mut c = drone(PARAMS);
+        let lead = PARAMS.lead_rounds();
+        assert_eq!(lead, 3);
+        let far = |round: u64| heard(Vec3::new(0.0, 30.0, 1.0), round.saturating_sub(2));
+        fly(&mut c, lead, far);
+        assert_eq!(c.stats().committed, 0, "nothing is due before round L");
+        fly_from(&mut c, lead, 1, far);
+        assert_eq!(c.stats().committed, 1);
+        let plan = c.plan().unwrap();
+        assert_eq!(plan.t0_ns, lead * H_NS, "the proposal of round 0 starts at round L");
+        assert!(plan.sample(plan.end_ns()).vel_world.norm() < 1e-5);
+        assert!(plan.sample(plan.end_ns() - 1).vel_world.norm() < 1e-3);
+    }
+
+    fn fly_from(c: &mut RobustDmpc, first: u64, rounds: u64, neighbour: impl Fn(u64) -> Plan) {
+        for round in first..first + rounds {
+            let shared = neighbour(round);
+            let nbs = [Neighbour { id: DroneId(1), plan: &shared }];
+            let measured = State::at_rest(c.plan().unwrap().position(round * H_NS));
+            c.step(round, &StepInput { t_ns: round * H_NS, measured, neighbours: &nbs }).unwrap();
+        }
+    }
+}

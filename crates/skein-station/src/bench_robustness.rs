@@ -234,6 +234,9 @@ fn summarise(scenarios: &[Scenario], spec: &RobustnessSpec, key: &CaseKey, flown
     }
 }
 
+/// A plotted line: its label, closest approach and fraction arrived against the delay.
+type Line = (String, Vec<(f64, f64)>, Vec<(f64, f64)>);
+
 /// The plots: per scenario and delay kind, the closest approach against the delay, one line
 /// per controller and loss, and the same for the fraction of drones arrived.
 pub fn charts(cases: &[Case]) -> Vec<LineChart> {
@@ -246,7 +249,7 @@ pub fn charts(cases: &[Case]) -> Vec<LineChart> {
     let mut out = Vec::new();
     for (scenario, kind) in groups {
         let of = |c: &&Case| c.scenario == scenario && c.delay == kind;
-        let mut lines: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>)> = Vec::new();
+        let mut lines: Vec<Line> = Vec::new();
         for c in cases.iter().filter(of) {
             let label = format!("{}, loss {:.0} %", c.controller, c.loss * 100.0);
             let i = lines.iter().position(|l| l.0 == label).unwrap_or_else(|| {
@@ -257,17 +260,14 @@ pub fn charts(cases: &[Case]) -> Vec<LineChart> {
             lines[i].2.push((f64::from(c.delay_rounds), c.reached_fraction));
         }
         let kind_name = if kind == DelayKind::Gaussian { "gaussian" } else { "constant" };
-        let chart =
-            |what: &str, y_desc: &str, pick: fn(&(String, Vec<(f64, f64)>, Vec<(f64, f64)>)) -> Vec<(f64, f64)>| {
-                LineChart {
-                    file: format!("{scenario}_{kind_name}_{what}"),
-                    caption: format!("{scenario}, {kind_name} delay: {y_desc}"),
-                    x_desc: "delay (rounds of 0.2 s)".into(),
-                    y_desc: y_desc.into(),
-                    series: lines.iter().map(|l| (l.0.clone(), pick(l))).collect(),
-                    y_range: None,
-                }
-            };
+        let chart = |what: &str, y_desc: &str, pick: fn(&Line) -> Vec<(f64, f64)>| LineChart {
+            file: format!("{scenario}_{kind_name}_{what}"),
+            caption: format!("{scenario}, {kind_name} delay: {y_desc}"),
+            x_desc: "delay (rounds of 0.2 s)".into(),
+            y_desc: y_desc.into(),
+            series: lines.iter().map(|l| (l.0.clone(), pick(l))).collect(),
+            y_range: None,
+        };
         out.push(chart("min_distance", "closest approach (m)", |l| l.1.clone()));
         out.push(chart("reached", "fraction of drones arrived", |l| l.2.clone()));
     }

@@ -26,8 +26,14 @@ pub struct BusStats {
     pub delivered: u64,
 }
 
-/// A queued message: due round, `(sent round, sequence)`, sender, receiver, payload.
-type Queued<M> = (u64, (u64, u64), usize, usize, Arc<M>);
+/// A queued message: due round, its [`Stamp`], sender, receiver, payload.
+type Queued<M> = (u64, Stamp, usize, usize, Arc<M>);
+
+/// When a message was sent: `(round, sequence number)`; the larger is the newer.
+type Stamp = (u64, u64);
+
+/// What a receiver holds from one sender.
+type Held<M> = Option<(Stamp, Arc<M>)>;
 
 /// Delayed, lossy, deterministic all-to-all bus carrying `M` (plans; assignment claims).
 #[derive(Debug)]
@@ -36,7 +42,7 @@ pub struct Bus<M = Plan> {
     seed: u64,
     seq: u64,
     pending: VecDeque<Queued<M>>,
-    latest: Vec<Vec<Option<((u64, u64), Arc<M>)>>>,
+    latest: Vec<Vec<Held<M>>>,
     stats: BusStats,
 }
 

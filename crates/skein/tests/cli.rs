@@ -491,13 +491,48 @@ fn sim_exit_codes_say_what_went_wrong() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("of 10 drones arrived"), "{stderr}");
-    // A round of bus delay: the synchronous controller lets pairs collide (4), the gravest.
+    // A round of bus delay with the synchronous controller forced: pairs collide (4), the
+    // gravest. Left to itself, the same config flies the robust controller, clean (0).
+    let delayed_text = text.replace("delay_rounds = 0 ", "delay_rounds = 1 ");
     let delayed = scratch("delayed.toml");
-    std::fs::write(&delayed, text.replace("delay_rounds = 0 ", "delay_rounds = 1 ")).unwrap();
+    std::fs::write(&delayed, format!("{delayed_text}\n[mpc.robust]\nsharing = \"synchronous\"\n")).unwrap();
     let out = skein(&["sim", delayed.to_str().unwrap(), "--no-log"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(4), "{stderr}");
     assert!(stderr.contains("came closer than r_min"), "{stderr}");
+    let robust = scratch("delayed-robust.toml");
+    std::fs::write(&robust, delayed_text).unwrap();
+    let out = skein(&["sim", robust.to_str().unwrap(), "--no-log"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("0 colliding pairs"));
+}
+
+#[test]
+fn bench_robustness_prints_both_controllers_and_writes_the_documented_json_and_plots() {
+    let (json, plots) = (scratch("robustness.json"), scratch("robustness-plots"));
+    let args = ["bench", "robustness", "--delays", "1", "--kinds", "constant", "--loss", "0.3", "--seeds", "1"];
+    let rest = ["--scenarios", "poster-10", "--json", json.to_str().unwrap(), "--plots", plots.to_str().unwrap()];
+    let out = skein(&[&args[..], &rest[..]].concat());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("robust") && stdout.contains("synchronous"), "{stdout}");
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    let cases = v["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 2, "{v}");
+    for c in cases {
+        for key in ["scenario", "controller", "delay_rounds", "delay", "loss", "seeds", "collisions"] {
+            assert!(!c[key].is_null(), "no {key} in {c}");
+        }
+        assert!(c["min_distance_m"].as_f64().is_some() && c["reached_fraction"].as_f64().is_some(), "{c}");
+        assert!(c["transition_time_s"].get("mean").is_some() && c["transition_time_s"].get("max").is_some(), "{c}");
+        assert_eq!(
+            (c["scenario"].as_str(), c["delay"].as_str(), c["delay_rounds"].as_u64()),
+            (Some("poster-10"), Some("constant"), Some(1))
+        );
+    }
+    let robust = cases.iter().find(|c| c["controller"] == "robust").unwrap();
+    assert_eq!(robust["collisions"], 0, "{robust}");
+    assert!(std::fs::read_dir(&plots).unwrap().count() >= 4, "PNG and SVG per chart");
 }
 
 #[test]
