@@ -24,7 +24,7 @@ use skein_types::{DroneId, State, Vec3, s_to_ns};
 use crate::{
     DmpcController, DmpcParams, FallbackAction, Intent, Neighbour, Outcome, Plan, Proposals, StepError, StepInput,
     StepOutput,
-    separation::{box_distance, separated},
+    separation::{box_distance, scaled_norm, separated},
 };
 
 /// Settings of robust sharing (a config's `[bus]` gives them).
@@ -48,6 +48,9 @@ impl RobustParams {
         u64::from(self.delay_bound_rounds) + u64::from(self.loss_wait_rounds) + 1
     }
 }
+
+/// A pair first heard closer than `r_c` plus this keeps a smaller radius (m).
+const FIRST_SIGHT_MARGIN_M: f64 = 0.02;
 
 /// Solves per proposal at most (see [`RobustDmpc::step`]).
 const RESOLVES: u32 = 3;
@@ -77,6 +80,8 @@ pub struct RobustDmpc {
     robust: RobustParams,
     committed: Option<Plan>,
     pending: VecDeque<(u64, Plan)>,
+    /// The distance kept from each neighbour: `r_c`, or less for a pair that started closer.
+    radii: Vec<(DroneId, f64)>,
     stats: RobustStats,
 }
 
@@ -86,7 +91,14 @@ impl RobustDmpc {
         let params =
             DmpcParams { end_at_rest: true, horizon_steps: robust.horizon_steps, n_ctrl: robust.n_ctrl, ..params };
         let inner = DmpcController::new(id, params, goal_world)?;
-        Ok(Self { inner, robust, committed: None, pending: VecDeque::new(), stats: RobustStats::default() })
+        Ok(Self {
+            inner,
+            robust,
+            committed: None,
+            pending: VecDeque::new(),
+            radii: Vec::new(),
+            stats: RobustStats::default(),
+        })
     }
 
     /// The inner controller (parameters, goal).
@@ -129,6 +141,7 @@ impl RobustDmpc {
             }
             None => return Err(StepError::NonFiniteState),
         };
+        self.note_neighbours(input, &committed);
         let committed = self.decide(round, input, committed);
         let head = self.pending.back().map_or(&committed, |(_, plan)| plan).clone();
         let t_branch = input.t_ns + self.robust.lead_rounds() * s_to_ns(p.h_s);
@@ -201,10 +214,11 @@ impl RobustDmpc {
     /// The commit check of the proposal made in round `made`, against every neighbour.
     fn check(&self, made: u64, proposal: &Plan, input: &StepInput<'_>) -> Result<(), Rejection> {
         let p = self.inner.params();
-        let (me, r, z) = (self.inner.id(), check_radius_m(p), p.z_scale);
+        let (me, z) = (self.inner.id(), p.z_scale);
         let from = proposal.t0_ns;
-        let clear = |other: &Plan| separated(proposal, other, from, r, z);
         for nb in input.neighbours.iter().filter(|nb| nb.id != me) {
+            let r = self.radius(nb.id);
+            let clear = |other: &Plan| separated(proposal, other, from, r, z);
             let obstacle = nb.plan.intent().and_then(|i| i.obstacle_m);
             match (nb.plan.proposals(), obstacle) {
                 // Not in the protocol: a take-off, hold or landing the supervisor flies.
@@ -230,12 +244,34 @@ impl RobustDmpc {
         Ok(())
     }
 
+    /// Give every neighbour heard for the first time its pair radius: `r_c`, or, for a pair
+    /// that is closer than `r_c + 2 cm` when first heard (drones may start `r_min` apart),
+    /// halfway between `r_min` and that distance, so that the pair may move apart.
+    fn note_neighbours(&mut self, input: &StepInput<'_>, committed: &Plan) {
+        let p = self.inner.params();
+        let (r_c, r_min) = (check_radius_m(p), p.r_min_m);
+        for nb in input.neighbours.iter().filter(|nb| nb.id != self.inner.id()) {
+            if self.radii.iter().any(|(id, _)| *id == nb.id) {
+                continue;
+            }
+            let d0 = scaled_norm(committed.position(input.t_ns) - nb.plan.position(input.t_ns), p.z_scale);
+            let r = if d0 >= r_c + FIRST_SIGHT_MARGIN_M { r_c } else { (0.5 * (r_min + d0)).min(r_c) };
+            self.radii.push((nb.id, r));
+        }
+    }
+
+    /// The distance kept from neighbour `id` (m, ellipsoidal).
+    fn radius(&self, id: DroneId) -> f64 {
+        self.radii.iter().find(|(n, _)| *n == id).map_or_else(|| check_radius_m(self.inner.params()), |(_, r)| *r)
+    }
+
     /// Whether `plan` keeps clear of every plan the neighbours have shared (a proposal that
     /// does not would only fail its commit check, and take its successors with it).
     fn clear_of_known(&self, plan: &Plan, neighbours: &[Neighbour<'_>]) -> bool {
         let p = self.inner.params();
-        let (me, r, z) = (self.inner.id(), check_radius_m(p), p.z_scale);
+        let (me, z) = (self.inner.id(), p.z_scale);
         neighbours.iter().filter(|nb| nb.id != me).all(|nb| {
+            let r = self.radius(nb.id);
             let extra = nb.plan.intent().and_then(|i| i.obstacle_m).unwrap_or(0.0).max(0.0);
             let pending = nb.plan.proposals().map_or(&[][..], |q| &q.pending[..]);
             separated(plan, nb.plan, plan.t0_ns, r + extra, z)

@@ -1,18 +1,18 @@
-//! Exact-enough separation checks between two plans, for all time.
+//! Exact separation checks between two plans, for all time.
 //!
 //! Plans hold their end point after their end, so two plans are checked from a start time
-//! to the later of their ends and are then known for ever. Between samples `dt` apart, the
-//! (ellipsoidal) distance changes at most at the sum of the two speed bounds `v`, so a
-//! sampled distance of at least `r + v dt / 2` at every sample proves at least `r` at every
-//! instant in between (the distance is `v`-Lipschitz). Where the plans are far apart the
-//! check steps further: a distance `d` cannot fall below `r` sooner than `(d - r) / v`.
+//! to the later of their ends and are then known for ever. The (ellipsoidal) distance between
+//! them changes at most at the sum `v` of their speed bounds, so a distance `d >= r` at one
+//! instant proves at least `r` for the next `(d - r) / v` seconds: the check steps by exactly
+//! that (sphere tracing) and certifies every instant, not only samples. It gives up, reporting
+//! a conflict, where the plans come within `v * 0.1 ms` of `r` (0.2 mm at 2 m/s).
 
 use skein_types::Vec3;
 
 use crate::Plan;
 
-/// Sample spacing of [`separated`] (ns): 5 ms, a margin of about 1 cm at 1.5 m/s each.
-const CHECK_DT_NS: u64 = 5_000_000;
+/// Shortest step of [`separated`] (s): closer to `r` than `v` times this is a conflict.
+const MIN_STEP_S: f64 = 1e-4;
 
 /// The distance between two axis-aligned boxes in the metric `diag(1, 1, 1/z_scale)`.
 pub fn box_distance((alo, ahi): (Vec3, Vec3), (blo, bhi): (Vec3, Vec3), z_scale: f64) -> f64 {
@@ -21,7 +21,7 @@ pub fn box_distance((alo, ahi): (Vec3, Vec3), (blo, bhi): (Vec3, Vec3), z_scale:
 }
 
 /// The ellipsoidal distance `|diag(1, 1, 1/z_scale) d|`.
-fn scaled_norm(d: Vec3, z_scale: f64) -> f64 {
+pub fn scaled_norm(d: Vec3, z_scale: f64) -> f64 {
     Vec3::new(d.x, d.y, d.z / z_scale).norm()
 }
 
@@ -38,21 +38,18 @@ pub fn separated(a: &Plan, b: &Plan, from_ns: u64, r_m: f64, z_scale: f64) -> bo
     if !v.is_finite() {
         return false;
     }
-    let dt_s = CHECK_DT_NS as f64 * 1e-9;
-    let need = r_m + 0.5 * v * dt_s;
     let mut t = from;
     loop {
         let d = scaled_norm(a.position(t) - b.position(t), z_scale);
-        if d < need {
+        if t >= end {
+            return d >= r_m;
+        }
+        // Certified up to r_m for the next (d - r_m) / v seconds.
+        let step_s = if v > 0.0 { (d - r_m) / v } else { f64::INFINITY };
+        if step_s < MIN_STEP_S {
             return false;
         }
-        if t >= end {
-            return true;
-        }
-        // The distance cannot fall below r_m sooner than (d - r_m) / v from here; closer
-        // than that, the next sample 5 ms on bounds the gap from both sides.
-        let skip_s = if v > 0.0 { ((d - r_m) / v).max(dt_s) } else { f64::INFINITY };
-        t = t.saturating_add((skip_s * 1e9).min(1e18) as u64).min(end);
+        t = t.saturating_add((step_s * 1e9).min(1e18) as u64).min(end);
     }
 }
 
