@@ -606,27 +606,32 @@ fn mocap(rates: &[f64], bodies: &[usize], seconds: f64, json: Option<&Path>) -> 
 
 fn print_transitions(results: &BTreeMap<usize, SizeResult>) -> Result<()> {
     say!(
-        "{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}",
+        "{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}  {}",
         "N",
         "trials",
         "success",
         "transition s",
         "compute s",
         "med us",
-        "p99 us"
+        "p99 us",
+        "failures: not arrived / collision / left cube"
     );
     for (n, r) in results {
         let tt = match (r.transition_time_mean_s, r.transition_time_std_s) {
             (Some(m), Some(s)) => format!("{m:.2} +- {s:.2}"),
             _ => "-".into(),
         };
+        let f = r.failures;
         say!(
-            "{n:>4} {:>7} {:>8.0}% {tt:>14} {:>10.2} {:>9.0} {:>9.0}",
+            "{n:>4} {:>7} {:>8.0}% {tt:>14} {:>10.2} {:>9.0} {:>9.0}  {} / {} / {}",
             r.trials,
             100.0 * r.success_rate,
             r.compute_time_total_s,
             r.qp.median_us,
-            r.qp.p99_us
+            r.qp.p99_us,
+            f.not_arrived,
+            f.collision,
+            f.left_workspace
         );
     }
     Ok(())

@@ -215,8 +215,11 @@ fn bench_transitions_writes_its_json() {
     let path = scratch("bench.json");
     let out = skein(&["bench", "transitions", "--agents", "4", "--trials", "2", "--json", path.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("failures: not arrived / collision / left cube"), "{stdout}");
     let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let four = &v["agents"]["4"];
+    assert!(four["failures"]["not_arrived"].is_u64() && four["failures"]["collision"].is_u64(), "{v}");
     assert_eq!(four["trials"], 2);
     for k in ["success_rate", "transition_time_mean_s", "compute_time_total_s"] {
         assert!(four.get(k).is_some(), "{k} missing in {v}");
