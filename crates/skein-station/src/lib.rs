@@ -4,16 +4,6 @@
 
 pub mod assign;
 pub mod bench;
-pub mod bench_assign;
-pub mod bench_faults;
-pub mod bench_formation;
-pub mod bench_formation_links;
-pub mod bench_garbage;
-pub mod bench_links;
-pub mod bench_logging;
-pub mod bench_mocap;
-pub mod bench_qp;
-pub mod bench_robustness;
 pub mod bus;
 pub mod clock;
 pub mod config;

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 
 use skein_formation::ControllerKind;
-use skein_station::bench_formation::{
+use skein_station::bench::formation::{
     FormationBenchError, FormationBenchOptions, FormationBenchResult, parse_controllers, run_formation_bench,
     write_plots,
 };

@@ -339,7 +339,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
         BenchCmd::Console { config, json } => console(&config, json.as_deref()),
         BenchCmd::Links { drones, seconds, json } => links(drones, seconds, json.as_deref()),
         BenchCmd::Garbage { config, rate, size, json } => {
-            let spec = skein_station::bench_garbage::FloodSpec { rate_hz: rate, size_bytes: size, seed: 1 };
+            let spec = skein_station::bench::garbage::FloodSpec { rate_hz: rate, size_bytes: size, seed: 1 };
             crate::bench_garbage::garbage(&config, spec, json.as_deref())
         }
         BenchCmd::Mocap { rates, bodies, seconds, json } => mocap(&rates, &bodies, seconds, json.as_deref()),
@@ -356,7 +356,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             json,
             plots,
         } => {
-            use skein_station::bench_formation::{FormationBenchOptions, ScenarioChoice, parse_controllers};
+            use skein_station::bench::formation::{FormationBenchOptions, ScenarioChoice, parse_controllers};
             let defaults = FormationBenchOptions::default();
             let options = FormationBenchOptions {
                 controllers: match controllers {
@@ -446,7 +446,7 @@ fn faults(config: &Path, onsets: usize, json: Option<&Path>) -> Result<()> {
     // The flights' own warnings (every fault is one) would bury the figures.
     let quiet = tracing::subscriber::NoSubscriber::default();
     let r = tracing::subscriber::with_default(quiet, || {
-        skein_station::bench_faults::run(&template, onsets, |done, _| bar.set_position(done as u64))
+        skein_station::bench::faults::run(&template, onsets, |done, _| bar.set_position(done as u64))
     })?;
     bar.finish_and_clear();
     say!("skein bench faults: {} ({} onsets per fault, link tick {:.0} ms)", template.name, onsets, r.tick_ms);
@@ -490,7 +490,7 @@ fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: 
 }
 
 fn links(drones: usize, seconds: f64, json: Option<&Path>) -> Result<()> {
-    use skein_station::bench_links::{Wire, run_links};
+    use skein_station::bench::links::{Wire, run_links};
     if !(drones > 0 && seconds > 0.0 && seconds.is_finite()) {
         bail!("--drones and --seconds must be positive");
     }
@@ -529,7 +529,7 @@ fn links(drones: usize, seconds: f64, json: Option<&Path>) -> Result<()> {
 
 fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
     let template = shipped::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
-    let results = skein_station::bench_logging::run_logging(&template, agents, dir)?;
+    let results = skein_station::bench::logging::run_logging(&template, agents, dir)?;
     say!(
         "{:>6} {:>9} {:>10} {:>10} {:>14} {:>16} {:>14}",
         "N",
@@ -560,7 +560,7 @@ fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
 }
 
 fn mocap(rates: &[f64], bodies: &[usize], seconds: f64, json: Option<&Path>) -> Result<()> {
-    use skein_station::bench_mocap::run_mocap;
+    use skein_station::bench::mocap::run_mocap;
     if !(seconds > 0.0 && seconds.is_finite())
         || rates.iter().any(|r| !(*r > 0.0 && *r <= 1000.0))
         || bodies.contains(&0)

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use anyhow::{Result, bail};
-use skein_station::bench_assign::{AssignmentBench, FlightResult, fly_methods, random_transitions, run_sizes};
+use skein_station::bench::assign::{AssignmentBench, FlightResult, fly_methods, random_transitions, run_sizes};
 use skein_station::config::BusConfig;
 
 use crate::{BENCH_CONFIG, DEFAULT_CONFIG, shipped, write_json};

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use skein_station::bench_formation::{
+use skein_station::bench::formation::{
     ErrorTable, FormationBenchOptions, FormationBenchResult, REPORT_SOLVE_S, ScenarioChoice, report_value,
     run_formation_bench, write_plots,
 };

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use skein_station::{
     FormationConfig, SimTransport,
-    bench_formation_links::{FormationLinksResult, run, ways},
+    bench::formation_links::{FormationLinksResult, run, ways},
 };
 
 use crate::write_json;

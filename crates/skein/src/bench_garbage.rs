@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use anyhow::{Result, bail};
-use skein_station::bench_garbage::{FloodSpec, GarbageBench, UNAFFECTED_S, run};
+use skein_station::bench::garbage::{FloodSpec, GarbageBench, UNAFFECTED_S, run};
 
 use crate::write_json;
 

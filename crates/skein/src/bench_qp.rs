@@ -30,7 +30,7 @@ fn bar(len: usize, what: &str) -> indicatif::ProgressBar {
 
 /// Record (unless `compare_only`), then compare (unless `record_only`).
 pub(crate) fn qp(a: &QpArgs<'_>, json: Option<&Path>) -> Result<()> {
-    use skein_station::bench_qp;
+    use skein_station::bench::qp as bench_qp;
     if !a.compare_only {
         let template = shipped::load_template(a.config).map_err(anyhow::Error::msg)?;
         if let Some(dir) = a.fixture.parent().filter(|d| !d.as_os_str().is_empty()) {

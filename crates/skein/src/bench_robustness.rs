@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use anyhow::{Result, bail};
-use skein_station::bench_robustness::{Case, DelayKind, RobustnessSpec, Scenario, Sharing, run, write_plots};
+use skein_station::bench::robustness::{Case, DelayKind, RobustnessSpec, Scenario, Sharing, run, write_plots};
 
 use crate::{shipped, write_json};
 

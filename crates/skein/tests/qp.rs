@@ -16,7 +16,7 @@ fn the_active_set_solver_matches_clarabel_on_ten_thousand_recorded_qps() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("recorded ") && !stdout.contains("median us"), "{stdout}");
-    let qps = skein_station::bench_qp::read(&fixture).unwrap();
+    let qps = skein_station::bench::qp::read(&fixture).unwrap();
     assert!(qps.len() >= 10_000, "{} QPs recorded", qps.len());
     let (mut solved, mut infeasible, mut compared, mut same) = (0, 0, 0, 0);
     for (k, qp) in qps.iter().enumerate() {
@@ -31,7 +31,7 @@ fn the_active_set_solver_matches_clarabel_on_ten_thousand_recorded_qps() {
             (o, t) => panic!("QP {k}: the solvers disagree on its status: {:?} vs {:?}", o.err(), t.err()),
         };
         solved += 1;
-        let a = skein_station::bench_qp::compare_solutions(qp, &mine, &x, &z);
+        let a = skein_station::bench::qp::compare_solutions(qp, &mine, &x, &z);
         assert!(a.objective_rel <= 1e-6, "QP {k}: objective off by {:e} (relative)", a.objective_rel);
         assert!(a.violation <= 1e-7, "QP {k}: a constraint violated by {:e}", a.violation);
         if let Some(s) = a.same_active_set {
