@@ -303,7 +303,7 @@ impl Plan {
     /// An upper bound on the speed in the ellipsoid-scaled metric `diag(1, 1, 1/z_scale)`
     /// (m/s): the largest velocity control point.
     pub fn speed_bound(&self, z_scale: f64) -> f64 {
-        let scaled = |v: &Vec3| Vec3::new(v.x, v.y, v.z / z_scale).norm();
+        let scaled = |v: &Vec3| skein_types::ellipsoidal_distance(v, z_scale);
         match &self.traj {
             Trajectory::Spline { vel, .. } => vel.ctrl().iter().map(scaled).fold(0.0, f64::max),
             Trajectory::Brake { v0, .. } => scaled(v0),

@@ -7,8 +7,8 @@
 //! In round `k + L` it commits the proposal of round `k` only if, for every neighbour `j`:
 //! - it has heard `j` in a message sent in round `k` or later, or `j` cannot come near
 //!   whatever it may have done since it was last heard (a reach bound); and
-//! - the proposal is separated by `r_plan` at every instant, for ever, from `j`'s committed
-//!   plan in that message and from each of `j`'s proposals made before round `k` (and in
+//! - the proposal keeps the pair radius (`r_min + margin / 2`) at every instant, for ever,
+//!   from `j`'s committed plan in that message and from each of `j`'s proposals made before round `k` (and in
 //!   round `k` itself when `j` has the smaller id: ties go to the smaller id).
 //!
 //! A rejected proposal is dropped with every later one (they branch off it); the drone flies
@@ -24,10 +24,11 @@ use skein_types::{DroneId, State, Vec3, s_to_ns};
 use crate::{
     DmpcController, DmpcParams, FallbackAction, Intent, Neighbour, Outcome, Plan, Proposals, StepError, StepInput,
     StepOutput,
-    separation::{box_distance, scaled_norm, separated},
+    separation::{box_distance, separated},
 };
+use skein_types::ellipsoidal_distance;
 
-/// Settings of robust sharing (a config's `[bus]` gives them).
+/// Settings of robust sharing (`[mpc.robust]`, its unset rounds worked out from `[bus]`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RobustParams {
     /// Delay (rounds beyond the synchronous one) that a proposal waits for before it is
@@ -68,8 +69,7 @@ pub struct RobustStats {
     pub unheard: u64,
     /// Rounds in which no proposal could be solved.
     pub unsolved: u64,
-    /// Proposals not made because the solution came too close to a known plan (it used
-    /// collision slack).
+    /// Proposals not made because the solution came too close to a known plan.
     pub precheck: u64,
 }
 
@@ -99,11 +99,6 @@ impl RobustDmpc {
             radii: Vec::new(),
             stats: RobustStats::default(),
         })
-    }
-
-    /// The inner controller (parameters, goal).
-    pub fn inner(&self) -> &DmpcController {
-        &self.inner
     }
 
     /// Change the goal; proposals from the next round on aim at it.
@@ -153,26 +148,28 @@ impl RobustDmpc {
         // The conflict check predicts with the previous plan; a proposal that turns into a
         // neighbour is solved again with itself as the prediction, so the check sees it.
         let mut guess = head;
-        let mut out;
         let mut tries = 0;
-        let usable = loop {
+        let (mut out, clear) = loop {
             self.inner.seed(guess);
-            out = self.inner.step(&step_input)?;
-            let usable = matches!(out.outcome, Outcome::Optimal | Outcome::ReducedAccuracy);
+            let out = self.inner.step(&step_input)?;
             tries += 1;
-            if !usable || tries == RESOLVES || self.clear_of_known(&out.plan, input.neighbours) {
-                break usable;
+            let usable = matches!(out.outcome, Outcome::Optimal | Outcome::ReducedAccuracy);
+            let clear = usable && self.clear_of_known(&out.plan, input.neighbours);
+            if !usable || clear || tries == RESOLVES {
+                break (out, clear);
             }
             guess = out.plan.clone();
         };
-        if usable && !self.clear_of_known(&out.plan, input.neighbours) {
-            self.stats.precheck += 1;
-        } else if usable {
-            self.pending.push_back((round, out.plan.clone()));
-            self.stats.proposed += 1;
-        } else if let Outcome::Fallback { status, .. } = out.outcome {
-            self.stats.unsolved += 1;
-            out.outcome = Outcome::Fallback { status, action: FallbackAction::KeepPrevious };
+        match out.outcome {
+            Outcome::Optimal | Outcome::ReducedAccuracy if clear => {
+                self.pending.push_back((round, out.plan.clone()));
+                self.stats.proposed += 1;
+            }
+            Outcome::Optimal | Outcome::ReducedAccuracy => self.stats.precheck += 1,
+            Outcome::Fallback { status, .. } => {
+                self.stats.unsolved += 1;
+                out.outcome = Outcome::Fallback { status, action: FallbackAction::KeepPrevious };
+            }
         }
         let proposals = Proposals { sent_round: round, pending: self.pending.iter().cloned().collect() };
         out.plan = committed.clone().with_proposals(proposals);
@@ -193,22 +190,17 @@ impl RobustDmpc {
             return committed;
         }
         let Some((made, proposal)) = self.pending.pop_front() else { return committed };
-        match self.check(made, &proposal, input) {
+        let rejected = match self.check(made, &proposal, input) {
             Ok(()) => {
                 self.stats.committed += 1;
-                proposal
+                return proposal;
             }
-            Err(Rejection::Conflict) => {
-                self.stats.conflicts += 1;
-                self.pending.clear();
-                committed
-            }
-            Err(Rejection::Unheard) => {
-                self.stats.unheard += 1;
-                self.pending.clear();
-                committed
-            }
-        }
+            Err(Rejection::Conflict) => &mut self.stats.conflicts,
+            Err(Rejection::Unheard) => &mut self.stats.unheard,
+        };
+        *rejected += 1;
+        self.pending.clear();
+        committed
     }
 
     /// The commit check of the proposal made in round `made`, against every neighbour.
@@ -254,7 +246,7 @@ impl RobustDmpc {
             if self.radii.iter().any(|(id, _)| *id == nb.id) {
                 continue;
             }
-            let d0 = scaled_norm(committed.position(input.t_ns) - nb.plan.position(input.t_ns), p.z_scale);
+            let d0 = ellipsoidal_distance(&(committed.position(input.t_ns) - nb.plan.position(input.t_ns)), p.z_scale);
             let r = if d0 >= r_c + FIRST_SIGHT_MARGIN_M { r_c } else { (0.5 * (r_min + d0)).min(r_c) };
             self.radii.push((nb.id, r));
         }
@@ -273,9 +265,8 @@ impl RobustDmpc {
         neighbours.iter().filter(|nb| nb.id != me).all(|nb| {
             let r = self.radius(nb.id);
             let extra = nb.plan.intent().and_then(|i| i.obstacle_m).unwrap_or(0.0).max(0.0);
-            let pending = nb.plan.proposals().map_or(&[][..], |q| &q.pending[..]);
             separated(plan, nb.plan, plan.t0_ns, r + extra, z)
-                && pending.iter().all(|(_, other)| separated(plan, other, plan.t0_ns, r, z))
+                && pending(nb.plan).iter().all(|(_, other)| separated(plan, other, plan.t0_ns, r, z))
         })
     }
 
@@ -286,20 +277,24 @@ impl RobustDmpc {
     fn may_come_near(&self, made: u64, proposal: &Plan, shared: &Plan, heard: Option<u64>) -> bool {
         let Some(heard) = heard else { return true };
         let p = self.inner.params();
-        let v = Vec3::new(p.vel_max_mps.x, p.vel_max_mps.y, p.vel_max_mps.z / p.z_scale).norm();
+        let v = ellipsoidal_distance(&p.vel_max_mps, p.z_scale);
         let unknown = made.saturating_sub(heard) as f64;
         let reach = v * (unknown * p.h_s + p.horizon_s());
-        let mut plans = std::iter::once(shared)
-            .chain(shared.proposals().into_iter().flat_map(|q| q.pending.iter().map(|(_, p)| p)));
+        let mut plans = std::iter::once(shared).chain(pending(shared).iter().map(|(_, plan)| plan));
         plans.any(|plan| box_distance(proposal.bounds_world(), plan.bounds_world(), p.z_scale) < p.r_plan_m() + reach)
     }
 }
 
 /// The distance committed plans keep (m): `r_min` plus half the tracking margin. Proposals
-/// are planned `r_plan = r_min + margin` clear; the sampled check's own Lipschitz margin
-/// (about 1 cm) comes out of the other half.
+/// are planned `r_plan = r_min + margin` clear, so the check passes on plans that touch their
+/// constraints; the other half of the margin is left for tracking error.
 fn check_radius_m(p: &DmpcParams) -> f64 {
     p.r_min_m + 0.5 * p.margin_m
+}
+
+/// The outstanding proposals a shared plan carries (none outside the protocol).
+fn pending(shared: &Plan) -> &[(u64, Plan)] {
+    shared.proposals().map_or(&[], |q| &q.pending)
 }
 
 /// Why a proposal was not committed.
@@ -326,7 +321,7 @@ fn obstacle_plans(me: DroneId, neighbours: &[Neighbour<'_>]) -> Vec<(DroneId, Pl
             plan.clone().without_proposals().with_intent(Intent { obstacle_m: Some(extra), ..intent })
         };
         out.push((nb.id, as_obstacle(nb.plan)));
-        for (_, plan) in nb.plan.proposals().map_or(&[][..], |q| &q.pending[..]) {
+        for (_, plan) in pending(nb.plan) {
             out.push((nb.id, as_obstacle(plan)));
         }
     }

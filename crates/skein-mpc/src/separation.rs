@@ -7,7 +7,7 @@
 //! that (sphere tracing) and certifies every instant, not only samples. It gives up, reporting
 //! a conflict, where the plans come within `v * 0.1 ms` of `r` (0.2 mm at 2 m/s).
 
-use skein_types::Vec3;
+use skein_types::{Vec3, ellipsoidal_distance};
 
 use crate::Plan;
 
@@ -17,12 +17,7 @@ const MIN_STEP_S: f64 = 1e-4;
 /// The distance between two axis-aligned boxes in the metric `diag(1, 1, 1/z_scale)`.
 pub fn box_distance((alo, ahi): (Vec3, Vec3), (blo, bhi): (Vec3, Vec3), z_scale: f64) -> f64 {
     let gap = |d: usize| (blo[d] - ahi[d]).max(alo[d] - bhi[d]).max(0.0);
-    Vec3::new(gap(0), gap(1), gap(2) / z_scale).norm()
-}
-
-/// The ellipsoidal distance `|diag(1, 1, 1/z_scale) d|`.
-pub fn scaled_norm(d: Vec3, z_scale: f64) -> f64 {
-    Vec3::new(d.x, d.y, d.z / z_scale).norm()
+    ellipsoidal_distance(&Vec3::new(gap(0), gap(1), gap(2)), z_scale)
 }
 
 /// True when plans `a` and `b` stay at least `r_m` apart (ellipsoidal metric) at every
@@ -40,7 +35,7 @@ pub fn separated(a: &Plan, b: &Plan, from_ns: u64, r_m: f64, z_scale: f64) -> bo
     }
     let mut t = from;
     loop {
-        let d = scaled_norm(a.position(t) - b.position(t), z_scale);
+        let d = ellipsoidal_distance(&(a.position(t) - b.position(t)), z_scale);
         if t >= end {
             return d >= r_m;
         }

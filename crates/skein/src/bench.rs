@@ -142,7 +142,7 @@ pub(crate) enum BenchCmd {
         #[arg(long)]
         threads: Option<usize>,
         /// The poster scenario's config.
-        #[arg(long, default_value = crate::bench_robustness::POSTER)]
+        #[arg(long, default_value = DEFAULT_CONFIG)]
         poster_config: PathBuf,
         /// The transition benchmark's template.
         #[arg(long, default_value = BENCH_CONFIG)]

@@ -42,25 +42,28 @@ fn scenarios(a: &RobustnessArgs<'_>) -> Result<Vec<Scenario>> {
         .collect()
 }
 
+/// Each of `names` looked up in `table`; an unknown one is an error naming `flag`.
+fn parse_names<T: Copy>(flag: &str, names: &[String], table: &[(&str, T)]) -> Result<Vec<T>> {
+    names
+        .iter()
+        .map(|n| match table.iter().find(|(k, _)| k == n) {
+            Some((_, v)) => Ok(*v),
+            None => {
+                let known: Vec<&str> = table.iter().map(|(k, _)| *k).collect();
+                bail!("{flag}: unknown value {n:?} ({})", known.join(", "))
+            }
+        })
+        .collect()
+}
+
 fn spec(a: &RobustnessArgs<'_>) -> Result<RobustnessSpec> {
-    let kinds = a
-        .kinds
-        .iter()
-        .map(|k| match k.as_str() {
-            "constant" => Ok(DelayKind::Constant),
-            "gaussian" => Ok(DelayKind::Gaussian),
-            other => bail!("--kinds: unknown delay kind {other:?} (constant, gaussian)"),
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let controllers = a
-        .controllers
-        .iter()
-        .map(|c| match c.as_str() {
-            "robust" => Ok(Sharing::Robust),
-            "synchronous" => Ok(Sharing::Synchronous),
-            other => bail!("--controllers: unknown controller {other:?} (robust, synchronous)"),
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let kinds =
+        parse_names("--kinds", a.kinds, &[("constant", DelayKind::Constant), ("gaussian", DelayKind::Gaussian)])?;
+    let controllers = parse_names(
+        "--controllers",
+        a.controllers,
+        &[("robust", Sharing::Robust), ("synchronous", Sharing::Synchronous)],
+    )?;
     if a.seeds == 0 || !(a.deadline_s > 0.0 && a.deadline_s.is_finite()) {
         bail!("--seeds must be at least 1 and --deadline positive");
     }
@@ -96,7 +99,7 @@ pub(crate) fn robustness(a: &RobustnessArgs<'_>) -> Result<()> {
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} flights, {elapsed} elapsed, eta {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let results = run(&scenarios, &spec, |_, _| bar.inc(1))?;
+    let results = run(&scenarios, &spec, |done, _| bar.set_position(done as u64))?;
     bar.finish_and_clear();
     print(&results);
     let written = write_plots(&results, a.plots)?;
@@ -146,6 +149,3 @@ fn print(cases: &[Case]) {
 
 /// Default plot directory.
 pub(crate) const PLOTS: &str = "runs/bench-robustness";
-
-/// Default poster config.
-pub(crate) const POSTER: &str = "configs/sim/poster-10.toml";

@@ -20,10 +20,6 @@
 
 use std::{
     path::{Path, PathBuf},
-    sync::{
-        atomic::{AtomicBool, AtomicUsize, Ordering},
-        mpsc,
-    },
     time::Instant,
 };
 
@@ -501,49 +497,13 @@ fn solve_times(c: ControllerKind, jobs: &[Job], outcomes: &[Outcome]) -> SolveTi
     }
 }
 
-/// Run every job on `options.threads` threads pulling from one queue; outcomes in job order.
+/// Run every job on `options.threads` threads; outcomes in job order.
 fn run_jobs(
     jobs: &[Job],
     options: &FormationBenchOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<Outcome>, FormationBenchError> {
-    let total = jobs.len();
-    let (next, stop) = (AtomicUsize::new(0), AtomicBool::new(false));
-    let mut slots: Vec<Option<Outcome>> = std::iter::repeat_with(|| None).take(total).collect();
-    let mut failure: Option<(usize, FormationBenchError)> = None;
-    progress(0, total);
-    std::thread::scope(|s| {
-        let (tx, rx) = mpsc::channel();
-        for _ in 0..options.threads.clamp(1, total.max(1)) {
-            let (tx, next, stop) = (tx.clone(), &next, &stop);
-            s.spawn(move || {
-                while !stop.load(Ordering::Relaxed) {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(job) = jobs.get(i) else { break };
-                    if tx.send((i, job.run(options))).is_err() {
-                        break;
-                    }
-                }
-            });
-        }
-        drop(tx);
-        for (done, (i, r)) in rx.into_iter().enumerate() {
-            match r {
-                Ok(o) => slots[i] = Some(o),
-                Err(e) => {
-                    stop.store(true, Ordering::Relaxed);
-                    // The failure of the earliest job, whatever order the threads report in.
-                    if failure.as_ref().is_none_or(|(j, _)| i < *j) {
-                        failure = Some((i, e));
-                    }
-                }
-            }
-            progress(done + 1, total);
-        }
-    });
-    if let Some((_, e)) = failure {
-        return Err(e);
-    }
+    let slots = super::run_parallel(jobs, options.threads, |job| job.run(options), progress)?;
     let missing = slots.iter().filter(|s| s.is_none()).count();
     if missing > 0 {
         return Err(FormationBenchError::Incomplete(missing));

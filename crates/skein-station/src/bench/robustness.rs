@@ -138,11 +138,12 @@ struct Flown {
 /// A case to fly: scenario index, controller, delay, kind, loss.
 type CaseKey = (usize, Sharing, u32, DelayKind, f64);
 
-/// Fly every case of `spec` on every scenario; `progress(done, total)` after each flight.
+/// Fly every case of `spec` on every scenario, on `spec.threads` threads; `progress(done,
+/// total)` after each flight (on the calling thread).
 pub fn run(
     scenarios: &[Scenario],
     spec: &RobustnessSpec,
-    progress: impl Fn(usize, usize) + Sync,
+    mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<Case>, BenchError> {
     let mut keys: Vec<CaseKey> = Vec::new();
     for s in 0..scenarios.len() {
@@ -157,43 +158,13 @@ pub fn run(
         }
     }
     let jobs: Vec<(usize, u64)> = (0..keys.len()).flat_map(|c| (1..=spec.seeds).map(move |s| (c, s))).collect();
-    let flown = fly_all(scenarios, spec, &keys, &jobs, &progress)?;
-    Ok(keys.iter().enumerate().map(|(c, key)| summarise(scenarios, spec, key, &flown[c])).collect())
-}
-
-/// Fly `jobs` (case, seed) on `spec.threads` threads; results per case.
-fn fly_all(
-    scenarios: &[Scenario],
-    spec: &RobustnessSpec,
-    keys: &[CaseKey],
-    jobs: &[(usize, u64)],
-    progress: &(impl Fn(usize, usize) + Sync),
-) -> Result<Vec<Vec<Flown>>, BenchError> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(vec![Vec::new(); keys.len()]);
-    let first_error = std::sync::Mutex::new(None);
-    std::thread::scope(|scope| {
-        for _ in 0..spec.threads.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let j = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(&(c, seed)) = jobs.get(j) else { break };
-                    match fly_one(scenarios, spec, &keys[c], seed) {
-                        Ok(f) => results.lock().unwrap_or_else(|e| e.into_inner())[c].push(f),
-                        Err(e) => {
-                            first_error.lock().unwrap_or_else(|e| e.into_inner()).get_or_insert(e);
-                            break;
-                        }
-                    }
-                    progress(j + 1, jobs.len());
-                }
-            });
-        }
-    });
-    match first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
-        Some(e) => Err(e),
-        None => Ok(results.into_inner().unwrap_or_else(|e| e.into_inner())),
+    let fly = |&(c, seed): &(usize, u64)| fly_one(scenarios, spec, &keys[c], seed);
+    let slots = super::run_parallel(&jobs, spec.threads, fly, &mut progress)?;
+    let mut flown = vec![Vec::new(); keys.len()];
+    for (&(c, _), slot) in jobs.iter().zip(slots) {
+        flown[c].push(slot.ok_or(BenchError::Incomplete)?);
     }
+    Ok(keys.iter().enumerate().map(|(c, key)| summarise(scenarios, spec, key, &flown[c])).collect())
 }
 
 fn fly_one(scenarios: &[Scenario], spec: &RobustnessSpec, key: &CaseKey, seed: u64) -> Result<Flown, BenchError> {

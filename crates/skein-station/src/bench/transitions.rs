@@ -88,6 +88,9 @@ pub enum BenchError {
     /// Goals could not be given out.
     #[error("assignment: {0}")]
     Assign(String),
+    /// A flight of a parallel run was left without a result.
+    #[error("a benchmark flight was left without a result")]
+    Incomplete,
     /// A benchmark file could not be written or read.
     #[error("benchmark file")]
     Log(#[from] skein_log::LogError),

@@ -244,8 +244,8 @@ impl Swarm {
     ) -> Result<Self, FlightError> {
         let now = clock.now_ns();
         let mut drones = Vec::with_capacity(cfg.drones.len());
+        let robust = cfg.bus.robust_params(&cfg.mpc.robust);
         for (i, (d, link)) in cfg.drones.iter().zip(links).enumerate() {
-            let robust = cfg.bus.robust_params(&cfg.mpc.robust);
             let ctrl = Controller::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world, robust)
                 .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
             drones.push(Drone::new(&cfg, i, link, spawn_controller(ctrl), now));
