@@ -34,7 +34,7 @@ pub struct StepInput<'a> {
 }
 
 /// What the controller did when the QP gave no usable solution.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum FallbackAction {
     /// Kept following the previous plan (it still covers the next round).
     KeepPrevious,
@@ -43,7 +43,7 @@ pub enum FallbackAction {
 }
 
 /// Outcome of a round.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Outcome {
     /// A new optimal plan.
     Optimal,

@@ -22,7 +22,7 @@ use skein_types::{State, Vec3};
 use crate::{DmpcParams, SolverKind, collision::Conflict, horizon::Horizon};
 
 /// How a QP solve ended, clarabel's `SolverStatus` folded into what the controller needs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum QpStatus {
     /// Solved to the requested tolerance.
     Solved,

@@ -26,6 +26,23 @@ pub struct BusStats {
     pub delivered: u64,
 }
 
+/// What went over a networked bus (agents over Zenoh), from the station's side.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WireStats {
+    /// Round requests sent to agents.
+    pub rounds: u64,
+    /// Of those, rounds an agent did not answer in time.
+    pub missed: u64,
+    /// Request-to-plan round trips (us), one per answered round.
+    pub round_trip_us: Vec<f64>,
+    /// Messages and payload bytes the station published (inputs, obstacles).
+    pub sent: (u64, u64),
+    /// Messages and payload bytes of the agents' plans (each also reaches every other agent).
+    pub plans: (u64, u64),
+    /// Messages that did not decode.
+    pub bad: u64,
+}
+
 /// A queued message: due round, its [`Stamp`], sender, receiver, payload.
 type Queued<M> = (u64, Stamp, usize, usize, Arc<M>);
 
@@ -116,12 +133,12 @@ impl<M> Bus<M> {
 }
 
 /// Whether the message of `round` from `from` to `to` is lost.
-fn lost(cfg: &BusConfig, seed: u64, round: u64, from: usize, to: usize) -> bool {
+pub(crate) fn lost(cfg: &BusConfig, seed: u64, round: u64, from: usize, to: usize) -> bool {
     cfg.drop_prob > 0.0 && unit_hash(seed, round, from, to) < cfg.drop_prob
 }
 
 /// The round the message of `round` from `from` to `to` arrives in (eq. 4.6).
-fn due_round(cfg: &BusConfig, seed: u64, round: u64, from: usize, to: usize) -> u64 {
+pub(crate) fn due_round(cfg: &BusConfig, seed: u64, round: u64, from: usize, to: usize) -> u64 {
     let mut delay = f64::from(cfg.delay_rounds);
     if cfg.delay_std_rounds > 0.0 {
         // Box-Muller from two more draws on the same message.
@@ -290,7 +307,7 @@ mod tests {
 
     #[test]
     fn jittered_delays_follow_the_gaussian_and_the_newest_message_is_kept() {
-        let cfg = BusConfig { delay_rounds: 2, delay_std_rounds: 1.0, drop_prob: 0.0 };
+        let cfg = BusConfig { delay_rounds: 2, delay_std_rounds: 1.0, drop_prob: 0.0, ..BusConfig::default() };
         let delays: Vec<f64> = (0..4000).map(|r| (due_round(&cfg, 5, r, 0, 1) - r - 1) as f64).collect();
         let mean = delays.iter().sum::<f64>() / delays.len() as f64;
         let var = delays.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / delays.len() as f64;

@@ -2,6 +2,8 @@
 //!
 //! The binary `skein` (crate `skein`) is a thin CLI over this library.
 
+#[cfg(feature = "zenoh")]
+pub mod agents;
 pub mod assign;
 pub mod bench;
 pub mod bus;
@@ -24,7 +26,8 @@ pub mod swarm;
 pub use config::{ConfigError, FlightConfig};
 pub use formation_sim::{FormationConfig, FormationError, FormationOptions, FormationOutcome};
 pub use sim::{
-    SimError, SimOptions, SimOutcome, SimTransport, SitlRig, fly_sitl, run_sim, run_sim_watched, run_sim_with,
+    SimBus, SimError, SimOptions, SimOutcome, SimTransport, SitlRig, ZenohBus, fly_sitl, run_sim, run_sim_watched,
+    run_sim_with,
 };
 pub use skein_log::records::FormationSummary;
 pub use swarm::{FlightError, FlightReport, OperatorCommand, PreflightFailure, Swarm};

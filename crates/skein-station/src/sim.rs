@@ -53,6 +53,8 @@ pub struct SimOutcome {
     pub crashes: Vec<skein_sitl::Crash>,
     /// The flight log, if one was written: its path and message count, or why it failed.
     pub log: Option<(PathBuf, Result<u64, LogError>)>,
+    /// What went over Zenoh, when the controllers ran as agents.
+    pub wire: Option<crate::bus::WireStats>,
 }
 
 /// Options of a SITL flight.
@@ -68,6 +70,30 @@ pub struct SimOptions {
     pub realtime: bool,
     /// How the station reaches the simulated drones.
     pub transport: SimTransport,
+    /// Where the drones' controllers run.
+    pub bus: SimBus,
+}
+
+/// Where the drones' controllers run in `skein sim`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum SimBus {
+    /// Tasks of the station's process (the default).
+    #[default]
+    InProcess,
+    /// Agent processes over Zenoh (feature `zenoh`, `docs/agents.md`).
+    Zenoh(ZenohBus),
+}
+
+/// Agents over Zenoh: where the station listens, and who starts the agents.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ZenohBus {
+    /// The endpoint the station listens on (`tcp/127.0.0.1:7447`); `None`: a free loopback port.
+    pub listen: Option<String>,
+    /// Start one agent per drone with this `skein` executable; `None`: agents are started by
+    /// someone else (`skein agent`, on this machine or others).
+    pub spawn: Option<PathBuf>,
+    /// How long the station waits for every agent before the flight.
+    pub join_timeout: std::time::Duration,
 }
 
 /// How the station reaches the simulated drones in `skein sim`.
@@ -158,6 +184,61 @@ pub fn run_sim_watched(
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_all().build()?;
     rt.block_on(async {
         let mut rig = SitlRig::with_transport(cfg, seed, options.transport)?;
+        let agents = start_agents(cfg, seed, &options.bus, &mut rig).await?;
+        let mut out = fly_rig(rig, cfg, seed, options, watcher, commands).await?;
+        out.wire = agents.map(|a| a.stats());
+        Ok(out)
+    })
+}
+
+/// The agents of a `skein sim --bus zenoh` flight, started and joined, their controllers
+/// handed to `rig`; `None` in-process.
+#[cfg(feature = "zenoh")]
+async fn start_agents(
+    cfg: &FlightConfig,
+    seed: u64,
+    bus: &SimBus,
+    rig: &mut SitlRig,
+) -> Result<Option<crate::agents::Agents>, SimError> {
+    let SimBus::Zenoh(z) = bus else { return Ok(None) };
+    if cfg.formation.is_some() {
+        return Err(SimError::Setup("formation flights run their controllers in-process only".into()));
+    }
+    let mut agents = crate::agents::Agents::start(cfg, seed, z).await.map_err(|e| SimError::Setup(e.to_string()))?;
+    rig.remote = Some(agents.controllers().await.map_err(|e| SimError::Setup(e.to_string()))?);
+    Ok(Some(agents))
+}
+
+/// Without the `zenoh` feature there are no agents.
+#[cfg(not(feature = "zenoh"))]
+async fn start_agents(_: &FlightConfig, _: u64, bus: &SimBus, _: &mut SitlRig) -> Result<Option<NoAgents>, SimError> {
+    match bus {
+        SimBus::InProcess => Ok(None),
+        SimBus::Zenoh(_) => Err(SimError::Setup("this skein was built without the `zenoh` feature".into())),
+    }
+}
+
+/// Stands in for the agents in a build without Zenoh.
+#[cfg(not(feature = "zenoh"))]
+struct NoAgents;
+
+#[cfg(not(feature = "zenoh"))]
+impl NoAgents {
+    fn stats(&self) -> crate::bus::WireStats {
+        crate::bus::WireStats::default()
+    }
+}
+
+/// Fly `rig` with the options' log, live view, watcher and commands.
+async fn fly_rig(
+    mut rig: SitlRig,
+    cfg: &FlightConfig,
+    seed: u64,
+    options: &SimOptions,
+    watcher: Option<&mut dyn FlightObserver>,
+    commands: Option<std::sync::mpsc::Receiver<crate::OperatorCommand>>,
+) -> Result<SimOutcome, SimError> {
+    {
         if options.realtime || options.live.is_some() {
             rig.clock = Arc::new(PacedClock::new(rig.clock));
             rig.signals = true;
@@ -184,7 +265,7 @@ pub fn run_sim_watched(
         let written = rec.finish(&out.summary, &out.report);
         out.log = options.log.clone().map(|p| (p, written));
         Ok(out)
-    })
+    }
 }
 
 /// The SITL plant of a config, with the station's seams cut out of it: fly it with
@@ -210,6 +291,8 @@ pub struct SitlRig {
     /// drone as what it is (a PX4 vehicle behind `--transport mavlink` streams its take-off
     /// and landing, where a `sitl://` Crazyflie would use its on-board commander).
     pub uris: Vec<LinkUri>,
+    /// Controllers running elsewhere (agents), instead of one task each in this process.
+    pub(crate) remote: Option<(Vec<crate::swarm::TaskChannels>, Box<dyn crate::swarm::RemoteControllers>)>,
 }
 
 impl SitlRig {
@@ -251,7 +334,17 @@ impl SitlRig {
         let Some(mut host) = host else {
             let mocap: Box<dyn MocapSource> = Box::new(sitl.mocap());
             let clock = Arc::new(sitl.clock());
-            return Ok(Self { links, clock, mocap, sitl, signals: false, commands: None, station_sockets, uris });
+            return Ok(Self {
+                links,
+                clock,
+                mocap,
+                sitl,
+                signals: false,
+                commands: None,
+                station_sockets,
+                uris,
+                remote: None,
+            });
         };
         if let Some(server) = natnet {
             host = host.with_natnet(server, streamed_up(cfg));
@@ -266,7 +359,7 @@ impl SitlRig {
             _ => Box::new(sitl.mocap()),
         };
         let clock: Arc<dyn Clock> = Arc::new(clock);
-        Ok(Self { sitl, links, clock, mocap, signals: false, commands: None, station_sockets, uris })
+        Ok(Self { sitl, links, clock, mocap, signals: false, commands: None, station_sockets, uris, remote: None })
     }
 
     /// Fly `cfg` through this rig's seams and collect the ground truth.
@@ -287,7 +380,12 @@ impl SitlRig {
         for (d, uri) in flown.drones.iter_mut().zip(&self.uris) {
             d.uri = uri.clone();
         }
-        let mut swarm = Swarm::new(flown, self.clock, self.mocap, self.links, seed)?;
+        let mut swarm = match self.remote {
+            None => Swarm::new(flown, self.clock, self.mocap, self.links, seed)?,
+            Some((tasks, remote)) => {
+                Swarm::with_tasks(flown, self.clock, self.mocap, self.links, seed, tasks, Some(remote))?
+            }
+        };
         let signals = match self.commands {
             Some(rx) => {
                 swarm = swarm.with_commands(rx);
@@ -325,7 +423,7 @@ impl SitlRig {
             metrics.set_mission_end_ns(end);
         }
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
-        Ok(SimOutcome { summary, report, metrics, final_pos_world, final_motors_on, crashes, log: None })
+        Ok(SimOutcome { summary, report, metrics, final_pos_world, final_motors_on, crashes, log: None, wire: None })
     }
 }
 

@@ -136,6 +136,10 @@ pub enum Reason {
     Separation,
     /// The controller failed several rounds in a row.
     SolverFailing,
+    /// The drone's controller (an agent process) went away or stopped answering.
+    ControllerLost,
+    /// The drone's controller answers again.
+    ControllerBack,
     /// Battery critical.
     BatteryCritical,
     /// Down on the floor.
@@ -175,6 +179,8 @@ impl Reason {
             Self::HardFence => "hard_fence",
             Self::Separation => "separation",
             Self::SolverFailing => "solver_failing",
+            Self::ControllerLost => "controller_lost",
+            Self::ControllerBack => "controller_back",
             Self::BatteryCritical => "battery_critical",
             Self::Touchdown => "touchdown",
             Self::LandingTimeLimit => "landing_time_limit",
@@ -198,6 +204,7 @@ impl Reason {
             | Self::LinkFailed
             | Self::Geofence
             | Self::SolverFailing
+            | Self::ControllerLost
             | Self::BatteryCritical
             | Self::TakeoffTimeout
             | Self::LandingTimeLimit

@@ -13,6 +13,7 @@ use skein_station::{
 
 #[macro_use]
 mod out;
+mod agents;
 mod bench;
 mod bench_assign;
 mod bench_formation;
@@ -80,7 +81,22 @@ enum Cmd {
         /// client (as `[mocap] kind = "natnet"`, `server = "127.0.0.1:0"` would).
         #[arg(long)]
         natnet: bool,
+        /// Where the controllers run: tasks of this process, or agent processes over Zenoh
+        /// (`docs/agents.md`) [default: in-process].
+        #[arg(long, value_enum)]
+        bus: Option<agents::Bus>,
+        /// With --bus zenoh: start one agent process per drone here, or wait for agents
+        /// started elsewhere (`skein agent`) [default: processes].
+        #[arg(long, value_enum)]
+        agents: Option<agents::AgentsMode>,
+        /// With --bus zenoh: the endpoint the station listens on [default: a free loopback
+        /// port; tcp/127.0.0.1:7447 with --agents external].
+        #[arg(long)]
+        listen: Option<String>,
     },
+    /// Run one drone's controller as its own process, planning over Zenoh with the station
+    /// of `skein sim --bus zenoh --agents external` (build with `--features zenoh`).
+    Agent(agents::AgentArgs),
     /// Host the config's drones, simulated, behind real sockets on wall time (udp:// drones as
     /// CRTP Crazyflies, mavlink+udp:// drones as PX4 vehicles), for cflib, a GCS or a station.
     Sitl {
@@ -215,9 +231,13 @@ fn run(cli: Cli) -> Result<()> {
             no_console,
             transport,
             natnet,
+            bus,
+            agents,
+            listen,
         } => {
             let log = if no_log { None } else { Some(log) };
-            if is_formation_config(&config) && transport.is_none() {
+            let bus = agents::sim_bus(bus, agents, listen)?;
+            if is_formation_config(&config) && transport.is_none() && bus == skein_station::SimBus::InProcess {
                 let unsupported =
                     formation::Unsupported { threads: threads.is_some(), realtime, live: live.is_some(), natnet };
                 return formation::sim(&config, seed, summary_json.as_deref(), log, &unsupported);
@@ -228,10 +248,11 @@ fn run(cli: Cli) -> Result<()> {
                 Transport::Mavlink => SimTransport::Mavlink,
             };
             let console = (realtime || live.is_some()) && watch::wants_console(no_console);
-            let flags = SimFlags { threads, log, realtime, live, transport, natnet, console, verbose };
+            let flags = SimFlags { threads, log, realtime, live, transport, natnet, console, verbose, bus };
             sim(&config, seed.unwrap_or(1), summary_json.as_deref(), flags)
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
+        Cmd::Agent(a) => agents::agent(&a),
         Cmd::Fly { config, log, no_log, no_console } => {
             fly(&config, if no_log { None } else { Some(log) }, watch::wants_console(no_console), verbose)
         }
@@ -253,6 +274,7 @@ struct SimFlags {
     natnet: bool,
     console: bool,
     verbose: bool,
+    bus: skein_station::SimBus,
 }
 
 /// Where log lines go while the console has the terminal (else standard error).
@@ -320,6 +342,7 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         live: flags.live,
         realtime: flags.realtime,
         transport: flags.transport,
+        bus: flags.bus,
     };
     let flown = watched(&cfg, flags.console, flags.verbose, |obs, commands| {
         skein_station::run_sim_watched(&cfg, seed, &options, Some(obs), commands)
@@ -337,6 +360,9 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
         r.outcomes.brake,
         r.max_slack_m
     );
+    if let Some(w) = &out.wire {
+        agents::print_wire(w, cfg.drones.len());
+    }
     let ground = cfg.fly.start == skein_station::config::StartOn::Ground;
     if ground || !r.transitions.is_empty() {
         print_lifecycle(&cfg, r);

@@ -170,7 +170,7 @@ pub fn run(
 fn fly_one(scenarios: &[Scenario], spec: &RobustnessSpec, key: &CaseKey, seed: u64) -> Result<Flown, BenchError> {
     let &(s, sharing, delay, kind, loss) = key;
     let std = if kind == DelayKind::Gaussian { 1.0 } else { 0.0 };
-    let bus = BusConfig { delay_rounds: delay, delay_std_rounds: std, drop_prob: loss };
+    let bus = BusConfig { delay_rounds: delay, delay_std_rounds: std, drop_prob: loss, ..BusConfig::default() };
     let cfg = scenarios[s].flight(bus, sharing, seed, spec.deadline_s)?;
     let sim = run_sim(&cfg, seed, Some(1))?;
     let m = &sim.metrics;

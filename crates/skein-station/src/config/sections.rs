@@ -15,6 +15,13 @@ pub struct BusConfig {
     pub delay_std_rounds: f64,
     /// Probability that a message is lost.
     pub drop_prob: f64,
+    /// Over Zenoh (`skein sim --bus zenoh`): agents plan against exactly the plans the
+    /// in-process bus would deliver, so a flight reproduces the in-process one plan for plan.
+    /// `false`: each agent plans against the newest plans that reached it over the network.
+    pub lockstep: bool,
+    /// Over Zenoh: how long the station waits for an agent's plan in a round (ms); an agent
+    /// that does not answer in time misses the round and its drone holds.
+    pub reply_timeout_ms: u32,
 }
 
 impl BusConfig {
@@ -23,6 +30,7 @@ impl BusConfig {
         c.count("delay_rounds", u64::from(self.delay_rounds), 0, 1000);
         c.range("delay_std_rounds", self.delay_std_rounds, 0.0, 100.0);
         c.range("drop_prob", self.drop_prob, 0.0, 1.0);
+        c.count("reply_timeout_ms", u64::from(self.reply_timeout_ms), 1, 600_000);
     }
 
     /// True when messages can arrive late or not at all.
@@ -35,9 +43,19 @@ impl BusConfig {
     /// Unset rounds follow the bus: the delay bound is the delay plus twice the jitter
     /// (rounded up), the loss wait the fewest rounds with `drop_prob^(rounds + 1) <= 1 %`.
     pub fn robust_params(&self, r: &skein_mpc::RobustConfig) -> Option<skein_mpc::RobustParams> {
+        self.robust_params_if(r, self.is_lossy_or_late())
+    }
+
+    /// The robust controller's settings for agents planning over a network (Zenoh): `auto`
+    /// is robust unless the agents run in lockstep, when they fly what the in-process bus would.
+    pub fn network_robust_params(&self, r: &skein_mpc::RobustConfig) -> Option<skein_mpc::RobustParams> {
+        self.robust_params_if(r, !self.lockstep || self.is_lossy_or_late())
+    }
+
+    fn robust_params_if(&self, r: &skein_mpc::RobustConfig, auto: bool) -> Option<skein_mpc::RobustParams> {
         use skein_mpc::Sharing;
         let robust = match r.sharing {
-            Sharing::Auto => self.is_lossy_or_late(),
+            Sharing::Auto => auto,
             Sharing::Synchronous => false,
             Sharing::Robust => true,
         };
@@ -57,7 +75,7 @@ impl BusConfig {
 
 impl Default for BusConfig {
     fn default() -> Self {
-        Self { delay_rounds: 0, delay_std_rounds: 0.0, drop_prob: 0.0 }
+        Self { delay_rounds: 0, delay_std_rounds: 0.0, drop_prob: 0.0, lockstep: false, reply_timeout_ms: 150 }
     }
 }
 

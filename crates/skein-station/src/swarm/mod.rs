@@ -21,6 +21,9 @@ mod round;
 
 pub use formation::FormationReport;
 pub use preflight::PreflightFailure;
+#[cfg(feature = "zenoh")]
+pub(crate) use round::{ControllerEvent, RoundOutput};
+pub(crate) use round::{RemoteControllers, SharedBy, TaskChannels, TaskMsg};
 
 use std::sync::{Arc, mpsc as std_mpsc};
 
@@ -34,7 +37,7 @@ use skein_types::{Clock, DroneId, State, Vec3, ellipsoidal_distance, s_to_ns};
 use self::{
     drone::{Drone, Lifecycle},
     mocap_in::{MocapIn, describe},
-    round::{TaskMsg, spawn_controller},
+    round::spawn_controller,
 };
 use crate::{
     bus::{Bus, BusStats},
@@ -210,6 +213,8 @@ pub struct Swarm {
     formation: Option<FormationMission>,
     /// The formation was ended early (a drone left it, its controllers failed).
     formation_ended: bool,
+    /// The controllers, when they run outside this process.
+    remote: Option<Box<dyn RemoteControllers>>,
 }
 
 /// The event level of a drone's text by MAVLink's severities: 0-3 (emergency to error) error,
@@ -242,13 +247,31 @@ impl Swarm {
         links: Vec<Box<dyn Link>>,
         seed: u64,
     ) -> Result<Self, FlightError> {
-        let now = clock.now_ns();
-        let mut drones = Vec::with_capacity(cfg.drones.len());
         let robust = cfg.bus.robust_params(&cfg.mpc.robust);
-        for (i, (d, link)) in cfg.drones.iter().zip(links).enumerate() {
+        let mut tasks = Vec::with_capacity(cfg.drones.len());
+        for (i, d) in cfg.drones.iter().enumerate() {
             let ctrl = Controller::new(DroneId(i as u32), cfg.mpc.clone(), d.goal_world, robust)
                 .map_err(|source| FlightError::Controller { drone: d.name.clone(), source })?;
-            drones.push(Drone::new(&cfg, i, link, spawn_controller(ctrl), now));
+            tasks.push(spawn_controller(ctrl));
+        }
+        Self::with_tasks(cfg, clock, mocap, links, seed, tasks, None)
+    }
+
+    /// Build the swarm on controller tasks made elsewhere (one per drone, in config order),
+    /// and what the station shares with them when they run outside this process.
+    pub(crate) fn with_tasks(
+        cfg: FlightConfig,
+        clock: Arc<dyn Clock>,
+        mocap: Box<dyn MocapSource>,
+        links: Vec<Box<dyn Link>>,
+        seed: u64,
+        tasks: Vec<TaskChannels>,
+        remote: Option<Box<dyn RemoteControllers>>,
+    ) -> Result<Self, FlightError> {
+        let now = clock.now_ns();
+        let mut drones = Vec::with_capacity(cfg.drones.len());
+        for (i, (link, task)) in links.into_iter().zip(tasks).enumerate() {
+            drones.push(Drone::new(&cfg, i, link, task, now));
         }
         let formation = match cfg.formation.as_deref() {
             None => None,
@@ -260,6 +283,7 @@ impl Swarm {
         Ok(Self {
             formation,
             formation_ended: false,
+            remote,
             lifecycle: Lifecycle::of(&cfg),
             mocap: MocapIn::new(&cfg, mocap),
             bus: Bus::new(cfg.drones.len(), cfg.bus, seed),
@@ -422,6 +446,7 @@ impl Swarm {
         self.report_track_events(report, obs);
         self.poll_links(t_ns, report, obs);
         self.take_commands(t_ns, obs);
+        self.take_controller_events(t_ns, obs);
         self.check_separation(t_ns);
         for i in 0..self.drones.len() {
             let est = self.mocap.estimate(i, t_ns);
@@ -595,6 +620,9 @@ impl Swarm {
                 tracing::error!(drone = %self.drones[i].name, "controller task stopped");
             }
             self.bus.seed(i, hold.clone());
+            if let Some(r) = &self.remote {
+                r.share(i, 0, SharedBy::Seed, &hold);
+            }
             self.drones[i].plan = Some(hold.clone());
             holds.push(hold);
         }

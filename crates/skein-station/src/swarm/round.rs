@@ -32,12 +32,57 @@ pub(super) type Solved = (usize, State, Vec<(DroneId, Arc<Plan>)>, StepResult, f
 
 /// What a drone task answers.
 pub(crate) struct RoundOutput {
-    result: Result<StepResult, StepError>,
-    step_us: f64,
+    /// The step, or `Ok(None)`: no plan this round (a remote controller missed it).
+    pub result: Result<Option<StepResult>, StepError>,
+    /// The step's wall time (us).
+    pub step_us: f64,
+    /// The plans the controller planned against, when they are not the bus's (a remote
+    /// controller planning against what reached it over the network).
+    pub used: Option<Vec<(DroneId, Arc<Plan>)>>,
+}
+
+impl RoundOutput {
+    /// No plan this round.
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))]
+    pub fn missed() -> Self {
+        Self { result: Ok(None), step_us: 0.0, used: None }
+    }
+}
+
+/// A drone task's two ends: rounds in, answers out.
+pub(crate) type TaskChannels = (mpsc::Sender<TaskMsg>, mpsc::Receiver<RoundOutput>);
+
+/// Who shared a plan on the bus: the station before the first round, or for a drone not
+/// flying its mission (the bus round it is stamped with is one before the current one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum SharedBy {
+    /// Before the first round.
+    Seed,
+    /// For a drone taking off, holding, landing or lost.
+    Obstacle,
+}
+
+/// A change in a remote controller's presence.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[cfg_attr(not(feature = "zenoh"), allow(dead_code))]
+pub(crate) enum ControllerEvent {
+    /// Drone `.0`'s controller went away or stopped answering (why).
+    Lost(usize, String),
+    /// Drone `.0`'s controller is back.
+    Back(usize),
+}
+
+/// Controllers that run outside this process (agents over Zenoh): what the station shares
+/// with them besides the rounds, and what it hears of them.
+pub(crate) trait RemoteControllers: Send {
+    /// The station put `plan` on the bus for `drone`, stamped `round`.
+    fn share(&self, drone: usize, round: u64, by: SharedBy, plan: &Arc<Plan>);
+    /// Presence changes since the last call.
+    fn events(&mut self) -> Vec<ControllerEvent>;
 }
 
 /// Spawn the task that owns one controller; it solves each round it is handed.
-pub(crate) fn spawn_controller(mut ctrl: Controller) -> (mpsc::Sender<TaskMsg>, mpsc::Receiver<RoundOutput>) {
+pub(crate) fn spawn_controller(mut ctrl: Controller) -> TaskChannels {
     let (in_tx, mut in_rx) = mpsc::channel::<TaskMsg>(4);
     let (out_tx, out_rx) = mpsc::channel::<RoundOutput>(1);
     tokio::spawn(async move {
@@ -58,8 +103,8 @@ pub(crate) fn spawn_controller(mut ctrl: Controller) -> (mpsc::Sender<TaskMsg>, 
             let started = Instant::now();
             let result = ctrl.step(round, &StepInput { t_ns, measured, neighbours: &neighbours });
             let step_us = started.elapsed().as_secs_f64() * 1e6;
-            let result = result.map(|o| (Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m, o.qps));
-            if out_tx.send(RoundOutput { result, step_us }).await.is_err() {
+            let result = result.map(|o| Some((Arc::new(o.plan), o.outcome, o.constraints, o.max_slack_m, o.qps)));
+            if out_tx.send(RoundOutput { result, step_us, used: None }).await.is_err() {
                 break;
             }
         }
@@ -105,6 +150,10 @@ impl Swarm {
             match round.checked_sub(1) {
                 Some(prev) => self.bus.publish(prev, i, plan.clone()),
                 None => self.bus.seed(i, plan.clone()),
+            }
+            if let Some(r) = &self.remote {
+                let by = if round == 0 { SharedBy::Seed } else { SharedBy::Obstacle };
+                r.share(i, round.saturating_sub(1), by, &plan);
             }
             shared.push((i, plan));
         }
@@ -193,11 +242,37 @@ impl Swarm {
                 continue;
             };
             match out.result {
-                Ok(step) => outputs.push((i, measured, inbox, step, out.step_us)),
+                Ok(Some(step)) => outputs.push((i, measured, out.used.unwrap_or(inbox), step, out.step_us)),
+                Ok(None) => {}
                 Err(e) => self.controller_lost(i, t_ns, obs, &format!("its controller failed: {e}")),
             }
         }
         outputs
+    }
+
+    /// Apply what the remote controllers' presence changes ask for: a drone whose agent
+    /// went away holds; when it is back, the drone resumes its mission (or its controller is
+    /// re-seeded with the plan it flies, if it never stopped).
+    pub(super) fn take_controller_events(&mut self, t_ns: u64, obs: &mut dyn FlightObserver) {
+        let Some(remote) = self.remote.as_mut() else { return };
+        for e in remote.events() {
+            match e {
+                ControllerEvent::Lost(i, why) => {
+                    self.event(t_ns, EventLevel::Warning, i, &format!("controller lost: {why}"), obs);
+                    self.request(i, t_ns, Request::Hold, Reason::ControllerLost, obs);
+                }
+                ControllerEvent::Back(i) => {
+                    let sup = &self.drones[i].sup;
+                    let (state, reason) = (sup.state(), sup.reason());
+                    if state == DroneState::Holding && reason == Reason::ControllerLost {
+                        self.event(t_ns, EventLevel::Info, i, "controller back", obs);
+                        self.request(i, t_ns, Request::Resume, Reason::ControllerBack, obs);
+                    } else if let Some(plan) = self.drones[i].plan.clone().filter(|_| state == DroneState::Flying) {
+                        self.pending_seeds.push((i, plan));
+                    }
+                }
+            }
+        }
     }
 
     /// A drone whose controller cannot plan any more lands.
