@@ -27,6 +27,7 @@ use crate::{
     config::{FlightConfig, MocapKind, StartOn},
     flightlog::FlightLog,
     observer::{FlightObserver, Tee},
+    remote::{BusRuntime, RemoteFlight},
     sim::metrics_config,
     swarm::{FlightError, FlightReport, Swarm},
 };
@@ -52,6 +53,9 @@ pub enum FlyError {
     /// The async runtime could not start.
     #[error("async runtime")]
     Runtime(#[from] std::io::Error),
+    /// The agents could not be started or did not all join.
+    #[error("agents: {0}")]
+    Agents(String),
     /// The config starts the drones in the air, which only SITL can.
     #[error("`fly.start = \"air\"` is for SITL only: real drones take off from the floor (fly.start = \"ground\")")]
     AirStart,
@@ -66,6 +70,8 @@ pub struct FlyOutcome {
     pub report: FlightReport,
     /// The flight log, if one was written: its path and message count, or why it failed.
     pub log: Option<(PathBuf, Result<u64, skein_log::LogError>)>,
+    /// What went over Zenoh, when the controllers ran as agents.
+    pub wire: Option<crate::bus::WireStats>,
 }
 
 /// Open every drone's link (MAVLink signed with `link.mavlink_key_file`'s key, if the config
@@ -127,11 +133,13 @@ pub struct FlyOptions<'a> {
     /// commands itself (see [`forward_signals_in_thread`]). `None`: Ctrl-C and SIGTERM land the
     /// swarm, and again stop every motor.
     pub commands: Option<std::sync::mpsc::Receiver<OperatorCommand>>,
+    /// Where the drones' controllers run (agents over Zenoh: `docs/agents.md`).
+    pub bus: BusRuntime,
 }
 
 /// Fly `cfg` for real with `options`.
 pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcome, FlyError> {
-    let FlyOptions { log, observer, commands } = options;
+    let FlyOptions { log, observer, commands, bus } = options;
     if cfg.fly.start == StartOn::Air {
         return Err(FlyError::AirStart);
     }
@@ -147,6 +155,7 @@ pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcom
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async {
         let clock = WallClock::new();
+        let mut agents = RemoteFlight::start(cfg, 0, &bus).await.map_err(FlyError::Agents)?;
         let links = open_links(cfg)?;
         let mocap = open_mocap(cfg, Arc::new(clock))?;
         let mut rec = FlightLog::new(cfg, 0);
@@ -155,7 +164,12 @@ pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcom
         }
         let mut measured = EstimateMetrics { metrics: FlightMetrics::new(metrics_config(cfg)) };
         let started = Instant::now();
-        let mut swarm = Swarm::new(cfg.clone(), Arc::new(clock), mocap, links, 0)?;
+        let mut swarm = match agents.as_mut().and_then(RemoteFlight::take_controllers) {
+            None => Swarm::new(cfg.clone(), Arc::new(clock), mocap, links, 0)?,
+            Some((tasks, remote)) => {
+                Swarm::with_tasks(cfg.clone(), Arc::new(clock), mocap, links, 0, tasks, Some(remote))?
+            }
+        };
         let signals = match commands {
             Some(rx) => {
                 swarm = swarm.with_commands(rx);
@@ -187,7 +201,8 @@ pub fn fly_with(cfg: &FlightConfig, options: FlyOptions<'_>) -> Result<FlyOutcom
         }
         let summary = metrics.summary(&report.step_us, started.elapsed().as_secs_f64());
         let written = rec.finish(&summary, &report);
-        Ok(FlyOutcome { summary, report, log: log.map(|p| (p, written)) })
+        let wire = agents.map(|a| a.stats());
+        Ok(FlyOutcome { summary, report, log: log.map(|p| (p, written)), wire })
     })
 }
 

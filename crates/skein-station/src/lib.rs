@@ -17,6 +17,7 @@ pub mod formation_sim;
 pub mod formation_station;
 pub mod live;
 pub mod observer;
+pub mod remote;
 pub mod replay;
 pub mod report;
 pub mod sim;
@@ -25,9 +26,9 @@ pub mod swarm;
 
 pub use config::{ConfigError, FlightConfig};
 pub use formation_sim::{FormationConfig, FormationError, FormationOptions, FormationOutcome};
+pub use remote::{BusRuntime, ZenohBus};
 pub use sim::{
-    SimBus, SimError, SimOptions, SimOutcome, SimTransport, SitlRig, ZenohBus, fly_sitl, run_sim, run_sim_watched,
-    run_sim_with,
+    SimError, SimOptions, SimOutcome, SimTransport, SitlRig, fly_sitl, run_sim, run_sim_watched, run_sim_with,
 };
 pub use skein_log::records::FormationSummary;
 pub use swarm::{FlightError, FlightReport, OperatorCommand, PreflightFailure, Swarm};

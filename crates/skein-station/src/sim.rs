@@ -28,6 +28,7 @@ use crate::{
     flightlog::FlightLog,
     live::LiveServer,
     observer::{FlightObserver, NoObserver},
+    remote::{BusRuntime, RemoteFlight},
     swarm::{FlightError, FlightReport, Swarm},
 };
 
@@ -71,29 +72,7 @@ pub struct SimOptions {
     /// How the station reaches the simulated drones.
     pub transport: SimTransport,
     /// Where the drones' controllers run.
-    pub bus: SimBus,
-}
-
-/// Where the drones' controllers run in `skein sim`.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub enum SimBus {
-    /// Tasks of the station's process (the default).
-    #[default]
-    InProcess,
-    /// Agent processes over Zenoh (feature `zenoh`, `docs/agents.md`).
-    Zenoh(ZenohBus),
-}
-
-/// Agents over Zenoh: where the station listens, and who starts the agents.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ZenohBus {
-    /// The endpoint the station listens on (`tcp/127.0.0.1:7447`); `None`: a free loopback port.
-    pub listen: Option<String>,
-    /// Start one agent per drone with this `skein` executable; `None`: agents are started by
-    /// someone else (`skein agent`, on this machine or others).
-    pub spawn: Option<PathBuf>,
-    /// How long the station waits for every agent before the flight.
-    pub join_timeout: std::time::Duration,
+    pub bus: BusRuntime,
 }
 
 /// How the station reaches the simulated drones in `skein sim`.
@@ -184,49 +163,12 @@ pub fn run_sim_watched(
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_all().build()?;
     rt.block_on(async {
         let mut rig = SitlRig::with_transport(cfg, seed, options.transport)?;
-        let agents = start_agents(cfg, seed, &options.bus, &mut rig).await?;
+        let mut agents = RemoteFlight::start(cfg, seed, &options.bus).await.map_err(SimError::Setup)?;
+        rig.remote = agents.as_mut().and_then(RemoteFlight::take_controllers);
         let mut out = fly_rig(rig, cfg, seed, options, watcher, commands).await?;
         out.wire = agents.map(|a| a.stats());
         Ok(out)
     })
-}
-
-/// The agents of a `skein sim --bus zenoh` flight, started and joined, their controllers
-/// handed to `rig`; `None` in-process.
-#[cfg(feature = "zenoh")]
-async fn start_agents(
-    cfg: &FlightConfig,
-    seed: u64,
-    bus: &SimBus,
-    rig: &mut SitlRig,
-) -> Result<Option<crate::agents::Agents>, SimError> {
-    let SimBus::Zenoh(z) = bus else { return Ok(None) };
-    if cfg.formation.is_some() {
-        return Err(SimError::Setup("formation flights run their controllers in-process only".into()));
-    }
-    let mut agents = crate::agents::Agents::start(cfg, seed, z).await.map_err(|e| SimError::Setup(e.to_string()))?;
-    rig.remote = Some(agents.controllers().await.map_err(|e| SimError::Setup(e.to_string()))?);
-    Ok(Some(agents))
-}
-
-/// Without the `zenoh` feature there are no agents.
-#[cfg(not(feature = "zenoh"))]
-async fn start_agents(_: &FlightConfig, _: u64, bus: &SimBus, _: &mut SitlRig) -> Result<Option<NoAgents>, SimError> {
-    match bus {
-        SimBus::InProcess => Ok(None),
-        SimBus::Zenoh(_) => Err(SimError::Setup("this skein was built without the `zenoh` feature".into())),
-    }
-}
-
-/// Stands in for the agents in a build without Zenoh.
-#[cfg(not(feature = "zenoh"))]
-struct NoAgents;
-
-#[cfg(not(feature = "zenoh"))]
-impl NoAgents {
-    fn stats(&self) -> crate::bus::WireStats {
-        crate::bus::WireStats::default()
-    }
 }
 
 /// Fly `rig` with the options' log, live view, watcher and commands.
@@ -292,7 +234,7 @@ pub struct SitlRig {
     /// and landing, where a `sitl://` Crazyflie would use its on-board commander).
     pub uris: Vec<LinkUri>,
     /// Controllers running elsewhere (agents), instead of one task each in this process.
-    pub(crate) remote: Option<(Vec<crate::swarm::TaskChannels>, Box<dyn crate::swarm::RemoteControllers>)>,
+    pub(crate) remote: Option<crate::remote::RemoteParts>,
 }
 
 impl SitlRig {

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use skein_station::{SimBus, ZenohBus, bus::WireStats};
+use skein_station::{BusRuntime, ZenohBus, bus::WireStats};
 
 /// `skein agent`'s arguments.
 #[derive(Debug, clap::Args)]
@@ -42,11 +42,11 @@ pub enum AgentsMode {
 /// How long `skein sim --bus zenoh` waits for its agents.
 const JOIN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
-/// The [`SimBus`] of `skein sim`'s flags.
-pub fn sim_bus(bus: Option<Bus>, agents: Option<AgentsMode>, listen: Option<String>) -> Result<SimBus> {
+/// The [`BusRuntime`] of `skein sim` and `skein fly`'s flags.
+pub fn bus_runtime(bus: Option<Bus>, agents: Option<AgentsMode>, listen: Option<String>) -> Result<BusRuntime> {
     match bus.unwrap_or(Bus::InProcess) {
         Bus::InProcess if agents.is_some() || listen.is_some() => bail!("--agents and --listen need --bus zenoh"),
-        Bus::InProcess => Ok(SimBus::InProcess),
+        Bus::InProcess => Ok(BusRuntime::InProcess),
         Bus::Zenoh => {
             if !cfg!(feature = "zenoh") {
                 bail!("this skein was built without Zenoh: build it with `cargo build --release --features zenoh`");
@@ -60,7 +60,7 @@ pub fn sim_bus(bus: Option<Bus>, agents: Option<AgentsMode>, listen: Option<Stri
                 (None, true) => Some("tcp/127.0.0.1:7447".to_string()),
                 (None, false) => None,
             };
-            Ok(SimBus::Zenoh(ZenohBus { listen, spawn, join_timeout: JOIN_TIMEOUT }))
+            Ok(BusRuntime::Zenoh(ZenohBus { listen, spawn, join_timeout: JOIN_TIMEOUT }))
         }
     }
 }

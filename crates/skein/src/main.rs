@@ -124,6 +124,18 @@ enum Cmd {
         /// Plain event lines instead of the full-screen console (which is drawn on a terminal).
         #[arg(long)]
         no_console: bool,
+        /// Where the controllers run: tasks of this process, or agent processes over Zenoh
+        /// (`docs/agents.md`) [default: in-process].
+        #[arg(long, value_enum)]
+        bus: Option<agents::Bus>,
+        /// With --bus zenoh: start one agent process per drone here, or wait for agents
+        /// started elsewhere (`skein agent`) [default: processes].
+        #[arg(long, value_enum)]
+        agents: Option<agents::AgentsMode>,
+        /// With --bus zenoh: the endpoint the station listens on [default: a free loopback
+        /// port; tcp/127.0.0.1:7447 with --agents external].
+        #[arg(long)]
+        listen: Option<String>,
     },
     /// Say what a flight log holds, recompute its summary from it, and draw its plots. Exit
     /// code: the flight's verdict, as for sim and fly (0 clean, 1 unreadable or not a skein log,
@@ -236,8 +248,8 @@ fn run(cli: Cli) -> Result<()> {
             listen,
         } => {
             let log = if no_log { None } else { Some(log) };
-            let bus = agents::sim_bus(bus, agents, listen)?;
-            if is_formation_config(&config) && transport.is_none() && bus == skein_station::SimBus::InProcess {
+            let bus = agents::bus_runtime(bus, agents, listen)?;
+            if is_formation_config(&config) && transport.is_none() && bus == skein_station::BusRuntime::InProcess {
                 let unsupported =
                     formation::Unsupported { threads: threads.is_some(), realtime, live: live.is_some(), natnet };
                 return formation::sim(&config, seed, summary_json.as_deref(), log, &unsupported);
@@ -253,8 +265,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
         Cmd::Agent(a) => agents::agent(&a),
-        Cmd::Fly { config, log, no_log, no_console } => {
-            fly(&config, if no_log { None } else { Some(log) }, watch::wants_console(no_console), verbose)
+        Cmd::Fly { config, log, no_log, no_console, bus, agents, listen } => {
+            let bus = agents::bus_runtime(bus, agents, listen)?;
+            fly(&config, if no_log { None } else { Some(log) }, watch::wants_console(no_console), verbose, bus)
         }
         Cmd::Report { log, json, plots } => report_cmd::report(&log, json.as_deref(), plots.as_deref()),
         Cmd::Replay { log, check, config } => replay(&log, check, config.as_deref()),
@@ -274,7 +287,7 @@ struct SimFlags {
     natnet: bool,
     console: bool,
     verbose: bool,
-    bus: skein_station::SimBus,
+    bus: skein_station::BusRuntime,
 }
 
 /// Where log lines go while the console has the terminal (else standard error).
@@ -541,13 +554,19 @@ fn sitl(config: &Path, seed: u64, duration: Option<f64>) -> Result<()> {
     Ok(())
 }
 
-fn fly(config: &Path, log: Option<Option<PathBuf>>, console: bool, verbose: bool) -> Result<()> {
+fn fly(
+    config: &Path,
+    log: Option<Option<PathBuf>>,
+    console: bool,
+    verbose: bool,
+    bus: skein_station::BusRuntime,
+) -> Result<()> {
     let cfg = load_swarm(config, "fly")?;
     formation::refuse_simulated_sensing(&cfg)?;
     say!("skein fly: {} ({} drones, mocap {:?})", cfg.name, cfg.drones.len(), cfg.mocap.kind);
     let log = log.map(|l| l.unwrap_or_else(|| default_log_path(&cfg.name)));
     let flown = watched(&cfg, console, verbose, |obs, commands| {
-        let options = skein_station::fly::FlyOptions { log, observer: Some(obs), commands };
+        let options = skein_station::fly::FlyOptions { log, observer: Some(obs), commands, bus };
         skein_station::fly::fly_with(&cfg, options)
     })?;
     let out = flown.with_context(|| format!("flying {}", config.display()))?;
@@ -562,6 +581,9 @@ fn fly(config: &Path, log: Option<Option<PathBuf>>, console: bool, verbose: bool
         r.mocap_frames,
         r.track_events.len()
     );
+    if let Some(w) = &out.wire {
+        agents::print_wire(w, cfg.drones.len());
+    }
     for (d, l) in cfg.drones.iter().zip(&r.links) {
         say!(
             "  link {:<8} sent {} acked {} lost {} received {} rejected {}",

@@ -133,8 +133,14 @@ fn told(log: &Path) -> (Vec<String>, Vec<(usize, usize)>) {
 /// `skein sitl CFG` hosting while `skein fly CFG --log LOG` flies (and must succeed): what
 /// `fly` printed, and the drones and crashes as the SITL saw them at the end.
 fn fly_hosted(cfg: &Path, log: &Path) -> (String, Vec<Hosted>, Vec<String>) {
+    fly_hosted_with(cfg, log, &[])
+}
+
+/// [`fly_hosted`] with `extra` arguments to `skein fly`.
+fn fly_hosted_with(cfg: &Path, log: &Path, extra: &[&str]) -> (String, Vec<Hosted>, Vec<String>) {
     let sitl = host(cfg);
-    let out = skein().args(["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]).output().unwrap();
+    let out =
+        skein().args(["fly", cfg.to_str().unwrap(), "--log", log.to_str().unwrap()]).args(extra).output().unwrap();
     let (hosted, crashes) = stop(sitl);
     let (stdout, stderr) = text(&out);
     assert!(out.status.success(), "{stdout}\n{stderr}");
@@ -142,9 +148,18 @@ fn fly_hosted(cfg: &Path, log: &Path) -> (String, Vec<Hosted>, Vec<String>) {
 }
 
 fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, Vec<(usize, usize)>) {
+    fly_from_the_floor_and_back_with(name, uris, &[]).0
+}
+
+/// [`fly_from_the_floor_and_back`] with `extra` arguments to `skein fly`; also what it printed.
+fn fly_from_the_floor_and_back_with(
+    name: &str,
+    uris: [String; 2],
+    extra: &[&str],
+) -> ((Vec<String>, Vec<(usize, usize)>), String) {
     let cfg = config(&format!("{name}.toml"), uris);
     let log = scratch(&format!("{name}.mcap"));
-    let (stdout, hosted, crashes) = fly_hosted(&cfg, &log);
+    let (stdout, hosted, crashes) = fly_hosted_with(&cfg, &log, extra);
     for d in ["d1", "d2"] {
         let line = stdout.lines().find(|l| l.contains(&format!("drone {d} "))).unwrap_or_else(|| panic!("{stdout}"));
         assert!(line.contains("armed (armed) > taking_off (takeoff) > flying (takeoff_complete) > "), "{line}");
@@ -164,7 +179,15 @@ fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, V
     let (rtext, rerr) = text(&report);
     assert!(report.status.success(), "{rerr}");
     assert!(rtext.contains("from the station's mocap estimates"), "{rtext}");
-    told(&log)
+    (told(&log), stdout)
+}
+
+#[cfg(feature = "zenoh")]
+#[test]
+fn fly_with_agents_over_zenoh_takes_crazyflies_from_the_floor_and_back() {
+    // Each drone's controller in its own `skein agent` process, the station a Zenoh router.
+    let (_, stdout) = fly_from_the_floor_and_back_with("agents", crazyflies(), &["--bus", "zenoh"]);
+    assert!(stdout.contains("zenoh        2 agents") && stdout.contains("(0 missed)"), "{stdout}");
 }
 
 #[test]

@@ -185,7 +185,7 @@ fn step(
 type Held = (u64, Source, PlanKey, Arc<Plan>);
 
 /// The plans that reached an agent, per neighbour, oldest first.
-struct Inbox {
+pub(super) struct Inbox {
     me: usize,
     bus: BusConfig,
     seed: u64,
@@ -193,11 +193,11 @@ struct Inbox {
 }
 
 impl Inbox {
-    fn new(n: usize, me: usize, bus: BusConfig, seed: u64) -> Self {
+    pub(super) fn new(n: usize, me: usize, bus: BusConfig, seed: u64) -> Self {
         Self { me, bus, seed, held: vec![VecDeque::new(); n] }
     }
 
-    fn insert(&mut self, p: SharedPlan) {
+    pub(super) fn insert(&mut self, p: SharedPlan) {
         let j = p.drone as usize;
         let Some(held) = self.held.get_mut(j).filter(|_| j != self.me) else { return };
         held.push_back((p.round, p.source, PlanKey::of(p.drone, &p.plan), p.plan));
@@ -234,7 +234,7 @@ impl Inbox {
 
     /// The newest plan of each neighbour that may be used in `round`: the `[bus]` losses and
     /// delays applied on top of the network's (seeds always arrive). Older ones are dropped.
-    fn newest(&mut self, round: u64) -> Vec<(PlanKey, Arc<Plan>)> {
+    pub(super) fn newest(&mut self, round: u64) -> Vec<(PlanKey, Arc<Plan>)> {
         let (bus, seed, me) = (self.bus, self.seed, self.me);
         let usable = |r: u64, s: Source, j: usize| {
             s == Source::Seed || (!lost(&bus, seed, r, j, me) && due_round(&bus, seed, r, j, me) <= round)

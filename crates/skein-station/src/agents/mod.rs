@@ -20,6 +20,9 @@ mod host;
 mod spawn;
 mod wire;
 
+#[cfg(test)]
+mod tests;
+
 pub use agent::{AgentError, run_agent};
 pub use host::{AgentHost, HostError};
 pub use spawn::Agents;

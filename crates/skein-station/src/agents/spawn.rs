@@ -10,7 +10,7 @@ use super::host::{AgentHost, HostError};
 use crate::{
     bus::WireStats,
     config::FlightConfig,
-    sim::ZenohBus,
+    remote::ZenohBus,
     swarm::{RemoteControllers, TaskChannels},
 };
 
