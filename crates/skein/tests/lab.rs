@@ -113,9 +113,12 @@ fn text(out: &Output) -> (String, String) {
 
 const LANDED: &str = "landing (mission_complete) > landed (touchdown) > stopped (motors_stopped)";
 
+/// Status texts, and (battery reports, own state estimates) per drone.
+type Told = (Vec<String>, Vec<(usize, usize)>);
+
 /// What the drones told the station, from the flight's log: every status text from a drone in
 /// `/events`, and how many battery reports and own state estimates each drone logged.
-fn told(log: &Path) -> (Vec<String>, Vec<(usize, usize)>) {
+fn told(log: &Path) -> Told {
     use skein_log::{LogReader, foxglove, records::TelemetryRecord, topics};
     let reader = LogReader::open(log).unwrap();
     let events: Vec<foxglove::Log> = reader.decode_all(topics::EVENTS).unwrap();
@@ -147,7 +150,7 @@ fn fly_hosted_with(cfg: &Path, log: &Path, extra: &[&str]) -> (String, Vec<Hoste
     (stdout, hosted, crashes)
 }
 
-fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> (Vec<String>, Vec<(usize, usize)>) {
+fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> Told {
     fly_from_the_floor_and_back_with(name, uris, &[]).0
 }
 
@@ -156,7 +159,7 @@ fn fly_from_the_floor_and_back_with(
     name: &str,
     uris: [String; 2],
     extra: &[&str],
-) -> ((Vec<String>, Vec<(usize, usize)>), String) {
+) -> (Told, String) {
     let cfg = config(&format!("{name}.toml"), uris);
     let log = scratch(&format!("{name}.mcap"));
     let (stdout, hosted, crashes) = fly_hosted_with(&cfg, &log, extra);
