@@ -26,6 +26,9 @@ if ! command -v tmux >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get
 fi
 command -v tmux >/dev/null 2>&1 || echo "tests/run.sh: tmux not found; the console tests will be skipped" >&2
 
+# The `zenoh` feature (agents, docs/agents.md) is built, linted and tested; the default build,
+# without it, is linted too.
 cargo fmt --all -- --check
-cargo clippy --workspace --all-targets --locked -- -D warnings
-cargo test --workspace --locked
+cargo clippy --workspace --all-targets --locked --features skein/zenoh -- -D warnings
+cargo clippy -p skein --all-targets --locked -- -D warnings
+cargo test --workspace --locked --features skein/zenoh

@@ -37,8 +37,11 @@ pub struct WireStats {
     pub round_trip_us: Vec<f64>,
     /// Messages and payload bytes the station published (inputs, obstacles).
     pub sent: (u64, u64),
-    /// Messages and payload bytes of the agents' plans (each also reaches every other agent).
+    /// Messages and payload bytes of the agents' plans to their neighbours (each reaches every
+    /// other agent).
     pub plans: (u64, u64),
+    /// Messages and payload bytes of the agents' plans with their steps, to the station.
+    pub steps: (u64, u64),
     /// Messages that did not decode.
     pub bad: u64,
 }

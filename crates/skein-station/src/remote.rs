@@ -30,7 +30,14 @@ pub struct ZenohBus {
     pub spawn: Option<PathBuf>,
     /// How long the station waits for every agent before the flight.
     pub join_timeout: std::time::Duration,
+    /// The least time the station waits for an agent's plan in a round, whatever
+    /// `[bus] reply_timeout_ms` says: a SITL flight that does not run on wall time sets it
+    /// (its clock stands still while the station waits, so a slow agent costs wall time only).
+    pub min_reply_timeout: std::time::Duration,
 }
+
+/// The least reply timeout of a SITL flight that does not run on wall time.
+pub const UNPACED_REPLY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Remote controller tasks, one per drone, and what the flight loop shares with them.
 pub(crate) type RemoteParts = (Vec<TaskChannels>, Box<dyn RemoteControllers>);

@@ -163,7 +163,13 @@ pub fn run_sim_watched(
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(workers.max(1)).enable_all().build()?;
     rt.block_on(async {
         let mut rig = SitlRig::with_transport(cfg, seed, options.transport)?;
-        let mut agents = RemoteFlight::start(cfg, seed, &options.bus).await.map_err(SimError::Setup)?;
+        let mut bus = options.bus.clone();
+        if let BusRuntime::Zenoh(z) = &mut bus
+            && !(options.realtime || options.live.is_some())
+        {
+            z.min_reply_timeout = z.min_reply_timeout.max(crate::remote::UNPACED_REPLY_TIMEOUT);
+        }
+        let mut agents = RemoteFlight::start(cfg, seed, &bus).await.map_err(SimError::Setup)?;
         rig.remote = agents.as_mut().and_then(RemoteFlight::take_controllers);
         let mut out = fly_rig(rig, cfg, seed, options, watcher, commands).await?;
         out.wire = agents.map(|a| a.stats());

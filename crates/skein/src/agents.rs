@@ -60,7 +60,8 @@ pub fn bus_runtime(bus: Option<Bus>, agents: Option<AgentsMode>, listen: Option<
                 (None, true) => Some("tcp/127.0.0.1:7447".to_string()),
                 (None, false) => None,
             };
-            Ok(BusRuntime::Zenoh(ZenohBus { listen, spawn, join_timeout: JOIN_TIMEOUT }))
+            let min_reply_timeout = std::time::Duration::ZERO;
+            Ok(BusRuntime::Zenoh(ZenohBus { listen, spawn, join_timeout: JOIN_TIMEOUT, min_reply_timeout }))
         }
     }
 }
@@ -101,12 +102,14 @@ pub fn print_wire(w: &WireStats, drones: usize) {
         q(0.99)
     );
     say!(
-        "               per drone and round: station sent {:.2} msgs / {:.2} kB, agent shared {:.2} plans / {:.2} kB (each to {} subscribers)",
+        "               per drone and round: station sent {:.2} msgs / {:.2} kB; agent sent {:.2} plans / {:.2} kB to the station, {:.2} / {:.2} kB to each of {} agents",
         per(w.sent.0),
         per(w.sent.1) * 1e-3,
+        per(w.steps.0),
+        per(w.steps.1) * 1e-3,
         per(w.plans.0),
         per(w.plans.1) * 1e-3,
-        drones
+        drones.saturating_sub(1)
     );
     if w.bad > 0 {
         say!("               {} messages did not decode", w.bad);

@@ -134,6 +134,10 @@ fn every_sample_output_in_the_docs_is_what_the_binary_prints() {
     let dir = std::env::temp_dir().join(format!("skein-docs-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for s in &all {
+        // Samples of the agents over Zenoh need the binary built with them (as CI builds it).
+        if s.args.contains("--bus zenoh") && !cfg!(feature = "zenoh") {
+            continue;
+        }
         check(s, &dir);
     }
     std::fs::remove_dir_all(&dir).ok();

@@ -155,11 +155,7 @@ fn fly_from_the_floor_and_back(name: &str, uris: [String; 2]) -> Told {
 }
 
 /// [`fly_from_the_floor_and_back`] with `extra` arguments to `skein fly`; also what it printed.
-fn fly_from_the_floor_and_back_with(
-    name: &str,
-    uris: [String; 2],
-    extra: &[&str],
-) -> (Told, String) {
+fn fly_from_the_floor_and_back_with(name: &str, uris: [String; 2], extra: &[&str]) -> (Told, String) {
     let cfg = config(&format!("{name}.toml"), uris);
     let log = scratch(&format!("{name}.mcap"));
     let (stdout, hosted, crashes) = fly_hosted_with(&cfg, &log, extra);

@@ -9,7 +9,7 @@ use std::{
 use skein_mpc::{Controller, Neighbour, Plan, StepError, StepInput};
 use skein_types::{DroneId, State, Vec3};
 use tokio::sync::mpsc;
-use zenoh::{qos::CongestionControl, sample::SampleKind};
+use zenoh::sample::SampleKind;
 
 use super::{
     key, key_chunk,
@@ -23,6 +23,9 @@ use crate::{
 
 /// Plans an agent keeps per neighbour, waiting for their (injected) delay.
 const HELD_PER_DRONE: usize = 64;
+
+/// How long a lockstep agent waits at least for the plans the station named.
+const LOCKSTEP_WAIT: Duration = Duration::from_secs(10);
 
 /// Errors of an agent.
 #[derive(Debug, thiserror::Error)]
@@ -103,17 +106,22 @@ async fn agent(cfg: &FlightConfig, i: usize, endpoint: &str, seed: u64) -> Resul
         })
         .await
         .map_err(zerr)?;
-    // Plans may be dropped when a receiver's queue is full (a frozen agent must not stall the
-    // others): the next round's plan supersedes them, and the robust controller is safe anyway.
-    let publisher = session
+    let to_neighbours = session
         .declare_publisher(key(&cfg.name, me, "plan"))
-        .congestion_control(CongestionControl::Drop)
+        .congestion_control(super::plan_congestion(cfg.bus.lockstep))
+        .await
+        .map_err(zerr)?;
+    let to_station = session
+        .declare_publisher(key(&cfg.name, me, "step"))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
         .await
         .map_err(zerr)?;
     // Declared last: once the station sees it, everything above is in place.
     let token = session.liveliness().declare_token(key(&cfg.name, me, "alive")).await.map_err(zerr)?;
     let mut inbox = Inbox::new(cfg.drones.len(), i, cfg.bus, seed);
-    let wait = Duration::from_millis(u64::from(cfg.bus.reply_timeout_ms));
+    // In lockstep a plan the station named is on its way: waiting longer than the station
+    // does costs nothing (a late answer only counts as the agent's return).
+    let wait = Duration::from_millis(u64::from(cfg.bus.reply_timeout_ms)).max(LOCKSTEP_WAIT);
     let mut summary = AgentSummary::default();
     loop {
         tokio::select! {
@@ -139,21 +147,30 @@ async fn agent(cfg: &FlightConfig, i: usize, endpoint: &str, seed: u64) -> Resul
                         continue;
                     };
                     let measured = State { pos_world: pos_world.into(), vel_world: vel_world.into() };
-                    let Some(msg) = step(&mut ctrl, i, round, t_ns, measured, &plans) else { continue };
-                    if let Err(e) = publisher.put(encode(&msg)).await {
-                        tracing::warn!("zenoh: sharing the plan failed: {e}");
+                    let lockstep = cfg.bus.lockstep;
+                    let Some(mut msg) = step(&mut ctrl, i, round, t_ns, measured, &plans, lockstep) else { continue };
+                    // The plan to the neighbours first (they plan the next round with it), then
+                    // the plan with its step to the station (which then starts that round).
+                    let report = msg.step.take();
+                    let plan = encode(&msg);
+                    msg.step = report.map(|r| StepReport { shared_bytes: plan.len() as u64, ..r });
+                    for (p, bytes) in [(&to_neighbours, plan), (&to_station, encode(&msg))] {
+                        if let Err(e) = p.put(bytes).await {
+                            tracing::warn!("zenoh: sharing the plan failed: {e}");
+                        }
                     }
                     summary.rounds += 1;
                 }
             },
         }
     }
-    drop((token, subs, input, station));
+    drop((token, subs, input, station, to_neighbours, to_station));
     let _ = session.close().await;
     Ok(summary)
 }
 
-/// One controller step against `plans`, as the message to share.
+/// One controller step against `plans`, as the message to share (in lockstep without the
+/// plans it used: the station named them).
 fn step(
     ctrl: &mut Controller,
     i: usize,
@@ -161,6 +178,7 @@ fn step(
     t_ns: u64,
     measured: State,
     plans: &[(PlanKey, Arc<Plan>)],
+    lockstep: bool,
 ) -> Option<SharedPlan> {
     let neighbours: Vec<Neighbour<'_>> =
         plans.iter().map(|(k, p)| Neighbour { id: DroneId(k.drone), plan: p.as_ref() }).collect();
@@ -176,8 +194,9 @@ fn step(
     let step_us = started.elapsed().as_secs_f64() * 1e6;
     let constraints =
         out.constraints.iter().map(|c| (c.neighbour.0, c.predicted_min_m, c.slack_m, c.far_slack_m)).collect();
-    let used = plans.iter().map(|(k, _)| *k).collect();
-    let step = StepReport { outcome: out.outcome, max_slack_m: out.max_slack_m, step_us, constraints, used };
+    let used = if lockstep { Vec::new() } else { plans.iter().map(|(k, _)| *k).collect() };
+    let step =
+        StepReport { outcome: out.outcome, max_slack_m: out.max_slack_m, step_us, constraints, used, shared_bytes: 0 };
     Some(SharedPlan { drone: i as u32, round, source: Source::Agent, plan: Arc::new(out.plan), step: Some(step) })
 }
 

@@ -85,6 +85,7 @@ pub struct AgentHost {
     session: Session,
     cfg: FlightConfig,
     endpoint: String,
+    timeout: Duration,
     shared: Locked,
     events: (mpsc::UnboundedSender<ControllerEvent>, Option<mpsc::UnboundedReceiver<ControllerEvent>>),
     replies: Vec<Option<mpsc::UnboundedReceiver<SharedPlan>>>,
@@ -94,8 +95,9 @@ pub struct AgentHost {
 }
 
 impl AgentHost {
-    /// Listen on `endpoint` (`tcp/127.0.0.1:7447`) for the agents of `cfg`'s drones.
-    pub async fn open(cfg: &FlightConfig, endpoint: &str) -> Result<Self, HostError> {
+    /// Listen on `endpoint` (`tcp/127.0.0.1:7447`) for the agents of `cfg`'s drones; wait for
+    /// a round's plan `[bus] reply_timeout_ms`, at least `min_reply_timeout`.
+    pub async fn open(cfg: &FlightConfig, endpoint: &str, min_reply_timeout: Duration) -> Result<Self, HostError> {
         let session = zenoh::open(zenoh_config(true, endpoint).map_err(HostError::Zenoh)?).await.map_err(zerr)?;
         let n = cfg.drones.len();
         let shared: Locked = Arc::new(Mutex::new(Shared {
@@ -118,7 +120,7 @@ impl AgentHost {
         let plans = {
             let (shared, events) = (shared.clone(), events.0.clone());
             session
-                .declare_subscriber(format!("skein/{swarm}/*/plan"))
+                .declare_subscriber(format!("skein/{swarm}/*/step"))
                 .callback(move |s| on_plan(&shared, &events, &reply_tx, &s.payload().to_bytes()))
                 .await
                 .map_err(zerr)?
@@ -144,6 +146,7 @@ impl AgentHost {
             session,
             cfg: cfg.clone(),
             endpoint: endpoint.to_string(),
+            timeout: Duration::from_millis(u64::from(cfg.bus.reply_timeout_ms)).max(min_reply_timeout),
             shared,
             events,
             replies,
@@ -189,7 +192,7 @@ impl AgentHost {
                 shared: self.shared.clone(),
                 events: self.events.0.clone(),
                 lockstep: self.cfg.bus.lockstep,
-                timeout: Duration::from_millis(u64::from(self.cfg.bus.reply_timeout_ms)),
+                timeout: self.timeout,
             };
             tasks.push(remote.spawn());
         }
@@ -199,7 +202,7 @@ impl AgentHost {
     }
 }
 
-/// An agent's plan arrived: remember it, count it, hand it to its drone's task.
+/// An agent's plan and step arrived: remember it, count it, hand it to its drone's task.
 fn on_plan(
     shared: &Locked,
     events: &mpsc::UnboundedSender<ControllerEvent>,
@@ -212,12 +215,14 @@ fn on_plan(
         return;
     };
     let i = p.drone as usize;
-    if i >= replies.len() || p.source != Source::Agent || p.plan.setpoint(p.plan.t0_ns).is_err() {
+    if i >= replies.len() || p.source != Source::Agent || p.step.is_none() || p.plan.setpoint(p.plan.t0_ns).is_err() {
         s.stats.bad += 1;
         return;
     }
     s.stats.plans.0 += 1;
-    s.stats.plans.1 += bytes.len() as u64;
+    s.stats.plans.1 += p.step.as_ref().map_or(0, |r| r.shared_bytes);
+    s.stats.steps.0 += 1;
+    s.stats.steps.1 += bytes.len() as u64;
     s.remember(i, &p.plan);
     if let Some(slot) = s.present.get_mut(i)
         && slot.1
@@ -252,6 +257,7 @@ fn on_presence(shared: &Locked, events: &mpsc::UnboundedSender<ControllerEvent>,
 fn spawn_obstacle_publisher(session: Session, cfg: &FlightConfig, shared: Locked) -> mpsc::UnboundedSender<SharedPlan> {
     let (tx, mut rx) = mpsc::unbounded_channel::<SharedPlan>();
     let keys: Vec<String> = cfg.drones.iter().map(|d| key(&cfg.name, &d.name, "obstacle")).collect();
+    let lockstep = cfg.bus.lockstep;
     tokio::spawn(async move {
         while let Some(p) = rx.recv().await {
             let Some(k) = keys.get(p.drone as usize) else { continue };
@@ -261,8 +267,7 @@ fn spawn_obstacle_publisher(session: Session, cfg: &FlightConfig, shared: Locked
                 s.stats.sent.0 += 1;
                 s.stats.sent.1 += bytes.len() as u64;
             }
-            // Dropped rather than blocking when a receiver's queue is full, as agents' plans are.
-            let put = session.put(k, bytes).congestion_control(CongestionControl::Drop).await;
+            let put = session.put(k, bytes).congestion_control(super::plan_congestion(lockstep)).await;
             if let Err(e) = put {
                 tracing::warn!("zenoh: sharing a plan failed: {e}");
             }

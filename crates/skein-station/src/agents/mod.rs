@@ -40,6 +40,13 @@ pub fn key_chunk(name: &str) -> String {
     if s.is_empty() { "_".into() } else { s }
 }
 
+/// How plans are sent when a receiver's queue is full. Free-running: dropped, so that a frozen
+/// agent does not stall the others (the next round's plan supersedes a lost one, and the robust
+/// controller is safe under loss). Lockstep: the sender waits, as every plan named must arrive.
+fn plan_congestion(lockstep: bool) -> zenoh::qos::CongestionControl {
+    if lockstep { zenoh::qos::CongestionControl::Block } else { zenoh::qos::CongestionControl::Drop }
+}
+
 /// The Zenoh config of a station (router listening on `endpoint`) or an agent (client
 /// connecting to it); no multicast scouting, so flights on one machine never meet.
 fn zenoh_config(router: bool, endpoint: &str) -> Result<zenoh::Config, String> {

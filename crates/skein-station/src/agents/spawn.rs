@@ -28,7 +28,7 @@ impl Agents {
             Some(e) => e.clone(),
             None => free_loopback_endpoint()?,
         };
-        let host = AgentHost::open(cfg, &endpoint).await?;
+        let host = AgentHost::open(cfg, &endpoint, z.min_reply_timeout).await?;
         let mut agents = Self { host, children: Vec::new() };
         if let Some(exe) = &z.spawn {
             if !std::path::Path::new(&cfg.file).is_file() {

@@ -12,7 +12,7 @@ use super::{
     agent::Inbox,
     host::AgentHost,
     key,
-    wire::{PlanKey, SharedPlan, Source, encode},
+    wire::{PlanKey, SharedPlan, Source, StepReport, encode},
     zenoh_config,
 };
 use crate::{
@@ -101,12 +101,12 @@ fn the_station_counts_and_drops_messages_that_are_not_plans_of_its_agents() {
         let cfg = poster();
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        let mut host = AgentHost::open(&cfg, &endpoint).await.unwrap();
+        let mut host = AgentHost::open(&cfg, &endpoint, Duration::ZERO).await.unwrap();
         let (_tasks, mut remote) = host.controllers().await.unwrap();
         let peer = zenoh::open(zenoh_config(false, &endpoint).unwrap()).await.unwrap();
         let token = peer.liveliness().declare_token(key(&cfg.name, "cf1", "alive")).await.unwrap();
         assert!(eventually(|| !host.missing().contains(&"cf1".to_string())).await, "cf1 never joined");
-        let at = key(&cfg.name, "cf1", "plan");
+        let at = key(&cfg.name, "cf1", "step");
         peer.put(&at, b"not json".to_vec()).await.unwrap();
         peer.put(&at, encode(&shared(99, 0, Source::Agent, plan(0)))).await.unwrap();
         peer.put(&at, encode(&shared(0, 0, Source::Obstacle, plan(0)))).await.unwrap();
@@ -114,7 +114,19 @@ fn the_station_counts_and_drops_messages_that_are_not_plans_of_its_agents() {
         peer.put(&at, non_finite.to_vec()).await.unwrap();
         assert!(eventually(|| host.stats().bad == 4).await, "{:?}", host.stats());
         peer.put(&at, encode(&shared(0, 0, Source::Agent, plan(0)))).await.unwrap();
-        assert!(eventually(|| host.stats().plans.0 == 1).await, "{:?}", host.stats());
+        let step = StepReport {
+            outcome: skein_mpc::Outcome::Optimal,
+            max_slack_m: 0.0,
+            step_us: 1.0,
+            constraints: Vec::new(),
+            used: Vec::new(),
+            shared_bytes: 321,
+        };
+        let answer = SharedPlan { step: Some(step), ..shared(0, 0, Source::Agent, plan(0)) };
+        peer.put(&at, encode(&answer)).await.unwrap();
+        assert!(eventually(|| host.stats().steps.0 == 1).await, "{:?}", host.stats());
+        assert_eq!(host.stats().plans, (1, 321));
+        assert_eq!(host.stats().bad, 5, "a plan without its step is not an answer");
         assert!(remote.events().is_empty(), "joining is not an event");
         drop(token);
         let mut seen = Vec::new();

@@ -47,7 +47,8 @@ pub enum Source {
     Obstacle,
 }
 
-/// A plan shared on `skein/<swarm>/<drone>/plan` (agents) or `.../obstacle` (the station).
+/// A plan shared on `skein/<swarm>/<drone>/plan` (an agent, to its neighbours), `.../step` (an
+/// agent, to the station, with its step) or `.../obstacle` (the station).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SharedPlan {
     /// Whose plan.
@@ -58,7 +59,7 @@ pub struct SharedPlan {
     pub source: Source,
     /// The plan.
     pub plan: Arc<Plan>,
-    /// An agent's round: how its step went (the station reads it; neighbours ignore it).
+    /// An agent's round, to the station: how its step went.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub step: Option<StepReport>,
 }
@@ -74,8 +75,12 @@ pub struct StepReport {
     pub step_us: f64,
     /// Collision constraints: neighbour, predicted minimum, near slack, far slack (m).
     pub constraints: Vec<(u32, f64, f64, f64)>,
-    /// The neighbour plans it planned against.
+    /// The neighbour plans it planned against (free-running; in lockstep the station named them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub used: Vec<PlanKey>,
+    /// The size of the plan message it shared with its neighbours (bytes).
+    #[serde(default)]
+    pub shared_bytes: u64,
 }
 
 impl StepReport {
