@@ -42,26 +42,42 @@ pub enum AgentsMode {
 /// How long `skein sim --bus zenoh` waits for its agents.
 const JOIN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
-/// The [`BusRuntime`] of `skein sim` and `skein fly`'s flags.
-pub fn bus_runtime(bus: Option<Bus>, agents: Option<AgentsMode>, listen: Option<String>) -> Result<BusRuntime> {
-    match bus.unwrap_or(Bus::InProcess) {
-        Bus::InProcess if agents.is_some() || listen.is_some() => bail!("--agents and --listen need --bus zenoh"),
-        Bus::InProcess => Ok(BusRuntime::InProcess),
-        Bus::Zenoh => {
-            if !cfg!(feature = "zenoh") {
-                bail!("this skein was built without Zenoh: build it with `cargo build --release --features zenoh`");
+/// Where the controllers run: `skein sim` and `skein fly`'s flags.
+#[derive(Debug, clap::Args)]
+pub struct BusArgs {
+    /// Where the controllers run: tasks of this process, or agent processes over Zenoh
+    /// (`docs/agents.md`) [default: in-process].
+    #[arg(long, value_enum)]
+    pub bus: Option<Bus>,
+    /// With --bus zenoh: start one agent process per drone here, or wait for agents started
+    /// elsewhere (`skein agent`) [default: processes].
+    #[arg(long, value_enum)]
+    pub agents: Option<AgentsMode>,
+    /// With --bus zenoh: the endpoint the station listens on [default: a free loopback port;
+    /// tcp/127.0.0.1:7447 with --agents external].
+    #[arg(long)]
+    pub listen: Option<String>,
+}
+
+impl BusArgs {
+    /// The [`BusRuntime`] these flags ask for.
+    pub fn runtime(self) -> Result<BusRuntime> {
+        let Self { bus, agents, listen } = self;
+        match bus.unwrap_or(Bus::InProcess) {
+            Bus::InProcess if agents.is_some() || listen.is_some() => bail!("--agents and --listen need --bus zenoh"),
+            Bus::InProcess => Ok(BusRuntime::InProcess),
+            Bus::Zenoh => {
+                if !cfg!(feature = "zenoh") {
+                    bail!("this skein was built without Zenoh: build it with `cargo build --release --features zenoh`");
+                }
+                let spawn = match agents.unwrap_or(AgentsMode::Processes) {
+                    AgentsMode::Processes => Some(std::env::current_exe().context("finding the skein executable")?),
+                    AgentsMode::External => None,
+                };
+                let listen = listen.or_else(|| spawn.is_none().then(|| "tcp/127.0.0.1:7447".to_string()));
+                let min_reply_timeout = std::time::Duration::ZERO;
+                Ok(BusRuntime::Zenoh(ZenohBus { listen, spawn, join_timeout: JOIN_TIMEOUT, min_reply_timeout }))
             }
-            let spawn = match agents.unwrap_or(AgentsMode::Processes) {
-                AgentsMode::Processes => Some(std::env::current_exe().context("finding the skein executable")?),
-                AgentsMode::External => None,
-            };
-            let listen = match (listen, spawn.is_none()) {
-                (Some(l), _) => Some(l),
-                (None, true) => Some("tcp/127.0.0.1:7447".to_string()),
-                (None, false) => None,
-            };
-            let min_reply_timeout = std::time::Duration::ZERO;
-            Ok(BusRuntime::Zenoh(ZenohBus { listen, spawn, join_timeout: JOIN_TIMEOUT, min_reply_timeout }))
         }
     }
 }
@@ -114,4 +130,87 @@ pub fn print_wire(w: &WireStats, drones: usize) {
     if w.bad > 0 {
         say!("               {} messages did not decode", w.bad);
     }
+}
+
+/// `skein bench agents`.
+pub fn bench(
+    agents: &[usize],
+    modes: &[String],
+    seed: u64,
+    dir: &std::path::Path,
+    json: Option<&std::path::Path>,
+) -> Result<()> {
+    use skein_station::bench::agents::{Mode, run_case};
+    if !cfg!(feature = "zenoh") {
+        bail!("this skein was built without Zenoh: build it with `cargo build --release --features zenoh`");
+    }
+    let modes: Vec<Mode> = modes
+        .iter()
+        .map(|m| match m.as_str() {
+            "free-running" => Ok(Mode::FreeRunning),
+            "lockstep" => Ok(Mode::Lockstep),
+            other => bail!("unknown mode `{other}` (free-running, lockstep)"),
+        })
+        .collect::<Result<_>>()?;
+    if agents.contains(&0) {
+        bail!("--agents must be at least 1");
+    }
+    let exe = std::env::current_exe().context("finding the skein executable")?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let bar = indicatif::ProgressBar::new((agents.len() * modes.len()) as u64);
+    let mut cases = Vec::new();
+    for &n in agents {
+        for &mode in &modes {
+            let case = tracing::subscriber::with_default(tracing::subscriber::NoSubscriber::default(), || {
+                run_case(n, mode, seed, &exe, dir)
+            })
+            .with_context(|| format!("{n} agents, {mode:?}"))?;
+            cases.push(case);
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    say!(
+        "skein bench agents: each drone's controller a `skein agent` process, the station a Zenoh router, on loopback ({cores} cores)"
+    );
+    say!(
+        "  {:>6} {:<12} {:>17} {:>6} {:>18} {:>18} {:>18} {:>8} {:>5} {:>7} {:>12} {:>14}",
+        "agents",
+        "mode",
+        "round trip ms",
+        "missed",
+        "station>agent",
+        "agent>station",
+        "agent>each agent",
+        "reached",
+        "pairs",
+        "min m",
+        "transition s",
+        "sim / wall s"
+    );
+    for c in &cases {
+        let kb = |(m, k): (f64, f64)| format!("{m:.2} msg {k:.2} kB");
+        say!(
+            "  {:>6} {:<12} {:>17} {:>6} {:>18} {:>18} {:>18} {:>8} {:>5} {:>7.3} {:>12} {:>14}",
+            c.agents,
+            if c.mode == Mode::Lockstep { "lockstep" } else { "free-running" },
+            format!("{:.1} / {:.1}", c.round_trip_ms.median, c.round_trip_ms.p99),
+            c.missed_rounds,
+            kb(c.station_to_agent),
+            kb(c.agent_to_station),
+            kb(c.agent_to_agent),
+            c.reached,
+            c.collisions,
+            c.min_distance_m,
+            c.transition_time_s.map_or("-".into(), |t| format!("{t:.2}")),
+            format!("{:.1} / {:.1}", c.sim_time_s, c.wall_time_s)
+        );
+    }
+    say!("  (round trip: station to agent and back, the solve included; kB per drone and round)");
+    if let Some(path) = json {
+        let v = serde_json::json!({ "benchmark": "agents", "seed": seed, "cores": cores, "cases": cases });
+        crate::write_json(path, &v)?;
+        say!("results written to {}", path.display());
+    }
+    Ok(())
 }

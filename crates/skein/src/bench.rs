@@ -13,6 +13,27 @@ use crate::{BENCH_CONFIG, DEFAULT_CONFIG, LAB_CONFIG, shipped, write_json};
 
 #[derive(Subcommand)]
 pub(crate) enum BenchCmd {
+    /// The drones' controllers as agent processes over Zenoh (build with `--features zenoh`):
+    /// N drones on a grid at the density of the 100-agent C++ run fly to a shuffled grid,
+    /// free-running and in lockstep: plan round trip, what went over Zenoh per drone and round,
+    /// arrivals and separation on ground truth.
+    Agents {
+        /// Swarm sizes (one agent process each).
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![10, 100])]
+        agents: Vec<usize>,
+        /// Modes: free-running, lockstep.
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values = ["free-running", "lockstep"])]
+        modes: Vec<String>,
+        /// Seed of the goals' shuffle and of each flight's noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where the generated configs are written (the agents read them).
+        #[arg(long, default_value = "runs/bench-agents")]
+        dir: PathBuf,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Whether the console slows the flight: the controller step's median and p99 over one
     /// SITL flight on wall time without the console and one with it drawing at 10 Hz.
     Console {
@@ -307,6 +328,9 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             json: json.as_deref(),
             plots: &plots,
         }),
+        BenchCmd::Agents { agents, modes, seed, dir, json } => {
+            crate::agents::bench(&agents, &modes, seed, &dir, json.as_deref())
+        }
         BenchCmd::FormationLinks { configs, seeds, transports, json } => {
             crate::bench_formation_links::formation_links(&configs, seeds, &transports, json.as_deref())
         }

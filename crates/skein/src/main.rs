@@ -81,18 +81,8 @@ enum Cmd {
         /// client (as `[mocap] kind = "natnet"`, `server = "127.0.0.1:0"` would).
         #[arg(long)]
         natnet: bool,
-        /// Where the controllers run: tasks of this process, or agent processes over Zenoh
-        /// (`docs/agents.md`) [default: in-process].
-        #[arg(long, value_enum)]
-        bus: Option<agents::Bus>,
-        /// With --bus zenoh: start one agent process per drone here, or wait for agents
-        /// started elsewhere (`skein agent`) [default: processes].
-        #[arg(long, value_enum)]
-        agents: Option<agents::AgentsMode>,
-        /// With --bus zenoh: the endpoint the station listens on [default: a free loopback
-        /// port; tcp/127.0.0.1:7447 with --agents external].
-        #[arg(long)]
-        listen: Option<String>,
+        #[command(flatten)]
+        bus: agents::BusArgs,
     },
     /// Run one drone's controller as its own process, planning over Zenoh with the station
     /// of `skein sim --bus zenoh --agents external` (build with `--features zenoh`).
@@ -124,18 +114,8 @@ enum Cmd {
         /// Plain event lines instead of the full-screen console (which is drawn on a terminal).
         #[arg(long)]
         no_console: bool,
-        /// Where the controllers run: tasks of this process, or agent processes over Zenoh
-        /// (`docs/agents.md`) [default: in-process].
-        #[arg(long, value_enum)]
-        bus: Option<agents::Bus>,
-        /// With --bus zenoh: start one agent process per drone here, or wait for agents
-        /// started elsewhere (`skein agent`) [default: processes].
-        #[arg(long, value_enum)]
-        agents: Option<agents::AgentsMode>,
-        /// With --bus zenoh: the endpoint the station listens on [default: a free loopback
-        /// port; tcp/127.0.0.1:7447 with --agents external].
-        #[arg(long)]
-        listen: Option<String>,
+        #[command(flatten)]
+        bus: agents::BusArgs,
     },
     /// Say what a flight log holds, recompute its summary from it, and draw its plots. Exit
     /// code: the flight's verdict, as for sim and fly (0 clean, 1 unreadable or not a skein log,
@@ -244,11 +224,9 @@ fn run(cli: Cli) -> Result<()> {
             transport,
             natnet,
             bus,
-            agents,
-            listen,
         } => {
             let log = if no_log { None } else { Some(log) };
-            let bus = agents::bus_runtime(bus, agents, listen)?;
+            let bus = bus.runtime()?;
             if is_formation_config(&config) && transport.is_none() && bus == skein_station::BusRuntime::InProcess {
                 let unsupported =
                     formation::Unsupported { threads: threads.is_some(), realtime, live: live.is_some(), natnet };
@@ -265,8 +243,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
         Cmd::Agent(a) => agents::agent(&a),
-        Cmd::Fly { config, log, no_log, no_console, bus, agents, listen } => {
-            let bus = agents::bus_runtime(bus, agents, listen)?;
+        Cmd::Fly { config, log, no_log, no_console, bus } => {
+            let bus = bus.runtime()?;
             fly(&config, if no_log { None } else { Some(log) }, watch::wants_console(no_console), verbose, bus)
         }
         Cmd::Report { log, json, plots } => report_cmd::report(&log, json.as_deref(), plots.as_deref()),

@@ -181,3 +181,62 @@ fn an_agent_for_a_drone_the_config_lacks_says_so() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("no drone `cf99`") && err.contains("cf1, cf2"), "{err}");
 }
+
+#[test]
+fn bench_agents_flies_both_modes_and_writes_its_json() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let json = scratch("bench-agents.json");
+    let dir = scratch("bench-agents");
+    let out =
+        skein(&["bench", "agents", "--agents", "4", "--dir", dir.to_str().unwrap(), "--json", json.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let v = summary(&json);
+    let cases = v["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 2, "{v}");
+    for (c, mode) in cases.iter().zip(["free_running", "lockstep"]) {
+        assert_eq!(c["mode"], mode);
+        assert_eq!(
+            (c["agents"].as_u64(), c["reached"].as_u64(), c["collisions"].as_u64()),
+            (Some(4), Some(4), Some(0)),
+            "{c}"
+        );
+        assert!(c["round_trip_ms"]["median"].as_f64().unwrap() > 0.0, "{c}");
+        assert!(c["agent_to_agent"][1].as_f64().unwrap() > 0.1, "plans have kilobytes: {c}");
+    }
+    assert!(stdout.contains("4/4") && stdout.contains("lockstep"), "{stdout}");
+}
+
+#[test]
+fn agents_exit_when_their_station_dies() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let cfg = root().join("configs/sim/poster-10.toml");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut station = Command::new(env!("CARGO_BIN_EXE_skein"))
+        .args(["sim", cfg.to_str().unwrap(), "--bus", "zenoh", "--agents", "external", "--listen", &endpoint])
+        .args(["--realtime", "--no-console", "--no-log"])
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut agents: Vec<Child> = (1..=10).map(|i| agent(&cfg, &format!("cf{i}"), &endpoint)).collect();
+    std::thread::sleep(Duration::from_millis(2000));
+    station.kill().unwrap();
+    let _ = station.wait();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    for a in &mut agents {
+        let status = loop {
+            if let Some(s) = a.try_wait().unwrap() {
+                break Some(s);
+            }
+            if Instant::now() > deadline {
+                let _ = a.kill();
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert!(status.is_some_and(|s| s.success()), "an agent outlived its station: {status:?}");
+    }
+}

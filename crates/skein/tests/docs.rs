@@ -55,7 +55,7 @@ fn samples(file: &str) -> Vec<Sample> {
 }
 
 fn is_number(t: &str) -> bool {
-    let t = t.trim_matches(|c: char| ",;()%".contains(c));
+    let t = t.trim_matches(|c: char| ",;:()%".contains(c));
     !t.is_empty() && t.parse::<f64>().is_ok()
 }
 

@@ -2,6 +2,7 @@
 //! through the station (or its transports), and the figures they print. The binary's
 //! `skein bench ...` commands drive them; `docs/benchmarks.md` has their results.
 
+pub mod agents;
 pub mod assign;
 pub mod faults;
 pub mod formation;
