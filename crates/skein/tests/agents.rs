@@ -204,7 +204,7 @@ fn bench_agents_flies_both_modes_and_writes_its_json() {
         assert!(c["round_trip_ms"]["median"].as_f64().unwrap() > 0.0, "{c}");
         assert!(c["agent_to_agent"][1].as_f64().unwrap() > 0.1, "plans have kilobytes: {c}");
     }
-    assert!(stdout.contains("4/4") && stdout.contains("lockstep"), "{stdout}");
+    assert!(stdout.contains("free-running") && stdout.contains("lockstep"), "{stdout}");
 }
 
 #[test]

@@ -77,6 +77,9 @@ fn plan_keys_survive_the_wire() {
     let back: SharedPlan = super::wire::decode(&bytes).unwrap();
     assert_eq!(back.plan, p);
     assert_eq!(PlanKey::of(1, &back.plan), PlanKey::of(1, &p));
+    let key = PlanKey { drone: 3, t0_ns: 400, sent_round: Some(2), obstacle: false };
+    assert_eq!(String::from_utf8(encode(&key)).unwrap(), "[3,400,2,false]");
+    assert_eq!(super::wire::decode::<PlanKey>(b"[3,400,2,false]").unwrap(), key);
 }
 
 fn poster() -> FlightConfig {

@@ -8,8 +8,10 @@ use skein_mpc::{ActiveConstraint, Outcome, Plan};
 use skein_types::DroneId;
 
 /// Which plan: the sender, its start, the round it was sent in (robust sharing) and whether
-/// the station shared it as an obstacle. The key replays use too (`replay.rs`).
+/// the station shared it as an obstacle. The key replays use too (`replay.rs`). On the wire a
+/// 4-tuple, `[drone, t0_ns, sent_round, obstacle]` (a lockstep inbox holds N - 1 of them).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(from = "KeyTuple", into = "KeyTuple")]
 pub struct PlanKey {
     /// Whose plan.
     pub drone: u32,
@@ -19,6 +21,21 @@ pub struct PlanKey {
     pub sent_round: Option<u64>,
     /// Shared by the station for a drone not flying its mission.
     pub obstacle: bool,
+}
+
+/// [`PlanKey`] on the wire.
+type KeyTuple = (u32, u64, Option<u64>, bool);
+
+impl From<KeyTuple> for PlanKey {
+    fn from((drone, t0_ns, sent_round, obstacle): KeyTuple) -> Self {
+        Self { drone, t0_ns, sent_round, obstacle }
+    }
+}
+
+impl From<PlanKey> for KeyTuple {
+    fn from(k: PlanKey) -> Self {
+        (k.drone, k.t0_ns, k.sent_round, k.obstacle)
+    }
 }
 
 impl PlanKey {
