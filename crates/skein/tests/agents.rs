@@ -100,6 +100,27 @@ fn agent(cfg: &Path, drone: &str, endpoint: &str) -> Child {
         .unwrap()
 }
 
+/// Wait (at most 60 s) until `n` TCP connections to the loopback `port` are established
+/// (`/proc/net/tcp`): every agent has reached the station.
+fn wait_for_connections(port: u16, n: usize) {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let to_port = format!("0100007F:{port:04X}");
+    loop {
+        let table = std::fs::read_to_string("/proc/net/tcp").unwrap_or_default();
+        let established = table
+            .lines()
+            .filter(|l| {
+                let f: Vec<&str> = l.split_whitespace().collect();
+                f.len() > 3 && f[2] == to_port && f[3] == "01"
+            })
+            .count();
+        if established >= n || Instant::now() > deadline {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 fn signal(child: &Child, sig: &str) {
     let ok = Command::new("kill").args([sig, &child.id().to_string()]).status().unwrap().success();
     assert!(ok, "kill {sig}");
@@ -135,9 +156,10 @@ fn a_killed_or_frozen_agent_holds_its_drone_until_it_is_back_and_the_others_fly_
     let events = timed_lines(station.stderr.take().unwrap());
     let stdout = timed_lines(station.stdout.take().unwrap());
     let mut agents: Vec<Child> = (1..=10).map(|i| agent(&cfg, &format!("cf{i}"), &endpoint)).collect();
-    // The flight starts once every agent has joined (well under a second) and lasts about
-    // six seconds of wall time: the faults below fall into its first half.
-    std::thread::sleep(Duration::from_millis(2000));
+    // The flight starts once every agent has joined and lasts about six seconds of wall
+    // time: the faults below fall into its first half.
+    wait_for_connections(port, 10);
+    std::thread::sleep(Duration::from_millis(1500));
     agents[2].kill().unwrap();
     let killed = Instant::now();
     let _ = agents[2].wait();

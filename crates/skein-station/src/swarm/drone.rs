@@ -293,11 +293,14 @@ impl Drone {
                 return self.plan.clone();
             }
             S::Holding => {
-                // Without a trusted estimate (or a solution) there is nothing to replan from:
-                // hold on the committed plan, which the neighbours planned round. An operator's
-                // hold, or two drones too close, stop the drone where it is.
-                let blind =
-                    matches!(tr.reason, Reason::MocapStale | Reason::EstimateInconsistent | Reason::SolverFailing);
+                // Without a trusted estimate (or a solution, or a controller) there is nothing
+                // to replan from: hold on the committed plan, which the neighbours planned round
+                // (the robust controller's ends at rest). An operator's hold, or two drones too
+                // close, stop the drone where it is.
+                let blind = matches!(
+                    tr.reason,
+                    Reason::MocapStale | Reason::EstimateInconsistent | Reason::SolverFailing | Reason::ControllerLost
+                );
                 let committed = self.plan.as_ref().is_some_and(|p| p.end_ns() > t_ns && !self.onboard);
                 if !(blind && committed) {
                     let s = self.now_sample(t_ns, est, lc);
