@@ -55,9 +55,11 @@ impl Schedule {
     /// of a quarter as many rounds as drones (at least 16), plus four per round of delay
     /// (tuned on random scenes of 300 and 1000 drones: `docs/assignment.md`). With more goals than drones, a
     /// plain auction: a goal left free must keep price zero for the result to be optimal, and
-    /// a warm-up would leave prices on goals nobody takes in the end.
+    /// a warm-up would leave prices on goals nobody takes in the end. With more drones than
+    /// goals, a plain auction too: warmed-up prices then let a drone that ends up a spare keep
+    /// a goal from a cheaper one (the property test found 5 drones, 2 goals, 0.39 m^2 off).
     pub fn for_costs(costs: &Costs, epsilon: f64, delay_rounds: u64) -> Self {
-        if costs.goals() > costs.drones() {
+        if costs.goals() != costs.drones() {
             return Self::plain(epsilon);
         }
         let phase_rounds = (costs.drones() as u64 / 4).max(16) + 4 * delay_rounds;
