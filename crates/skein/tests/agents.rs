@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
-use common::{root, scratch, skein};
+use common::{flight_part, root, scratch, skein};
 use std::{
     io::{BufRead, BufReader},
     path::{Path, PathBuf},
@@ -32,17 +32,6 @@ fn poster_with_bus(name: &str, bus: &str) -> PathBuf {
 
 fn summary(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-/// A summary without what measures this machine rather than the flight.
-fn flight_part(mut v: Value) -> Value {
-    let o = v.as_object_mut().unwrap();
-    o.remove("wall_time_s");
-    let qp = o["qp"].as_object_mut().unwrap();
-    for k in ["median_us", "p99_us", "max_us"] {
-        qp.remove(k);
-    }
-    v
 }
 
 fn sim(config: &Path, extra: &[&str], name: &str) -> (Value, String) {

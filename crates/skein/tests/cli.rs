@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
-use common::{root, scratch, skein};
+use common::{flight_part, root, scratch, skein};
 use std::{
     path::{Path, PathBuf},
     process::Command,
@@ -20,17 +20,6 @@ fn sim_summary(seed: &str, name: &str) -> (Value, String) {
     assert!(stdout.contains("reached      10/10"), "{stdout}");
     let text = std::fs::read_to_string(path).unwrap();
     (serde_json::from_str(&text).unwrap(), text)
-}
-
-/// The summary without the fields that measure this machine rather than the flight.
-fn flight_part(mut v: Value) -> Value {
-    let o = v.as_object_mut().unwrap();
-    o.remove("wall_time_s");
-    let qp = o["qp"].as_object_mut().unwrap();
-    for k in ["median_us", "p99_us", "max_us"] {
-        qp.remove(k);
-    }
-    v
 }
 
 #[test]

@@ -24,3 +24,14 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
+
+/// A flight summary without the fields that measure this machine rather than the flight.
+pub fn flight_part(mut v: serde_json::Value) -> serde_json::Value {
+    let o = v.as_object_mut().unwrap();
+    o.remove("wall_time_s");
+    let qp = o["qp"].as_object_mut().unwrap();
+    for k in ["median_us", "p99_us", "max_us"] {
+        qp.remove(k);
+    }
+    v
+}
