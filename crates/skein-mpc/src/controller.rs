@@ -172,6 +172,17 @@ impl DmpcController {
         self.prev = Some(plan);
     }
 
+    /// The state the deadlock and give-way rules carry from round to round.
+    pub(crate) fn round_state(&self) -> (Deadlock, GiveWay) {
+        (self.deadlock, self.give_way.clone())
+    }
+
+    /// Put back a [`Self::round_state`]: a round solved again counts once.
+    pub(crate) fn restore_round_state(&mut self, (deadlock, give_way): (Deadlock, GiveWay)) {
+        self.deadlock = deadlock;
+        self.give_way = give_way;
+    }
+
     /// Run one round: check conflicts, solve, and return the new plan.
     pub fn step(&mut self, input: &StepInput<'_>) -> Result<StepOutput, StepError> {
         let t = input.t_ns;

@@ -4,6 +4,7 @@
 //! round `k` it *proposes* a new plan that branches off its newest proposal (or its committed
 //! plan) at the round `k + L` in which it will be committed, `L = delay bound + loss wait +
 //! 1`, and shares its committed plan with every outstanding proposal, stamped with round `k`.
+//! Its QP avoids each neighbour's newest plan, and all of them when that is not enough.
 //! In round `k + L` it commits the proposal of round `k` only if, for every neighbour `j`:
 //! - it has heard `j` in a message sent in round `k` or later, or `j` cannot come near
 //!   whatever it may have done since it was last heard (a reach bound); and
@@ -141,25 +142,8 @@ impl RobustDmpc {
         let head = self.pending.back().map_or(&committed, |(_, plan)| plan).clone();
         let t_branch = input.t_ns + self.robust.lead_rounds() * s_to_ns(p.h_s);
         let at = head.sample(t_branch);
-        let obstacles = obstacle_plans(self.inner.id(), input.neighbours);
-        let neighbours: Vec<Neighbour<'_>> = obstacles.iter().map(|(id, plan)| Neighbour { id: *id, plan }).collect();
         let measured = State { pos_world: at.pos_world, vel_world: at.vel_world };
-        let step_input = StepInput { t_ns: t_branch, measured, neighbours: &neighbours };
-        // The conflict check predicts with the previous plan; a proposal that turns into a
-        // neighbour is solved again with itself as the prediction, so the check sees it.
-        let mut guess = head;
-        let mut tries = 0;
-        let (mut out, clear) = loop {
-            self.inner.seed(guess);
-            let out = self.inner.step(&step_input)?;
-            tries += 1;
-            let usable = matches!(out.outcome, Outcome::Optimal | Outcome::ReducedAccuracy);
-            let clear = usable && self.clear_of_known(&out.plan, input.neighbours);
-            if !usable || clear || tries == RESOLVES {
-                break (out, clear);
-            }
-            guess = out.plan.clone();
-        };
+        let (mut out, clear) = self.propose(t_branch, measured, head, input.neighbours)?;
         match out.outcome {
             Outcome::Optimal | Outcome::ReducedAccuracy if clear => {
                 self.pending.push_back((round, out.plan.clone()));
@@ -175,6 +159,49 @@ impl RobustDmpc {
         out.plan = committed.clone().with_proposals(proposals);
         self.committed = Some(committed);
         Ok(out)
+    }
+
+    /// Solve the proposal that starts at `t_branch` from `measured`, `head` its prediction;
+    /// also whether it keeps clear of every plan the neighbours have shared.
+    ///
+    /// The first solve avoids only each neighbour's newest plan, the one it is most likely
+    /// to fly by then: avoiding every plan it may fly, each in full, jammed dense swarms. A
+    /// solution that does not keep clear of the others is solved again against all of them,
+    /// with itself as the conflict check's prediction (so the check sees where it now goes).
+    fn propose(
+        &mut self,
+        t_branch: u64,
+        measured: State,
+        head: Plan,
+        shared: &[Neighbour<'_>],
+    ) -> Result<(StepOutput, bool), StepError> {
+        let me = self.inner.id();
+        let newest = obstacle_plans(me, shared, Obstacles::Newest);
+        let mut all = None;
+        let state = self.inner.round_state();
+        let mut guess = head;
+        let mut tries = 0;
+        loop {
+            tries += 1;
+            let obstacles = match tries {
+                1 => &newest,
+                _ => all.get_or_insert_with(|| obstacle_plans(me, shared, Obstacles::All)),
+            };
+            let neighbours: Vec<Neighbour<'_>> =
+                obstacles.iter().map(|(id, plan)| Neighbour { id: *id, plan }).collect();
+            // A round solved again counts once for the deadlock and give-way rules.
+            self.inner.restore_round_state(state.clone());
+            self.inner.seed(guess.clone());
+            let out = self.inner.step(&StepInput { t_ns: t_branch, measured, neighbours: &neighbours })?;
+            let usable = matches!(out.outcome, Outcome::Optimal | Outcome::ReducedAccuracy);
+            let clear = usable && self.clear_of_known(&out.plan, shared);
+            if clear || tries == RESOLVES || (!usable && tries > 1) {
+                return Ok((out, clear));
+            }
+            if usable {
+                guess = out.plan;
+            }
+        }
     }
 
     /// The plan flown from this round on: the proposal due now if it passes the check,
@@ -305,24 +332,31 @@ enum Rejection {
     Unheard,
 }
 
-/// Every plan a neighbour may fly, as an obstacle for the proposal's QP: its committed plan
-/// and each outstanding proposal, each kept `r_plan` away in full (which of them it will fly
-/// is not known yet, so the avoidance cannot be shared half and half).
-fn obstacle_plans(me: DroneId, neighbours: &[Neighbour<'_>]) -> Vec<(DroneId, Plan)> {
+/// Which of a neighbour's shared plans a proposal's QP avoids.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Obstacles {
+    /// Its newest: its newest outstanding proposal, else its committed plan.
+    Newest,
+    /// Every plan it may fly: its committed plan and each outstanding proposal.
+    All,
+}
+
+/// The neighbours' plans a proposal's QP avoids, each as an obstacle kept `r_plan` away in
+/// full: which plan a neighbour will fly is not known yet, so the avoidance cannot be shared
+/// half and half.
+fn obstacle_plans(me: DroneId, neighbours: &[Neighbour<'_>], which: Obstacles) -> Vec<(DroneId, Plan)> {
+    let as_obstacle = |plan: &Plan| {
+        let intent =
+            plan.intent().copied().unwrap_or(Intent { goal_world: plan.position(0), stuck: false, obstacle_m: None });
+        let extra = intent.obstacle_m.unwrap_or(0.0).max(0.0);
+        plan.clone().without_proposals().with_intent(Intent { obstacle_m: Some(extra), ..intent })
+    };
     let mut out = Vec::new();
     for nb in neighbours.iter().filter(|nb| nb.id != me) {
-        let as_obstacle = |plan: &Plan| {
-            let intent = plan.intent().copied().unwrap_or(Intent {
-                goal_world: plan.position(0),
-                stuck: false,
-                obstacle_m: None,
-            });
-            let extra = intent.obstacle_m.unwrap_or(0.0).max(0.0);
-            plan.clone().without_proposals().with_intent(Intent { obstacle_m: Some(extra), ..intent })
-        };
-        out.push((nb.id, as_obstacle(nb.plan)));
-        for (_, plan) in pending(nb.plan) {
-            out.push((nb.id, as_obstacle(plan)));
+        let mut proposals = pending(nb.plan).iter().map(|(_, plan)| plan);
+        match which {
+            Obstacles::Newest => out.push((nb.id, as_obstacle(proposals.next_back().unwrap_or(nb.plan)))),
+            Obstacles::All => out.extend(std::iter::once(nb.plan).chain(proposals).map(|p| (nb.id, as_obstacle(p)))),
         }
     }
     out
@@ -456,6 +490,25 @@ mod tests {
         assert_eq!(plan.t0_ns, lead * H_NS, "the proposal of round 0 starts at round L");
         assert!(plan.sample(plan.end_ns()).vel_world.norm() < 1e-5);
         assert!(plan.sample(plan.end_ns() - 1).vel_world.norm() < 1e-3);
+    }
+
+    #[test]
+    fn the_first_solve_avoids_each_neighbours_newest_plan_and_the_retry_all() {
+        let committed = hold(Vec3::new(0.0, 1.0, 1.0));
+        let older = hold(Vec3::new(0.5, 1.0, 1.0));
+        let newest = hold(Vec3::new(1.0, 1.0, 1.0));
+        let shared =
+            committed.with_proposals(Proposals { sent_round: 4, pending: vec![(3, older), (4, newest.clone())] });
+        let nbs = [Neighbour { id: DroneId(1), plan: &shared }, Neighbour { id: DroneId(0), plan: &shared }];
+        let first = obstacle_plans(DroneId(0), &nbs, Obstacles::Newest);
+        assert_eq!(first.len(), 1, "one plan per neighbour, none of our own");
+        assert_eq!((first[0].0, first[0].1.position(0)), (DroneId(1), newest.position(0)));
+        let all = obstacle_plans(DroneId(0), &nbs, Obstacles::All);
+        let xs: Vec<f64> = all.iter().map(|(_, plan)| plan.position(0).x).collect();
+        assert_eq!(xs, [0.0, 0.5, 1.0]);
+        for (_, plan) in first.iter().chain(&all) {
+            assert!(plan.proposals().is_none() && plan.intent().and_then(|i| i.obstacle_m) == Some(0.0));
+        }
     }
 
     fn fly_from(c: &mut RobustDmpc, first: u64, rounds: u64, neighbour: impl Fn(u64) -> Plan) {

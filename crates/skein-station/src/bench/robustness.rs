@@ -57,7 +57,8 @@ impl Scenario {
         let mut cfg = match self {
             Scenario::Fixed { cfg, .. } => cfg.clone(),
             Scenario::Transitions { template, agents, .. } => {
-                let spec = TransitionSpec { deadline_s, ..TransitionSpec::default() };
+                let clearance = template.mpc.margin_m;
+                let spec = TransitionSpec { deadline_s, start_clearance_m: clearance, ..TransitionSpec::default() };
                 let cfg = bench_config(template, &spec);
                 let drones = random_drones(&cfg, &spec, *agents, trial_seed(seed, *agents, 0))?;
                 cfg.with_drones(drones)?
@@ -248,4 +249,41 @@ pub fn charts(cases: &[Case]) -> Vec<LineChart> {
 /// Write [`charts`] of `cases` into `dir` (PNG and SVG); returns the files written.
 pub fn write_plots(cases: &[Case], dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, BenchError> {
     Ok(skein_log::formation_plots::write_line_charts(&charts(cases), dir)?)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use skein_types::ellipsoidal_distance;
+
+    fn closest_start(cfg: &FlightConfig) -> f64 {
+        let mut closest = f64::INFINITY;
+        for (i, a) in cfg.drones.iter().enumerate() {
+            for b in &cfg.drones[i + 1..] {
+                closest = closest.min(ellipsoidal_distance(&(a.start_world - b.start_world), cfg.mpc.z_scale));
+            }
+        }
+        closest
+    }
+
+    #[test]
+    fn transitions_start_the_tracking_margin_outside_r_min_unlike_the_transition_benchmark() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/bench/transitions.toml");
+        let template = FlightConfig::load_template(std::path::Path::new(path)).unwrap();
+        let scenario = Scenario::Transitions { name: "t".into(), template: template.clone(), agents: 20 };
+        let (mut ours, mut theirs) = (f64::INFINITY, f64::INFINITY);
+        for seed in 1..=10 {
+            let cfg = scenario.flight(BusConfig::default(), Sharing::Robust, seed, 60.0).unwrap();
+            ours = ours.min(closest_start(&cfg));
+            let spec = TransitionSpec::default();
+            let bench = bench_config(&template, &spec);
+            let drones = random_drones(&bench, &spec, 20, trial_seed(seed, 20, 0)).unwrap();
+            theirs = theirs.min(closest_start(&bench.with_drones(drones).unwrap()));
+        }
+        let p = &template.mpc;
+        assert!(ours > p.r_plan_m(), "closest start {ours} (r_plan {})", p.r_plan_m());
+        assert!(theirs > p.r_min_m && theirs < p.r_plan_m(), "the benchmark's rule: {theirs}");
+    }
 }

@@ -33,11 +33,22 @@ pub struct TransitionSpec {
     pub deadline_s: f64,
     /// Arrival tolerance (m).
     pub goal_tol_m: f64,
+    /// Starts are drawn more than r_min plus this apart (m). 0 is Luis & Schoellig's rule;
+    /// the robustness benchmark asks for the tracking margin, as goals have: its controller
+    /// hovers for L rounds before the first commit, and a hover wobbles by millimetres.
+    pub start_clearance_m: f64,
 }
 
 impl Default for TransitionSpec {
     fn default() -> Self {
-        Self { side_m: 1.5874, floor_m: 0.2, wall_clearance_m: 0.05, deadline_s: 20.0, goal_tol_m: 0.01 }
+        Self {
+            side_m: 1.5874,
+            floor_m: 0.2,
+            wall_clearance_m: 0.05,
+            deadline_s: 20.0,
+            goal_tol_m: 0.01,
+            start_clearance_m: 0.0,
+        }
     }
 }
 
@@ -170,8 +181,8 @@ pub(crate) fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> Fl
     cfg
 }
 
-/// `n` drones with random starts and goals: starts pairwise more than r_min apart (the
-/// benchmark's rule), goals more than the planning radius r_min + margin (closer goals could
+/// `n` drones with random starts and goals: starts pairwise more than r_min (plus the spec's
+/// start clearance) apart (the benchmark's rule), goals more than the planning radius r_min + margin (closer goals could
 /// only be reached by giving up the margin that absorbs tracking error).
 pub fn random_drones(
     cfg: &FlightConfig,
@@ -184,7 +195,7 @@ pub fn random_drones(
         cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m),
         cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m),
     );
-    let starts = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_min_m)?;
+    let starts = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_min_m + spec.start_clearance_m.max(0.0))?;
     let goals = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_plan_m())?;
     Ok((0..n)
         .map(|i| DroneConfig {
