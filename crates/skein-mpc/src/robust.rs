@@ -189,8 +189,10 @@ impl RobustDmpc {
             };
             let neighbours: Vec<Neighbour<'_>> =
                 obstacles.iter().map(|(id, plan)| Neighbour { id: *id, plan }).collect();
-            // A round solved again counts once for the deadlock and give-way rules.
-            self.inner.restore_round_state(state.clone());
+            if tries > 1 {
+                // A round solved again counts once for the deadlock and give-way rules.
+                self.inner.restore_round_state(state.clone());
+            }
             self.inner.seed(guess.clone());
             let out = self.inner.step(&StepInput { t_ns: t_branch, measured, neighbours: &neighbours })?;
             let usable = matches!(out.outcome, Outcome::Optimal | Outcome::ReducedAccuracy);

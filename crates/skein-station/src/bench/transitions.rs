@@ -181,9 +181,10 @@ pub(crate) fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> Fl
     cfg
 }
 
-/// `n` drones with random starts and goals: starts pairwise more than r_min (plus the spec's
-/// start clearance) apart (the benchmark's rule), goals more than the planning radius r_min + margin (closer goals could
-/// only be reached by giving up the margin that absorbs tracking error).
+/// `n` drones with random starts and goals: starts pairwise more than r_min plus the spec's
+/// start clearance apart (the benchmark's rule: no clearance), goals more than the planning
+/// radius r_min + margin (closer goals could only be reached by giving up the margin that
+/// absorbs tracking error).
 pub fn random_drones(
     cfg: &FlightConfig,
     spec: &TransitionSpec,
