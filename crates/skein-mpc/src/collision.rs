@@ -24,7 +24,7 @@
 use skein_spline::{SplineError, bezier_map};
 use skein_types::{DroneId, Vec3, ellipsoidal_distance};
 
-use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon};
+use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon, separation::box_distance};
 
 /// One linear collision row: `sum_l e[l] (w . P_l) + slack >= rhs`.
 #[derive(Debug, Clone)]
@@ -56,8 +56,9 @@ const CHECK_SAMPLES_PER_STEP: usize = 10;
 /// A trajectory known over the horizon, as a function of local time `s` from the round.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Track<'a> {
-    /// A shared plan; `offset_s` = round time minus plan start (s).
-    Plan { plan: &'a Plan, offset_s: f64 },
+    /// A shared plan; `offset_s` = round time minus plan start (s); `end` its position and
+    /// velocity just before its end, which it goes on with.
+    Plan { plan: &'a Plan, offset_s: f64, end: (Vec3, Vec3) },
     /// Constant-velocity extrapolation of a state (no plan yet).
     ConstVel { pos_world: Vec3, vel_world: Vec3 },
 }
@@ -65,7 +66,8 @@ pub(crate) enum Track<'a> {
 impl Track<'_> {
     /// A plan seen from a round at `t_ns`.
     pub fn of_plan(plan: &Plan, t_ns: u64) -> Track<'_> {
-        Track::Plan { plan, offset_s: (t_ns as f64 - plan.t0_ns as f64) * 1e-9 }
+        let e = plan.sample_local(plan.duration_s() - 1e-9);
+        Track::Plan { plan, offset_s: (t_ns as f64 - plan.t0_ns as f64) * 1e-9, end: (e.pos_world, e.vel_world) }
     }
 
     /// Position at local time `s` (s). Past the end of a plan the trajectory goes on at the
@@ -73,24 +75,32 @@ impl Track<'_> {
     /// keep moving, not to stop dead.
     pub fn position(&self, s: f64) -> Vec3 {
         match self {
-            Track::Plan { plan, offset_s } => {
+            Track::Plan { plan, offset_s, end: (end_pos, end_vel) } => {
                 let local = s + offset_s;
                 let end = plan.duration_s();
-                if local > end {
-                    let e = plan.sample_local(end - 1e-9);
-                    e.pos_world + e.vel_world * (local - end)
-                } else {
-                    plan.position_local(local)
-                }
+                if local > end { end_pos + end_vel * (local - end) } else { plan.position_local(local) }
             }
             Track::ConstVel { pos_world, vel_world } => pos_world + vel_world * s,
         }
     }
 
+    /// A box (world frame) holding the track over local times `[0, t_end]`: the plan's
+    /// control-point hull (its hold included) and its extrapolation past the end.
+    fn bounds(&self, t_end: f64) -> (Vec3, Vec3) {
+        let (lo, hi, tail) = match self {
+            Track::Plan { plan, offset_s, .. } => {
+                let (lo, hi) = plan.bounds_world();
+                (lo, hi, (t_end + offset_s > plan.duration_s()).then(|| self.position(t_end)))
+            }
+            Track::ConstVel { pos_world, .. } => (*pos_world, *pos_world, Some(self.position(t_end))),
+        };
+        tail.map_or((lo, hi), |e| (lo.inf(&e), hi.sup(&e)))
+    }
+
     /// Local times where the trajectory changes polynomial piece.
     fn breakpoints(&self) -> Vec<f64> {
         match self {
-            Track::Plan { plan, offset_s } => plan.breakpoints_s().iter().map(|b| b - offset_s).collect(),
+            Track::Plan { plan, offset_s, .. } => plan.breakpoints_s().iter().map(|b| b - offset_s).collect(),
             Track::ConstVel { .. } => Vec::new(),
         }
     }
@@ -115,6 +125,10 @@ pub(crate) fn conflicts(
     let mut out = Vec::new();
     // Our previous plan on the grid, evaluated once for every neighbour that needs it.
     let mut own: Option<Vec<Vec3>> = None;
+    let mut own_box = None;
+    // Bezier extraction maps by piece: neighbours' plans share breakpoints (they start on
+    // rounds), so most pieces repeat from one neighbour to the next.
+    let mut maps: Vec<((u64, u64), nalgebra::DMatrix<f64>)> = Vec::new();
     for nb in neighbours.iter().filter(|nb| nb.id != me) {
         let theirs = Track::of_plan(nb.plan, t_ns);
         let obstacle = nb.plan.intent().and_then(|i| i.obstacle_m).map(|m| m.max(0.0));
@@ -123,12 +137,22 @@ pub(crate) fn conflicts(
         if ellipsoidal_distance(&(own_prev.position(0.0) - theirs.position(0.0)), p.z_scale) > r_detect + reach + 0.5 {
             continue;
         }
+        // Every grid sample lies in the tracks' boxes: boxes r_detect apart cannot conflict.
+        let own_box = own_box.get_or_insert_with(|| own_prev.bounds(t_end));
+        if box_distance(*own_box, theirs.bounds(t_end), p.z_scale) >= r_detect {
+            continue;
+        }
         let own = own.get_or_insert_with(|| grid.iter().map(|&s| own_prev.position(s)).collect());
+        let inv_z2 = 1.0 / (p.z_scale * p.z_scale);
         let predicted_min_m = grid
             .iter()
             .zip(own.iter())
-            .map(|(&s, o)| ellipsoidal_distance(&(o - theirs.position(s)), p.z_scale))
-            .fold(f64::INFINITY, f64::min);
+            .map(|(&s, o)| {
+                let d = o - theirs.position(s);
+                d.x * d.x + d.y * d.y + d.z * d.z * inv_z2
+            })
+            .fold(f64::INFINITY, f64::min)
+            .sqrt();
         if predicted_min_m >= r_detect {
             continue;
         }
@@ -144,7 +168,14 @@ pub(crate) fn conflicts(
             sep = piece_separation(p, r_need, (c[0], c[1]), own_prev, &theirs, sep);
             let normal = separating_normal(p, r_need, (me, nb.id), sep);
             let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
-            let e = bezier_map(&h.knots, c[0], c[1])?;
+            let key = (c[0].to_bits(), c[1].to_bits());
+            let e = match maps.iter().position(|(k, _)| *k == key) {
+                Some(i) => &maps[i].1,
+                None => {
+                    maps.push((key, bezier_map(&h.knots, c[0], c[1])?));
+                    &maps[maps.len() - 1].1
+                }
+            };
             let mid = match obstacle {
                 Some(_) => anchor_bezier(h, p.degree, w, (c[0], c[1]), UNCLAMPED, |s| theirs.position(s)),
                 None => {
@@ -158,7 +189,7 @@ pub(crate) fn conflicts(
             let first = usize::from(q > 0 && last_w == Some(w));
             last_w = Some(w);
             let near = c[0] < p.slack_near_s - 1e-9;
-            rows.extend((first..=p.degree).map(|m| CollisionRow { e: row(&e, m), w, rhs: half + mid[m], near }));
+            rows.extend((first..=p.degree).map(|m| CollisionRow { e: row(e, m), w, rhs: half + mid[m], near }));
         }
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }

@@ -291,13 +291,17 @@ impl Plan {
     /// A box (world frame, m) that holds the whole trajectory, its hold after the end
     /// included (the convex hull of the control points).
     pub fn bounds_world(&self) -> (Vec3, Vec3) {
-        let pts: Vec<Vec3> = match &self.traj {
-            Trajectory::Spline { pos, .. } => pos.ctrl().to_vec(),
-            Trajectory::Brake { .. } => vec![self.sample_local(0.0).pos_world, self.sample_local(f64::MAX).pos_world],
+        let hull = |pts: &[Vec3]| {
+            let lo = pts.iter().fold(Vec3::repeat(f64::INFINITY), |a, p| a.inf(p));
+            let hi = pts.iter().fold(Vec3::repeat(f64::NEG_INFINITY), |a, p| a.sup(p));
+            (lo, hi)
         };
-        let lo = pts.iter().fold(Vec3::repeat(f64::INFINITY), |a, p| a.inf(p));
-        let hi = pts.iter().fold(Vec3::repeat(f64::NEG_INFINITY), |a, p| a.sup(p));
-        (lo, hi)
+        match &self.traj {
+            Trajectory::Spline { pos, .. } => hull(pos.ctrl()),
+            Trajectory::Brake { .. } => {
+                hull(&[self.sample_local(0.0).pos_world, self.sample_local(f64::MAX).pos_world])
+            }
+        }
     }
 
     /// An upper bound on the speed in the ellipsoid-scaled metric `diag(1, 1, 1/z_scale)`

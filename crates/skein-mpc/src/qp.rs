@@ -1,4 +1,4 @@
-//! The per-drone QP (poster's DMPC problem) assembled for clarabel, and its solution.
+//! The per-drone QP (poster's DMPC problem), assembled dense, and its solution.
 //!
 //! Variables: the free position control points `P_2..P_{N-1}` per axis (`P_0`, `P_1` are
 //! pinned by the initial position and velocity), a near-term and a far slack per neighbour
@@ -72,27 +72,36 @@ pub(crate) struct QpSolution {
     pub qp: Option<skein_qp::DenseQp>,
 }
 
-/// Dense rows `a x <= b` and a dense upper-triangular cost, converted to CSC at the end.
+/// The QP as it is assembled: dense `H` (both triangles), `g`, and rows `a x <= b`
+/// (row-major). Both solvers take it as a [`skein_qp::DenseQp`]; clarabel gets its nonzeros.
 struct Builder {
     n_var: usize,
-    hess: Vec<(usize, usize, f64)>,
+    h: Vec<f64>,
     q: Vec<f64>,
-    a_cols: Vec<Vec<(usize, f64)>>,
+    a: Vec<f64>,
     b: Vec<f64>,
 }
 
 impl Builder {
     fn new(n_var: usize) -> Self {
-        Self { n_var, hess: Vec::new(), q: vec![0.0; n_var], a_cols: vec![Vec::new(); n_var], b: Vec::new() }
+        let (h, q, a) = (vec![0.0; n_var * n_var], vec![0.0; n_var], Vec::with_capacity(64 * n_var));
+        Self { n_var, h, q, a, b: vec![] }
     }
 
-    /// Add `sum coef_i x_i <= rhs` (zero coefficients skipped).
+    /// Add `v` to `H[i, j]` and `H[j, i]` (`i <= j`: the upper-triangle entry).
+    fn hess(&mut self, i: usize, j: usize, v: f64) {
+        self.h[i * self.n_var + j] += v;
+        if i != j {
+            self.h[j * self.n_var + i] += v;
+        }
+    }
+
+    /// Add `sum coef_i x_i <= rhs`.
     fn row(&mut self, coefs: impl IntoIterator<Item = (usize, f64)>, rhs: f64) {
-        let r = self.b.len();
+        let at = self.a.len();
+        self.a.resize(at + self.n_var, 0.0);
         for (i, v) in coefs {
-            if v != 0.0 {
-                self.a_cols[i].push((r, v));
-            }
+            self.a[at + i] += v;
         }
         self.b.push(rhs);
     }
@@ -103,40 +112,16 @@ impl Builder {
         self.row(coefs.iter().map(|&(i, v)| (i, -v)), c0 - lo);
     }
 
-    /// The problem as a dense QP (`H` symmetric from its upper triangle, `A` row-major).
-    fn dense(&self) -> skein_qp::DenseQp {
-        let (n, m) = (self.n_var, self.b.len());
-        let mut h = vec![0.0; n * n];
-        for &(i, j, v) in &self.hess {
-            h[i * n + j] += v;
-            if i != j {
-                h[j * n + i] += v;
-            }
-        }
-        let mut a = vec![0.0; m * n];
-        for (j, col) in self.a_cols.iter().enumerate() {
-            for &(r, v) in col {
-                a[r * n + j] += v;
-            }
-        }
-        skein_qp::DenseQp { n, h, g: self.q.clone(), a, b: self.b.clone() }
-    }
-
-    fn csc_upper(&self) -> CscMatrix<f64> {
-        let mut cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); self.n_var];
-        for &(i, j, v) in &self.hess {
-            cols[j].push((i, v));
-        }
-        to_csc(self.n_var, cols)
+    fn into_dense(self) -> skein_qp::DenseQp {
+        skein_qp::DenseQp { n: self.n_var, h: self.h, g: self.q, a: self.a, b: self.b }
     }
 }
 
-fn to_csc(n_rows: usize, mut cols: Vec<Vec<(usize, f64)>>) -> CscMatrix<f64> {
+fn to_csc(n_rows: usize, cols: Vec<Vec<(usize, f64)>>) -> CscMatrix<f64> {
     let mut colptr = vec![0];
     let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
-    for col in &mut cols {
-        col.sort_by_key(|e| e.0);
-        for &(r, v) in col.iter() {
+    for col in &cols {
+        for &(r, v) in col {
             rowval.push(r);
             nzval.push(v);
         }
@@ -179,7 +164,7 @@ pub(crate) fn solve(
     for s in 3 * nf..=wall {
         let far = s >= 3 * nf + nc && s < wall;
         let weight = if far { 1.0 } else { p.slack_near_weight };
-        bld.hess.push((s, s, 2.0 * p.eta * weight));
+        bld.hess(s, s, 2.0 * p.eta * weight);
         bld.q[s] = p.slack_linear * weight;
         bld.row([(s, -1.0)], 0.0);
     }
@@ -199,12 +184,13 @@ pub(crate) fn solve(
             bld.row(coefs.into_iter().chain([(s, -1.0)]), fixed_part - row.rhs);
         }
     }
+    let qp = bld.into_dense();
     let mut sol = match p.solver.kind {
-        SolverKind::Clarabel => run_clarabel(h, p, &bld, &fixed, 2 * nc),
-        SolverKind::ActiveSet => run_active_set(h, &bld, &fixed, 2 * nc),
+        SolverKind::Clarabel => run_clarabel(h, p, &qp, &fixed, 2 * nc),
+        SolverKind::ActiveSet => run_active_set(h, &qp, &fixed, 2 * nc),
     };
     if p.solver.record {
-        sol.qp = Some(bld.dense());
+        sol.qp = Some(qp);
     }
     if sol.slacks.len() == 2 * nc {
         sol.far_slacks = sol.slacks.split_off(nc);
@@ -228,7 +214,7 @@ fn axis_terms(
     let w = &h.track_outer * p.q_pos[d] + &h.energy * (p.q_acc * p.r_acc[d]) + &h.vel_end_outer * p.q_vel_end;
     for l in 2..n {
         for m in l..n {
-            bld.hess.push((var(d, l), var(d, m), 2.0 * w[(l, m)]));
+            bld.hess(var(d, l), var(d, m), 2.0 * w[(l, m)]);
         }
         let cross: f64 = (0..2).map(|f| w[(l, f)] * fixed[f]).sum();
         bld.q[var(d, l)] = 2.0 * cross - 2.0 * p.q_pos[d] * goal * h.track_sum[l];
@@ -306,10 +292,10 @@ fn solution(
 }
 
 /// Solve with skein-qp's dual active-set method.
-fn run_active_set(h: &Horizon, bld: &Builder, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
+fn run_active_set(h: &Horizon, qp: &skein_qp::DenseQp, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
     use skein_qp::QpError;
-    let settings = skein_qp::Settings { tol: 1e-9, max_iter: 50 * (bld.n_var as u32 + bld.b.len() as u32) };
-    match skein_qp::solve(&bld.dense(), &settings) {
+    let settings = skein_qp::Settings { tol: 1e-9, max_iter: 50 * (qp.n as u32 + qp.m() as u32) };
+    match skein_qp::solve(qp, &settings) {
         Ok(s) => solution(h, &s.x, fixed, n_slack, QpStatus::Solved, s.iterations),
         Err(QpError::Infeasible) => failed(QpStatus::Infeasible, 0),
         Err(QpError::MaxIterations) => failed(QpStatus::MaxIterations, settings.max_iter),
@@ -330,6 +316,16 @@ pub fn clarabel_dense_with(
     qp: &skein_qp::DenseQp,
     settings: &crate::SolverParams,
 ) -> Result<(Vec<f64>, Vec<f64>), QpStatus> {
+    let solver = clarabel_solve(qp, settings)?;
+    let status = QpStatus::from_clarabel(solver.solution.status);
+    if !status.is_usable() {
+        return Err(status);
+    }
+    Ok((solver.solution.x.clone(), solver.solution.z.clone()))
+}
+
+/// Solve `qp` with clarabel (its nonzeros: `H`'s upper triangle, `A`'s columns).
+fn clarabel_solve(qp: &skein_qp::DenseQp, settings: &crate::SolverParams) -> Result<DefaultSolver<f64>, QpStatus> {
     let (n, m) = (qp.n, qp.m());
     let mut hcols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
     let mut acols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
@@ -360,29 +356,20 @@ pub fn clarabel_dense_with(
     let mut solver = DefaultSolver::new(&to_csc(n, hcols), &qp.g, &to_csc(m, acols), &qp.b, &cones, settings)
         .map_err(|_| QpStatus::SetupError)?;
     solver.solve();
-    let status = QpStatus::from_clarabel(solver.solution.status);
-    if !status.is_usable() {
-        return Err(status);
-    }
-    Ok((solver.solution.x.clone(), solver.solution.z.clone()))
+    Ok(solver)
 }
 
-fn run_clarabel(h: &Horizon, p: &DmpcParams, bld: &Builder, fixed: &[[f64; 2]; 3], n_slack: usize) -> QpSolution {
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(p.solver.max_iter)
-        .tol_gap_abs(p.solver.tol)
-        .tol_gap_rel(p.solver.tol)
-        .tol_feas(p.solver.tol)
-        .iterative_refinement_enable(p.solver.refine)
-        .build();
-    let Ok(settings) = settings else { return failed(QpStatus::SetupError, 0) };
-    let a = to_csc(bld.b.len(), bld.a_cols.clone());
-    let cones = [SupportedConeT::NonnegativeConeT(bld.b.len())];
-    let Ok(mut solver) = DefaultSolver::new(&bld.csc_upper(), &bld.q, &a, &bld.b, &cones, settings) else {
-        return failed(QpStatus::SetupError, 0);
+fn run_clarabel(
+    h: &Horizon,
+    p: &DmpcParams,
+    qp: &skein_qp::DenseQp,
+    fixed: &[[f64; 2]; 3],
+    n_slack: usize,
+) -> QpSolution {
+    let solver = match clarabel_solve(qp, &p.solver) {
+        Ok(solver) => solver,
+        Err(status) => return failed(status, 0),
     };
-    solver.solve();
     let sol = &solver.solution;
     let mut status = QpStatus::from_clarabel(sol.status);
     if status.is_usable() && sol.x.iter().any(|v| !v.is_finite()) {

@@ -2,7 +2,8 @@
 //! upper-triangular `R` with `J' N = [R; 0]`, `N` the active constraints' normals as columns.
 //! Adding or deleting a column keeps that identity with Givens rotations.
 
-/// `J` and `R`, `n x n` row-major each; `R` uses its leading `q x q` block.
+/// `J` (`n x n`, column-major: the method rotates its columns and multiplies by them) and
+/// `R` (`n x n`, row-major; its leading `q x q` block is used).
 #[derive(Debug, Clone)]
 pub(crate) struct Factor {
     n: usize,
@@ -14,7 +15,8 @@ pub(crate) struct Factor {
 
 /// Rotation `(c, s, h)` taking `(a, b)` to `(h, 0)`; `None` if both are zero.
 fn givens(a: f64, b: f64) -> Option<(f64, f64, f64)> {
-    let h = a.hypot(b);
+    // Not `hypot`: the entries are far from overflow, and the plain root is several times faster.
+    let h = (a * a + b * b).sqrt();
     (h > 0.0).then(|| (a / h, b / h, h))
 }
 
@@ -36,44 +38,45 @@ impl Factor {
                 }
             }
         }
-        // J = L^-T: column c of L^-1 by forward substitution, stored as row c of J... i.e.
-        // J[k][c] = (L^-1)[c][k].
+        // J = L^-T, so J[i][c] = (L^-1)[c][i]: column c of L^-1 (by forward substitution on
+        // L y = e_c, nonzero from row c on) is row c of J.
         let mut j = vec![0.0; n * n];
+        let mut y = vec![0.0; n];
         for c in 0..n {
-            // Solve L y = e_c; y = column c of L^-1, nonzero from row c on.
-            let mut y = vec![0.0; n];
+            y.fill(0.0);
             for i in c..n {
                 let rhs = if i == c { 1.0 } else { 0.0 };
-                let s: f64 = (c..i).map(|m| l[i * n + m] * y[m]).sum();
+                let s: f64 = l[i * n + c..i * n + i].iter().zip(&y[c..i]).map(|(a, b)| a * b).sum();
                 y[i] = (rhs - s) / l[i * n + i];
             }
-            // (L^-1)[i][c] = y[i]  =>  J[c][i] = y[i].
-            j[c * n..(c + 1) * n].copy_from_slice(&y);
+            for (i, yi) in y.iter().enumerate().skip(c) {
+                j[i * n + c] = *yi;
+            }
         }
         Some(Self { n, j, r: vec![0.0; n * n], r_norm: 1.0 })
     }
 
+    /// Column `k` of `J`.
+    fn col(&self, k: usize) -> &[f64] {
+        &self.j[k * self.n..(k + 1) * self.n]
+    }
+
     /// `out = scale J' v`.
     pub(crate) fn jt_times_into(&self, v: &[f64], scale: f64, out: &mut [f64]) {
-        let n = self.n;
-        out.fill(0.0);
-        for (i, vi) in v.iter().enumerate() {
-            if *vi != 0.0 {
-                let w = scale * vi;
-                let row = &self.j[i * n..(i + 1) * n];
-                for (o, jik) in out.iter_mut().zip(row) {
-                    *o += jik * w;
-                }
-            }
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = scale * self.col(k).iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
         }
     }
 
     /// `out = sum_{k >= q} J[:, k] w_k`: the step in the null space of the `q` active normals.
     pub(crate) fn j_tail_times_into(&self, w: &[f64], q: usize, out: &mut [f64]) {
-        let n = self.n;
-        for (i, o) in out.iter_mut().enumerate() {
-            let row = &self.j[i * n + q..(i + 1) * n];
-            *o = row.iter().zip(&w[q..]).map(|(a, b)| a * b).sum();
+        out.fill(0.0);
+        for (k, wk) in w.iter().enumerate().skip(q) {
+            if *wk != 0.0 {
+                for (o, jik) in out.iter_mut().zip(self.col(k)) {
+                    *o += jik * wk;
+                }
+            }
         }
     }
 
@@ -81,18 +84,18 @@ impl Factor {
     pub(crate) fn r_solve_into(&self, d: &[f64], q: usize, out: &mut [f64]) {
         let n = self.n;
         for i in (0..q).rev() {
-            let s: f64 = (i + 1..q).map(|k| self.r[i * n + k] * out[k]).sum();
+            let row = &self.r[i * n + i + 1..i * n + q];
+            let s: f64 = row.iter().zip(&out[i + 1..q]).map(|(a, b)| a * b).sum();
             out[i] = (d[i] - s) / self.r[i * n + i];
         }
     }
 
-    /// Rotate columns `a` and `b` of `J` by `(c, s)`.
+    /// Rotate columns `a < b` of `J` by `(c, s)`.
     fn rotate_j(&mut self, a: usize, b: usize, c: f64, s: f64) {
         let n = self.n;
-        for row in self.j.chunks_exact_mut(n) {
-            let (x, y) = (row[a], row[b]);
-            row[a] = c * x + s * y;
-            row[b] = -s * x + c * y;
+        let (head, tail) = self.j.split_at_mut(b * n);
+        for (x, y) in head[a * n..(a + 1) * n].iter_mut().zip(&mut tail[..n]) {
+            (*x, *y) = (c * *x + s * *y, -s * *x + c * *y);
         }
     }
 

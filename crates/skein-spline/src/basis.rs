@@ -127,7 +127,12 @@ impl Knots {
 
     /// [`Self::nonzero_basis`] without allocation: fills `out[..=p]`.
     pub fn nonzero_basis_into(&self, mu: usize, t: f64, out: &mut [f64; MAX_DEGREE + 1]) {
-        let p = self.degree;
+        self.nonzero_basis_of_degree(self.degree, mu, t, out);
+    }
+
+    /// [`Self::nonzero_basis_into`] for degree `p <= self.degree()` on the same knots: the
+    /// basis that the `degree - p`-th derivative's control points go with.
+    pub(crate) fn nonzero_basis_of_degree(&self, p: usize, mu: usize, t: f64, out: &mut [f64; MAX_DEGREE + 1]) {
         let k = &self.knots;
         let mut left = [0.0; MAX_DEGREE + 1];
         let mut right = [0.0; MAX_DEGREE + 1];

@@ -5,10 +5,23 @@ use nalgebra::Vector3;
 use crate::{Knots, MAX_DEGREE, SplineError, derivative_map};
 
 /// A B-spline curve with 3-D control points, e.g. a position trajectory in the world frame.
+///
+/// It also keeps its polynomial pieces (Taylor coefficients about each non-empty span's
+/// start), worked out once when it is built: evaluation is then a span search and a Horner
+/// scheme, several times cheaper than the Cox-de Boor recursion, and a shared plan is
+/// evaluated by every neighbour on a dense grid each round.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spline3 {
     knots: Knots,
     ctrl: Vec<Vector3<f64>>,
+    pieces: Vec<Piece>,
+}
+
+/// The curve on one span `[t0, next knot)`: `sum_r coef[r] (t - t0)^r`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    t0: f64,
+    coef: [Vector3<f64>; MAX_DEGREE + 1],
 }
 
 impl Spline3 {
@@ -20,7 +33,8 @@ impl Spline3 {
         if ctrl.iter().any(|c| !c.iter().all(|v| v.is_finite())) {
             return Err(SplineError::InvalidArgument("control points must be finite".into()));
         }
-        Ok(Self { knots, ctrl })
+        let pieces = pieces(&knots, &ctrl);
+        Ok(Self { knots, ctrl, pieces })
     }
 
     /// The knot vector.
@@ -33,8 +47,24 @@ impl Spline3 {
         &self.ctrl
     }
 
-    /// Point on the curve at `t` (clamped to the domain).
+    /// Point on the curve at `t` (clamped to the domain): its polynomial piece by Horner.
     pub fn eval(&self, t: f64) -> Vector3<f64> {
+        // A clamped curve starts and ends exactly on its end control points.
+        let (Some(first), Some(last)) = (self.ctrl.first(), self.ctrl.last()) else { return Vector3::zeros() };
+        if t <= self.knots.t_start() {
+            return *first;
+        }
+        if t >= self.knots.t_end() {
+            return *last;
+        }
+        let i = self.pieces.partition_point(|pc| pc.t0 <= t).saturating_sub(1);
+        let pc = &self.pieces[i];
+        let s = t - pc.t0;
+        pc.coef[..=self.knots.degree()].iter().rev().fold(Vector3::zeros(), |acc, c| acc * s + c)
+    }
+
+    /// Point on the curve at `t` by the Cox-de Boor recursion (the reference for [`Self::eval`]).
+    pub fn eval_de_boor(&self, t: f64) -> Vector3<f64> {
         let t = t.clamp(self.knots.t_start(), self.knots.t_end());
         let p = self.knots.degree();
         let mu = self.knots.span(t);
@@ -50,6 +80,38 @@ impl Spline3 {
         let ctrl = (0..n - 1).map(|c| (0..n).fold(Vector3::zeros(), |acc, l| acc + self.ctrl[l] * m[(l, c)])).collect();
         Self::new(self.knots.derivative()?, ctrl)
     }
+}
+
+/// The Taylor coefficients of the curve about the start `a` of each non-empty span `mu`:
+/// `coef[r] = D^r(a) / r!`, the `r`-th derivative from the derivative control points
+/// `P^(r)_i = (p - r + 1) / (k_{i+p+1} - k_{i+r}) (P^(r-1)_{i+1} - P^(r-1)_i)` of the span's
+/// window, which go with the degree `p - r` basis on the same knots. On a non-empty span the
+/// denominators are at least the span's length, never zero.
+fn pieces(knots: &Knots, ctrl: &[Vector3<f64>]) -> Vec<Piece> {
+    let (p, k) = (knots.degree(), knots.as_slice());
+    let mut out = Vec::with_capacity(ctrl.len() - p);
+    for mu in p..ctrl.len() {
+        if k[mu + 1] <= k[mu] {
+            continue;
+        }
+        let a = k[mu];
+        let mut window = [Vector3::zeros(); MAX_DEGREE + 1];
+        window[..=p].copy_from_slice(&ctrl[mu - p..=mu]);
+        let mut coef = [Vector3::zeros(); MAX_DEGREE + 1];
+        let (mut b, mut factorial) = ([0.0; MAX_DEGREE + 1], 1.0);
+        for r in 0..=p {
+            let q = p - r;
+            knots.nonzero_basis_of_degree(q, mu, a, &mut b);
+            factorial *= r.max(1) as f64;
+            coef[r] = (0..=q).fold(Vector3::zeros(), |acc, i| acc + window[i] * b[i]) / factorial;
+            for i in 0..q {
+                let g = mu - p + i;
+                window[i] = (window[i + 1] - window[i]) * (q as f64 / (k[g + p + 1] - k[g + r + 1]));
+            }
+        }
+        out.push(Piece { t0: a, coef });
+    }
+    out
 }
 
 #[cfg(test)]
@@ -69,6 +131,28 @@ mod tests {
         let h = 1e-6;
         let fd = (s.eval(0.7 + h) - s.eval(0.7 - h)) / (2.0 * h);
         assert!((d.eval(0.7) - fd).norm() < 1e-6);
+    }
+
+    #[test]
+    fn the_polynomial_pieces_match_the_de_boor_recursion_on_every_span() {
+        // Clamped uniform and irregular knots (a double interior knot), degrees 1 to 7.
+        for p in 1..=MAX_DEGREE {
+            let n = p + 4;
+            let mut interior: Vec<f64> = vec![0.3, 0.3, 0.9];
+            interior.truncate(n - p - 1);
+            let knots = [vec![0.0; p + 1], interior, vec![1.7; p + 1]].concat();
+            for k in [Knots::clamped_uniform(p, n, 2.0).unwrap(), Knots::new(p, knots).unwrap()] {
+                let ctrl: Vec<_> = (0..k.n_ctrl())
+                    .map(|i| Vector3::new((i as f64).sin(), (i * i) as f64 * 0.1, -(i as f64)))
+                    .collect();
+                let s = Spline3::new(k.clone(), ctrl).unwrap();
+                for j in 0..=400 {
+                    let t = k.t_end() * j as f64 / 400.0;
+                    let (fast, reference) = (s.eval(t), s.eval_de_boor(t));
+                    assert!((fast - reference).norm() < 1e-12, "p {p} t {t}: {fast:?} vs {reference:?}");
+                }
+            }
+        }
     }
 
     #[test]
