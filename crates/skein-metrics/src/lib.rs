@@ -142,20 +142,23 @@ impl FlightMetrics {
         self.t0_ns.get_or_insert(t_ns);
         self.last_ns = t_ns;
         self.samples += 1;
-        let mut pair = 0;
-        for i in 0..n {
-            for j in i + 1..n {
-                if !(is_flying(i) && is_flying(j)) {
-                    pair += 1;
-                    continue;
+        // Sweep along x: a pair further apart in x than the closest distances so far and
+        // r_min changes neither (both metrics are at least |dx|), so it is not looked at.
+        let mut by_x: Vec<usize> = (0..n).filter(|&i| is_flying(i)).collect();
+        by_x.sort_unstable_by(|&a, &b| pos_world[a].x.total_cmp(&pos_world[b].x));
+        for (k, &a) in by_x.iter().enumerate() {
+            for &b in &by_x[k + 1..] {
+                let reach = self.min_distance_m.max(self.min_scaled_m).max(self.cfg.r_min_m);
+                if pos_world[b].x - pos_world[a].x >= reach {
+                    break;
                 }
-                let d = pos_world[i] - pos_world[j];
+                let d = pos_world[a] - pos_world[b];
                 let dist = d.norm();
                 let scaled = ellipsoidal_distance(&d, self.cfg.z_scale);
                 self.min_distance_m = self.min_distance_m.min(dist);
                 self.min_scaled_m = self.min_scaled_m.min(scaled);
-                self.collided[pair] |= scaled < self.cfg.r_min_m;
-                pair += 1;
+                let (i, j) = (a.min(b), a.max(b));
+                self.collided[i * n - i * (i + 1) / 2 + (j - i - 1)] |= scaled < self.cfg.r_min_m;
             }
         }
         for i in 0..n {
@@ -326,6 +329,42 @@ mod tests {
         assert_eq!(m.collisions(), 1);
         m.observe(2, &[p[0] + Vec3::new(0.0, 0.0, 0.5), p[1], p[2] - Vec3::new(0.3, 0.0, 0.0)], &z);
         assert!((m.total_distance_m() - 0.8).abs() < 1e-12, "paths add up");
+    }
+
+    #[test]
+    fn the_sweep_finds_the_closest_pairs_and_every_collision_a_full_scan_finds() {
+        // 60 drones drifting on a pseudo-random walk in a 3 m box, some pairs meeting.
+        let n = 60;
+        let mut m = FlightMetrics::new(cfg(vec![Vec3::zeros(); n]));
+        let z = vec![Vec3::zeros(); n];
+        let (mut min_d, mut min_s) = (f64::INFINITY, f64::INFINITY);
+        let mut collided = std::collections::BTreeSet::new();
+        let mut seed = 7_u64;
+        let mut unit = || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut pos: Vec<Vec3> = (0..n).map(|_| Vec3::new(3.0 * unit(), 3.0 * unit(), 2.0 * unit())).collect();
+        for t in 0..40 {
+            for p in &mut pos {
+                *p += Vec3::new(unit() - 0.5, unit() - 0.5, unit() - 0.5) * 0.2;
+            }
+            m.observe(t, &pos, &z);
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = pos[i] - pos[j];
+                    min_d = min_d.min(d.norm());
+                    let scaled = ellipsoidal_distance(&d, 2.0);
+                    min_s = min_s.min(scaled);
+                    if scaled < 0.2 {
+                        collided.insert((i, j));
+                    }
+                }
+            }
+        }
+        assert!(!collided.is_empty(), "the walk should bring some pairs within r_min");
+        assert_eq!((m.min_distance_m(), m.min_scaled_distance_m()), (min_d, min_s));
+        assert_eq!(m.collisions(), collided.len());
     }
 
     #[test]

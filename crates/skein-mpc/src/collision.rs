@@ -86,7 +86,7 @@ impl Track<'_> {
 
     /// A box (world frame) holding the track over local times `[0, t_end]`: the plan's
     /// control-point hull (its hold included) and its extrapolation past the end.
-    fn bounds(&self, t_end: f64) -> (Vec3, Vec3) {
+    pub(crate) fn bounds(&self, t_end: f64) -> (Vec3, Vec3) {
         let (lo, hi, tail) = match self {
             Track::Plan { plan, offset_s, .. } => {
                 let (lo, hi) = plan.bounds_world();

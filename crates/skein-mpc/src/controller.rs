@@ -9,6 +9,7 @@ use crate::{
     deadlock::Deadlock,
     give_way::GiveWay,
     horizon::Horizon,
+    neighbourhood::in_neighbourhood,
     plan::Intent,
     qp::{self, QpStatus, Walls},
 };
@@ -191,17 +192,19 @@ impl DmpcController {
             Some(plan) if !reset => Track::of_plan(plan, t),
             _ => Track::ConstVel { pos_world: x0.pos_world, vel_world: x0.vel_world },
         };
-        let conflicts = collision::conflicts(&self.horizon, &self.params, self.id, t, &own_prev, input.neighbours)?;
+        // Only the neighbourhood counts (so a runtime may leave the rest of the swarm out).
+        let own_box = own_prev.bounds(self.params.horizon_s());
+        let near: Vec<Neighbour<'_>> = input
+            .neighbours
+            .iter()
+            .filter(|nb| nb.id != self.id && in_neighbourhood(&self.params, own_box, nb.plan, t))
+            .copied()
+            .collect();
+        let conflicts = collision::conflicts(&self.horizon, &self.params, self.id, t, &own_prev, &near)?;
         let target = self.deadlock.target(&self.params, &x0, self.goal_world, !conflicts.is_empty());
         let stuck = self.deadlock.stuck();
-        let target = self.give_way.target(
-            &self.params,
-            t,
-            (self.id, x0.pos_world),
-            (self.goal_world, target),
-            stuck,
-            input.neighbours,
-        );
+        let target =
+            self.give_way.target(&self.params, t, (self.id, x0.pos_world), (self.goal_world, target), stuck, &near);
         let mut sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Hard);
         let mut qps: Vec<skein_qp::DenseQp> = sol.qp.take().into_iter().collect();
         if sol.status == QpStatus::Infeasible {

@@ -12,6 +12,7 @@ mod controller;
 mod deadlock;
 mod give_way;
 mod horizon;
+mod neighbourhood;
 mod params;
 mod plan;
 mod qp;
@@ -21,6 +22,7 @@ mod separation;
 pub use controller::{
     ActiveConstraint, DmpcController, FallbackAction, Neighbour, Outcome, StepError, StepInput, StepOutput,
 };
+pub use neighbourhood::{NEIGHBOURHOOD_MARGIN_M, NeighbourGrid, in_neighbourhood, neighbourhood_radius_m, reach_box};
 pub use params::{DmpcParams, ParamError, RobustConfig, Sharing, SolverKind, SolverParams};
 pub use plan::{Intent, IntentRecord, Plan, PlanRecord, PlanSample, Proposals, ProposalsRecord};
 pub use qp::{QpStatus, clarabel_dense, clarabel_dense_with};

@@ -124,6 +124,25 @@ impl<M> Bus<M> {
             .collect()
     }
 
+    /// The latest message received by `to` from each of `from` (ascending sender indices).
+    pub fn inbox_from(&self, to: usize, from: &[usize]) -> Vec<(DroneId, Arc<M>)> {
+        let held = &self.latest[to];
+        from.iter()
+            .filter_map(|&j| held.get(j).and_then(|m| m.as_ref()).map(|(_, m)| (DroneId(j as u32), m.clone())))
+            .collect()
+    }
+
+    /// What every other drone holds from `from`, when the bus neither delays nor loses
+    /// messages (then they all hold the same): the message its next drone holds.
+    pub fn held_from(&self, from: usize) -> Option<&M> {
+        let n = self.latest.len();
+        let to = (from + 1) % n.max(1);
+        if to == from {
+            return None;
+        }
+        self.latest.get(to)?.get(from)?.as_ref().map(|(_, m)| m.as_ref())
+    }
+
     /// Counters so far.
     pub fn stats(&self) -> BusStats {
         self.stats

@@ -130,6 +130,26 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value = BENCH_CONFIG)]
         config: PathBuf,
     },
+    /// Scale: random transitions from 10 to 1000 drones at the density of the 100-agent C++
+    /// run (100 in 6 x 6 x 3 m), one flight per size: round compute, real-time factor,
+    /// arrival, separation, peak memory. Build with `--release`.
+    Scale {
+        /// Swarm sizes.
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![10, 100, 300, 1000])]
+        agents: Vec<usize>,
+        /// Seed of the scenarios (and of each flight's noise).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Deadline of each flight (s).
+        #[arg(long, default_value_t = 60.0)]
+        deadline: f64,
+        /// Write results as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Controller template.
+        #[arg(long, default_value = BENCH_CONFIG)]
+        config: PathBuf,
+    },
     /// Collision avoidance under delay and loss: the robust controller beside the synchronous
     /// one, every delay (constant and Gaussian, eq. 4.6) and loss, SITL flights judged on
     /// ground truth: colliding pairs, closest approach, drones arrived, transition time.
@@ -298,6 +318,9 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
         BenchCmd::Transitions { agents, trials, seed, json, config } => {
             transitions(&config, &agents, trials, seed, json.as_deref())
+        }
+        BenchCmd::Scale { agents, seed, deadline, json, config } => {
+            crate::bench_scale::scale(&config, &agents, seed, deadline, json.as_deref())
         }
         BenchCmd::Robustness {
             delays,

@@ -21,6 +21,7 @@ mod bench_formation_links;
 mod bench_garbage;
 mod bench_qp;
 mod bench_robustness;
+mod bench_scale;
 mod formation;
 mod report_cmd;
 mod shipped;

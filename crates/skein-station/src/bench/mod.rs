@@ -13,6 +13,7 @@ pub mod logging;
 pub mod mocap;
 pub mod qp;
 pub mod robustness;
+pub mod scale;
 pub mod transitions;
 
 pub use transitions::{BenchError, Failures, SizeResult, TransitionSpec, random_drones, run_transitions};

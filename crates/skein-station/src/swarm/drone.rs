@@ -85,6 +85,8 @@ pub(crate) struct Drone {
     pub sup: Supervisor,
     /// The plan it flies (the controller's while flying, a take-off, hold or landing otherwise).
     pub plan: Option<Arc<Plan>>,
+    /// The plan its controller holds as its own: its last output, or the plan it was seeded with.
+    pub ctrl_plan: Option<Arc<Plan>>,
     /// The take-off or landing in progress.
     pub maneuver: Option<Maneuver>,
     /// The firmware flies `plan` itself (Crazyflie high-level commander): nothing is streamed.
@@ -132,6 +134,7 @@ impl Drone {
             rx,
             sup: Supervisor::new(cfg.safety, fence, cfg.fly.floor_z_m, initial, t_ns),
             plan: None,
+            ctrl_plan: None,
             maneuver: None,
             onboard: false,
             last_setpoint: None,
@@ -456,6 +459,7 @@ impl Drone {
     /// Record the outcome of a controller round.
     pub fn on_solve(&mut self, plan: Arc<Plan>, failed: bool) {
         self.solver_failures = if failed { self.solver_failures + 1 } else { 0 };
+        self.ctrl_plan = Some(plan.clone());
         self.plan = Some(plan);
     }
 

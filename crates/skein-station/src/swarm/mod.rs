@@ -15,6 +15,7 @@ mod formation;
 mod landing;
 mod mission;
 mod mocap_in;
+mod neighbours;
 mod preflight;
 mod reassign;
 mod round;
@@ -101,6 +102,9 @@ pub struct FlightReport {
     pub rounds: u64,
     /// Controller step wall times (us), one per flying drone per round.
     pub step_us: Vec<f64>,
+    /// Wall time of each round's controller steps (us): from handing the flying drones their
+    /// inputs to the last one's plan, all controllers running in parallel.
+    pub round_us: Vec<f64>,
     /// Outcome counts.
     pub outcomes: OutcomeCounts,
     /// Largest collision slack used (m).
@@ -436,6 +440,7 @@ impl Swarm {
         }
         for (i, plan) in std::mem::take(&mut self.pending_seeds) {
             if self.drones[i].tx.send(TaskMsg::Seed(plan.clone())).await.is_ok() {
+                self.drones[i].ctrl_plan = Some(plan.clone());
                 self.seeds.push((i, plan));
             }
         }

@@ -171,11 +171,15 @@ impl Swarm {
     ) {
         let shared = self.share_obstacles(round, t_ns);
         self.bus.advance(round);
+        let started = Instant::now();
         let outputs = if self.formation.is_some() {
             self.formation_round(t_ns, obs)
         } else {
             self.dmpc_round(round, t_ns, obs).await
         };
+        if !outputs.is_empty() {
+            report.round_us.push(started.elapsed().as_secs_f64() * 1e6);
+        }
         for (i, _, _, (plan, outcome, _, slack, _), step_us) in &outputs {
             report.step_us.push(*step_us);
             report.max_slack_m = report.max_slack_m.max(*slack);
@@ -221,13 +225,14 @@ impl Swarm {
     /// The flying drones' controllers, stepped in parallel against what the bus delivered.
     async fn dmpc_round(&mut self, round: u64, t_ns: u64, obs: &mut dyn FlightObserver) -> Vec<Solved> {
         let mut inputs = Vec::new();
+        let near = self.neighbourhoods(t_ns);
         for i in 0..self.drones.len() {
             if self.drones[i].sup.state() != DroneState::Flying {
                 continue;
             }
             let est = self.mocap.estimate(i, t_ns);
             let measured = self.drones[i].measured(t_ns, est.as_ref());
-            let inbox = self.bus.inbox(i);
+            let inbox = self.inbox(i, t_ns, &measured, near.as_ref());
             let msg = TaskMsg::Round { round, t_ns, measured, inbox: inbox.clone() };
             if self.drones[i].tx.send(msg).await.is_ok() {
                 inputs.push((i, measured, inbox));
