@@ -217,6 +217,32 @@ fn bench_transitions_writes_its_json() {
 }
 
 #[test]
+fn bench_scale_prints_its_table_and_writes_the_documented_json() {
+    let path = scratch("scale.json");
+    let out = skein(&["bench", "scale", "--agents", "4,12", "--deadline", "8", "--json", path.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("round med ms") && stdout.contains("no flight log"), "{stdout}");
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    for n in ["4", "12"] {
+        let size = &v["agents"][n];
+        assert!(size["round_ms"]["median"].as_f64().unwrap() > 0.0, "{v}");
+        assert!(size["round_ms"]["p99"].as_f64().unwrap() >= size["round_ms"]["median"].as_f64().unwrap());
+        assert!(size["realtime_factor"].as_f64().unwrap() > 0.0, "{v}");
+        assert!((0.0..=1.0).contains(&size["success_rate"].as_f64().unwrap()), "{v}");
+        assert!(size["collisions"].is_u64() && size["min_distance_m"].as_f64().unwrap() > 0.0, "{v}");
+        assert!(size.get("peak_rss_mb").is_some(), "{v}");
+    }
+    let refused = skein(&["bench", "scale", "--agents", "0"]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("positive"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+}
+
+#[test]
 fn bench_formation_writes_its_json_and_plots_and_refuses_bad_options() {
     let (path, plots) = (scratch("formation.json"), scratch("formation-plots"));
     let (json, dir) = (path.to_str().unwrap(), plots.to_str().unwrap());
