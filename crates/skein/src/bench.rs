@@ -114,12 +114,16 @@ pub(crate) enum BenchCmd {
     },
     /// Random point-to-point transitions (Luis & Schoellig, RA-L 2019).
     Transitions {
-        /// Swarm sizes.
-        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![4, 8, 12, 16, 20, 30])]
-        agents: Vec<usize>,
-        /// Trials per size.
-        #[arg(long, default_value_t = 20)]
-        trials: usize,
+        /// The setting: Luis & Schoellig's 4 m^3 cube (RA-L 2019), or Luis, Vukosavljev &
+        /// Schoellig's online one (RA-L 2020: 3 x 3 x 2 m, r_min 0.3 m; 30 drones, 50 trials).
+        #[arg(long, value_enum, default_value = "luis-schoellig")]
+        preset: TransitionPreset,
+        /// Swarm sizes [default: 4,8,12,16,20,30; the online setting: 30].
+        #[arg(long, value_delimiter = ',', num_args = 1..)]
+        agents: Option<Vec<usize>>,
+        /// Trials per size [default: 20; the online setting: 50].
+        #[arg(long)]
+        trials: Option<usize>,
         /// Seed of the random scenarios (and of each flight's noise).
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -316,8 +320,13 @@ pub(crate) enum BenchCmd {
 /// Run one benchmark.
 pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
-        BenchCmd::Transitions { agents, trials, seed, json, config } => {
-            transitions(&config, &agents, trials, seed, json.as_deref())
+        BenchCmd::Transitions { preset, agents, trials, seed, json, config } => {
+            let (spec, default_agents, default_trials) = match preset {
+                TransitionPreset::LuisSchoellig => (TransitionSpec::default(), vec![4, 8, 12, 16, 20, 30], 20),
+                TransitionPreset::LuisVukosavljev => (TransitionSpec::luis_vukosavljev(), vec![30], 50),
+            };
+            let agents = agents.unwrap_or(default_agents);
+            transitions(&config, &spec, &agents, trials.unwrap_or(default_trials), seed, json.as_deref())
         }
         BenchCmd::Scale { agents, seed, deadline, json, config } => {
             crate::bench_scale::scale(&config, &agents, seed, deadline, json.as_deref())
@@ -517,20 +526,46 @@ fn faults(config: &Path, onsets: usize, json: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
-fn transitions(config: &Path, agents: &[usize], trials: usize, seed: u64, json: Option<&Path>) -> Result<()> {
+/// The settings `skein bench transitions` flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum TransitionPreset {
+    /// Luis & Schoellig, RA-L 2019: a 4 m^3 cube, the template's r_min.
+    LuisSchoellig,
+    /// Luis, Vukosavljev & Schoellig, RA-L 2020: 3 x 3 x 2 m, r_min 0.3 m.
+    LuisVukosavljev,
+}
+
+fn transitions(
+    config: &Path,
+    spec: &TransitionSpec,
+    agents: &[usize],
+    trials: usize,
+    seed: u64,
+    json: Option<&Path>,
+) -> Result<()> {
     let template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
-    let spec = TransitionSpec::default();
+    let [x, y, z] = spec.room_m;
+    let r_min = spec.r_min_m.unwrap_or(template.mpc.r_min_m);
+    say!(
+        "room {x} x {y} x {z} m, r_min {r_min} m, {} s deadline, {} m arrival tolerance",
+        spec.deadline_s,
+        spec.goal_tol_m
+    );
     let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {elapsed} elapsed, eta {eta}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let results = run_transitions(&template, &spec, agents, trials, seed, |done, _| bar.set_position(done as u64))?;
+    let results = run_transitions(&template, spec, agents, trials, seed, |done, _| bar.set_position(done as u64))?;
     bar.finish_and_clear();
     print_transitions(&results)?;
     if let Some(path) = json {
         let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
-        write_json(path, &serde_json::json!({ "benchmark": "transitions", "seed": seed, "agents": keyed }))?;
+        let setting = serde_json::json!({ "room_m": spec.room_m, "r_min_m": r_min, "deadline_s": spec.deadline_s });
+        write_json(
+            path,
+            &serde_json::json!({ "benchmark": "transitions", "seed": seed, "setting": setting, "agents": keyed }),
+        )?;
         say!("results written to {}", path.display());
     }
     Ok(())

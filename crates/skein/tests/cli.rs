@@ -206,7 +206,7 @@ fn bench_transitions_writes_its_json() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("failures: not arrived / collision / left cube"), "{stdout}");
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     let four = &v["agents"]["4"];
     assert!(four["failures"]["not_arrived"].is_u64() && four["failures"]["collision"].is_u64(), "{v}");
     assert_eq!(four["trials"], 2);
@@ -214,6 +214,15 @@ fn bench_transitions_writes_its_json() {
         assert!(four.get(k).is_some(), "{k} missing in {v}");
     }
     assert!(four["qp"]["median_us"].as_f64().unwrap() > 0.0);
+    // The online setting of Luis, Vukosavljev & Schoellig: its room and r_min.
+    let args = ["bench", "transitions", "--preset", "luis-vukosavljev", "--agents", "4", "--trials", "1"];
+    let out = skein(&[&args[..], &["--json", path.to_str().unwrap()]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("room 3 x 3 x 2 m, r_min 0.3 m"));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    assert_eq!(v["setting"]["room_m"], serde_json::json!([3.0, 3.0, 2.0]), "{v}");
+    assert_eq!(v["setting"]["r_min_m"], 0.3);
+    assert_eq!(v["agents"]["4"]["trials"], 1);
 }
 
 #[test]

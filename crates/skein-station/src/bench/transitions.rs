@@ -4,7 +4,8 @@
 //! drawn by rejection sampling so that no two are closer than r_min under the downwash
 //! ellipsoid. A trial succeeds when every drone is within 0.01 m of its goal before 20 s,
 //! no pair came closer than r_min, and no drone left the cube; all judged on the SITL
-//! plant's ground truth at 500 Hz, not on the plans.
+//! plant's ground truth at 500 Hz, not on the plans. [`TransitionSpec::luis_vukosavljev`] is
+//! the online setting of Luis, Vukosavljev & Schoellig (RA-L 2020) in the same terms.
 
 use std::{collections::BTreeMap, sync::Arc};
 
@@ -19,13 +20,15 @@ use crate::{
     sim::{SimError, run_sim},
 };
 
-/// The benchmark's fixed geometry.
+/// The benchmark's fixed geometry ([`Default`]: Luis & Schoellig's cube).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TransitionSpec {
-    /// Cube side (m).
-    pub side_m: f64,
-    /// Cube floor (m).
+    /// Room size along x, y, z (m), centred on the origin in x and y.
+    pub room_m: [f64; 3],
+    /// Room floor (m).
     pub floor_m: f64,
+    /// r_min (m) instead of the controller template's, if set.
+    pub r_min_m: Option<f64>,
     /// Starts and goals are drawn this far inside the walls (m), so that tracking error at
     /// a start on the wall does not count as leaving the workspace.
     pub wall_clearance_m: f64,
@@ -42,13 +45,22 @@ pub struct TransitionSpec {
 impl Default for TransitionSpec {
     fn default() -> Self {
         Self {
-            side_m: 1.5874,
+            room_m: [1.5874; 3],
             floor_m: 0.2,
+            r_min_m: None,
             wall_clearance_m: 0.05,
             deadline_s: 20.0,
             goal_tol_m: 0.01,
             start_clearance_m: 0.0,
         }
+    }
+}
+
+impl TransitionSpec {
+    /// Luis, Vukosavljev & Schoellig's online setting (RA-L 2020): a 3 x 3 x 2 m room,
+    /// r_min 0.3 m (the template's downwash ellipsoid, z scale 2, is theirs too).
+    pub fn luis_vukosavljev() -> Self {
+        Self { room_m: [3.0, 3.0, 2.0], r_min_m: Some(0.3), ..Self::default() }
     }
 }
 
@@ -170,12 +182,15 @@ pub(crate) fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
     mix(mix(mix(seed.wrapping_add(0x9E37_79B9_7F4A_7C15)) ^ n as u64) ^ trial as u64)
 }
 
-/// The template with the benchmark's workspace, tolerance and deadline imposed.
+/// The template with the benchmark's workspace, r_min, tolerance and deadline imposed.
 pub(crate) fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> FlightConfig {
     let mut cfg = template.clone();
-    let half = spec.side_m / 2.0;
-    cfg.mpc.workspace_min = Vec3::new(-half, -half, spec.floor_m);
-    cfg.mpc.workspace_max = Vec3::new(half, half, spec.floor_m + spec.side_m);
+    let [x, y, z] = spec.room_m;
+    cfg.mpc.workspace_min = Vec3::new(-x / 2.0, -y / 2.0, spec.floor_m);
+    cfg.mpc.workspace_max = Vec3::new(x / 2.0, y / 2.0, spec.floor_m + z);
+    if let Some(r) = spec.r_min_m {
+        cfg.mpc.r_min_m = r;
+    }
     cfg.mission.goal_tol_m = spec.goal_tol_m;
     cfg.mission.max_time_s = spec.deadline_s;
     cfg
