@@ -542,10 +542,13 @@ impl Swarm {
         for d in &mut self.drones {
             d.too_close = false;
         }
-        for i in 0..pos.len() {
-            for j in i + 1..pos.len() {
-                let (Some(a), Some(b)) = (pos[i], pos[j]) else { continue };
-                if ellipsoidal_distance(&(a - b), self.cfg.mpc.z_scale) < self.cfg.mpc.r_min_m {
+        // Sweep along x: a pair r_min apart in x is r_min apart (the metric is at least |dx|).
+        let mut by_x: Vec<(usize, Vec3)> = pos.iter().enumerate().filter_map(|(i, p)| p.map(|p| (i, p))).collect();
+        by_x.sort_unstable_by(|a, b| a.1.x.total_cmp(&b.1.x));
+        let r_min = self.cfg.mpc.r_min_m;
+        for (k, &(i, a)) in by_x.iter().enumerate() {
+            for &(j, b) in by_x[k + 1..].iter().take_while(|(_, b)| b.x - a.x < r_min) {
+                if ellipsoidal_distance(&(a - b), self.cfg.mpc.z_scale) < r_min {
                     self.drones[i].too_close = true;
                     self.drones[j].too_close = true;
                 }
@@ -629,6 +632,7 @@ impl Swarm {
                 r.share(i, 0, SharedBy::Seed, &hold);
             }
             self.drones[i].plan = Some(hold.clone());
+            self.drones[i].ctrl_plan = Some(hold.clone());
             holds.push(hold);
         }
         obs.on_start(t0, &holds);
