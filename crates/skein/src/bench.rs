@@ -715,6 +715,18 @@ fn print_transitions(results: &BTreeMap<usize, SizeResult>) -> Result<()> {
             f.collision,
             f.left_workspace
         );
+        if f.not_arrived + f.collision + f.left_workspace > 0 {
+            say!(
+                "      why: collisions {} planned (near-term slack > margin) + {} tracking; without a collision, \
+                 {} with a drone > {} m from its goal, {} all within it; {} with a failed solve",
+                f.collision_planned,
+                f.collision_tracking,
+                f.not_arrived_far,
+                skein_station::bench::transitions::FAR_FROM_GOAL_M,
+                f.not_arrived_near,
+                f.failed_solves
+            );
+        }
     }
     Ok(())
 }

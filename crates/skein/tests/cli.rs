@@ -209,6 +209,9 @@ fn bench_transitions_writes_its_json() {
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     let four = &v["agents"]["4"];
     assert!(four["failures"]["not_arrived"].is_u64() && four["failures"]["collision"].is_u64(), "{v}");
+    for k in ["collision_planned", "collision_tracking", "not_arrived_far", "not_arrived_near", "failed_solves"] {
+        assert!(four["failures"][k].is_u64(), "{k} missing in {v}");
+    }
     assert_eq!(four["trials"], 2);
     for k in ["success_rate", "transition_time_mean_s", "compute_time_total_s"] {
         assert!(four.get(k).is_some(), "{k} missing in {v}");

@@ -94,6 +94,43 @@ pub struct Failures {
     pub collision: usize,
     /// Some drone left the cube.
     pub left_workspace: usize,
+    /// Collisions whose plans gave up more than the tracking margin (near-term collision
+    /// slack above `margin_m`): the controller planned them.
+    pub collision_planned: usize,
+    /// Collisions with less slack than that: tracking error used up the margin.
+    pub collision_tracking: usize,
+    /// Trials without a collision where, at the deadline, some drone was more than
+    /// [`FAR_FROM_GOAL_M`] from its goal (jammed or detouring).
+    pub not_arrived_far: usize,
+    /// Trials without a collision where every drone was within [`FAR_FROM_GOAL_M`] of its
+    /// goal but some not within the tolerance (still settling, jostled by the last ones).
+    pub not_arrived_near: usize,
+    /// Trials in which some QP gave no usable solution (infeasible or failed).
+    pub failed_solves: usize,
+}
+
+/// Beyond this distance from its goal at the deadline a drone counts as far (m).
+pub const FAR_FROM_GOAL_M: f64 = 0.1;
+
+impl Failures {
+    /// Count one trial's failures.
+    fn count(&mut self, sim: &crate::sim::SimOutcome, goals: &[Vec3], arrived: bool, margin_m: f64) {
+        let m = &sim.metrics;
+        let (collided, left) = (m.collisions() > 0, m.workspace_violations() > 0);
+        self.not_arrived += usize::from(!arrived);
+        self.collision += usize::from(collided);
+        self.left_workspace += usize::from(left);
+        let planned = sim.report.max_slack_m > margin_m;
+        self.collision_planned += usize::from(collided && planned);
+        self.collision_tracking += usize::from(collided && !planned);
+        if !arrived && !collided {
+            let far = sim.final_pos_world.iter().zip(goals).any(|(p, g)| (p - g).norm() > FAR_FROM_GOAL_M);
+            self.not_arrived_far += usize::from(far);
+            self.not_arrived_near += usize::from(!far);
+        }
+        let o = sim.report.outcomes;
+        self.failed_solves += usize::from(o.keep_previous + o.brake > 0);
+    }
 }
 
 /// Errors of the benchmark.
@@ -142,9 +179,8 @@ pub fn run_transitions(
             let m = &sim.metrics;
             let arrived = m.transition_time_s().is_some_and(|t| t < spec.deadline_s);
             let (collided, left) = (m.collisions() > 0, m.workspace_violations() > 0);
-            failures.not_arrived += usize::from(!arrived);
-            failures.collision += usize::from(collided);
-            failures.left_workspace += usize::from(left);
+            let goals: Vec<Vec3> = flight.drones.iter().map(|d| d.goal_world).collect();
+            failures.count(&sim, &goals, arrived, flight.mpc.margin_m);
             if arrived && !collided && !left {
                 ok_times.extend(m.transition_time_s());
             }
