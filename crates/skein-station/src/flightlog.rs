@@ -27,6 +27,35 @@ use crate::{
     swarm::FlightReport,
 };
 
+/// How much of a flight a log keeps.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum LogDetail {
+    /// Everything: in SITL the plant's ground truth, the Foxglove scene every round.
+    #[default]
+    Full,
+    /// What `skein report` and `skein replay` need, for large swarms: no SITL ground truth
+    /// (a lab flight has none either), the scene every [`LEAN_SCENE_EVERY_ROUNDS`]th round.
+    Lean,
+}
+
+/// A lean log draws the scene once in this many rounds.
+pub const LEAN_SCENE_EVERY_ROUNDS: u64 = 5;
+
+impl LogDetail {
+    /// Whether a SITL flight's ground truth goes in.
+    pub fn keeps_truth(self) -> bool {
+        self == Self::Full
+    }
+
+    /// The scene is drawn in rounds divisible by this.
+    pub fn scene_every_rounds(self) -> u64 {
+        match self {
+            Self::Full => 1,
+            Self::Lean => LEAN_SCENE_EVERY_ROUNDS,
+        }
+    }
+}
+
 /// Records a flight as it flies: into an MCAP file, to a live Foxglove view, or both.
 pub struct FlightLog {
     file: Option<LogWriter>,
@@ -41,6 +70,7 @@ pub struct FlightLog {
     config: (String, String, u64),
     /// A formation flight's formation config.
     formation: Option<Box<crate::formation_sim::FormationConfig>>,
+    detail: LogDetail,
 }
 
 /// The config metadata key holding a formation flight's formation config (effective TOML).
@@ -63,7 +93,14 @@ impl FlightLog {
             error_reported: false,
             config: (cfg.name.clone(), cfg.source_toml.clone(), seed),
             formation: cfg.formation.clone(),
+            detail: LogDetail::Full,
         }
+    }
+
+    /// Keep `detail` of the flight (before [`Self::with_truth`], which a lean log ignores).
+    pub fn with_detail(mut self, detail: LogDetail) -> Self {
+        self.detail = detail;
+        self
     }
 
     /// Also write an MCAP file at `path`, starting with the config and the software version
@@ -86,6 +123,7 @@ impl FlightLog {
                 ("skein".to_string(), env!("CARGO_PKG_VERSION").to_string()),
                 ("seed".to_string(), seed.to_string()),
                 ("flight".to_string(), if self.sitl.is_some() { "sitl" } else { "real" }.to_string()),
+                ("detail".to_string(), if self.detail.keeps_truth() { "full" } else { "lean" }.to_string()),
             ]),
         );
         self.file = Some(w);
@@ -98,9 +136,12 @@ impl FlightLog {
         self
     }
 
-    /// Also log the SITL plant's ground truth at every physics step (`/sitl/truth`).
+    /// Also log the SITL plant's ground truth at every physics step (`/sitl/truth`), unless
+    /// the log is lean.
     pub fn with_truth(mut self, sitl: Sitl) -> Self {
-        sitl.world().record_truth();
+        if self.detail.keeps_truth() {
+            sitl.world().record_truth();
+        }
         self.sitl = Some(sitl);
         self
     }
@@ -303,8 +344,10 @@ impl FlightObserver for FlightLog {
                 .collect(),
         };
         self.emit(topics::ROUNDS, SchemaId::Round, t_ns, &rec);
-        let scene = self.scene(t_ns, drones);
-        self.emit(topics::SCENE, SchemaId::SceneUpdate, t_ns, &scene);
+        if round.is_multiple_of(self.detail.scene_every_rounds()) {
+            let scene = self.scene(t_ns, drones);
+            self.emit(topics::SCENE, SchemaId::SceneUpdate, t_ns, &scene);
+        }
         let links = LinkStatsRecord {
             timestamp: ts,
             links: links

@@ -223,11 +223,14 @@ impl LoggedFlight {
         Ok(SwarmReport { contents, summary, lifecycle, completed: m.end.as_ref().map(|e| e.completed) })
     }
 
-    /// SITL or real: from the `software` metadata's `flight`, else from the samples (ground
-    /// truth or estimates); unknown without either.
+    /// SITL (logged lean or not) or real: from the `software` metadata's `flight` and
+    /// `detail`, else from the samples (ground truth or estimates); unknown without either.
     fn kind(&self, samples: usize) -> FlightKind {
-        let flight = self.log.metadata.get(topics::META_SOFTWARE).and_then(|m| m.get("flight"));
+        let software = self.log.metadata.get(topics::META_SOFTWARE);
+        let flight = software.and_then(|m| m.get("flight"));
+        let lean = software.and_then(|m| m.get("detail")).is_some_and(|d| d == "lean");
         match flight.map(String::as_str) {
+            Some("sitl") if lean && !self.has_truth() => FlightKind::SitlSwarmLean,
             Some("sitl") => FlightKind::SitlSwarm,
             Some("real") => FlightKind::RealSwarm,
             _ if self.has_truth() => FlightKind::SitlSwarm,

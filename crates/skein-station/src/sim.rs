@@ -65,6 +65,8 @@ pub struct SimOptions {
     pub threads: Option<usize>,
     /// Write the flight log here.
     pub log: Option<PathBuf>,
+    /// How much of the flight the log keeps.
+    pub log_detail: crate::flightlog::LogDetail,
     /// Serve the flight over Foxglove's WebSocket protocol at this address (implies realtime).
     pub live: Option<std::net::SocketAddr>,
     /// Pace the simulation at wall-clock speed.
@@ -200,7 +202,7 @@ async fn fly_rig(
         if options.log.is_none() && options.live.is_none() {
             return rig.fly_observed(cfg, seed, watcher).await;
         }
-        let mut rec = FlightLog::new(cfg, seed).with_truth(rig.sitl.clone());
+        let mut rec = FlightLog::new(cfg, seed).with_detail(options.log_detail).with_truth(rig.sitl.clone());
         if let Some(path) = &options.log {
             rec = rec.with_file(path)?;
         }

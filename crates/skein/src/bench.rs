@@ -147,6 +147,9 @@ pub(crate) enum BenchCmd {
         /// Deadline of each flight (s).
         #[arg(long, default_value_t = 60.0)]
         deadline: f64,
+        /// Write each flight's lean log (no SITL ground truth, the scene at 1 Hz) here.
+        #[arg(long)]
+        log_dir: Option<PathBuf>,
         /// Write results as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -328,8 +331,8 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             let agents = agents.unwrap_or(default_agents);
             transitions(&config, &spec, &agents, trials.unwrap_or(default_trials), seed, json.as_deref())
         }
-        BenchCmd::Scale { agents, seed, deadline, json, config } => {
-            crate::bench_scale::scale(&config, &agents, seed, deadline, json.as_deref())
+        BenchCmd::Scale { agents, seed, deadline, log_dir, json, config } => {
+            crate::bench_scale::scale(&config, &agents, (seed, deadline), log_dir.as_deref(), json.as_deref())
         }
         BenchCmd::Robustness {
             delays,
@@ -613,8 +616,9 @@ fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
     let template = shipped::load(Path::new(DEFAULT_CONFIG)).map_err(anyhow::Error::msg)?;
     let results = skein_station::bench::logging::run_logging(&template, agents, dir)?;
     say!(
-        "{:>6} {:>9} {:>10} {:>10} {:>14} {:>16} {:>14}",
+        "{:>6} {:>6} {:>9} {:>10} {:>10} {:>14} {:>16} {:>14}",
         "N",
+        "log",
         "flight s",
         "log MB",
         "messages",
@@ -624,8 +628,9 @@ fn logging(agents: &[usize], dir: &Path, json: Option<&Path>) -> Result<()> {
     );
     for r in &results {
         say!(
-            "{:>6} {:>9.2} {:>10.2} {:>10} {:>14.3} {:>16.0} {:>14.0}",
+            "{:>6} {:>6} {:>9.2} {:>10.2} {:>10} {:>14.3} {:>16.0} {:>14.0}",
             r.agents,
+            r.detail,
             r.flight_s,
             r.bytes as f64 / 1e6,
             r.messages,

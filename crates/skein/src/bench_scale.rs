@@ -3,13 +3,19 @@
 
 use std::{collections::BTreeMap, path::Path};
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use skein_station::bench::scale::{ScaleResult, room_m, run_scale};
 
 use crate::{shipped, write_json};
 
 /// Run the benchmark and print its table.
-pub(crate) fn scale(config: &Path, agents: &[usize], seed: u64, deadline_s: f64, json: Option<&Path>) -> Result<()> {
+pub(crate) fn scale(
+    config: &Path,
+    agents: &[usize],
+    (seed, deadline_s): (u64, f64),
+    log_dir: Option<&Path>,
+    json: Option<&Path>,
+) -> Result<()> {
     if agents.is_empty() || agents.contains(&0) {
         bail!("--agents must name positive swarm sizes");
     }
@@ -17,19 +23,38 @@ pub(crate) fn scale(config: &Path, agents: &[usize], seed: u64, deadline_s: f64,
         bail!("--deadline must be positive");
     }
     let template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
+    if let Some(dir) = log_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let logged = match log_dir {
+        Some(dir) => format!(
+            "lean flight logs in {} (no SITL ground truth, the scene every {} rounds)",
+            dir.display(),
+            skein_station::flightlog::LEAN_SCENE_EVERY_ROUNDS
+        ),
+        None => "no flight log (--log-dir DIR writes lean ones)".to_string(),
+    };
     say!(
         "random transitions at 100 drones per 6 x 6 x 3 m ({}), {deadline_s} s deadline, one SITL flight per size, \
-         no flight log (logging is measured by `skein bench logging`)",
+         {logged}",
         config.display()
     );
     let bar = indicatif::ProgressBar::new_spinner();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    let results = run_scale(&template, agents, seed, deadline_s, |n| {
+    let results = run_scale(&template, agents, (seed, deadline_s), log_dir, |n| {
         let [x, y, z] = room_m(n);
         bar.set_message(format!("flying {n} drones in {x:.1} x {y:.1} x {z:.1} m"));
     })?;
     bar.finish_and_clear();
     print_table(&results);
+    for (n, log) in results.iter().filter_map(|(n, r)| r.log.as_ref().map(|l| (n, l))) {
+        say!(
+            "{n:>6} drones: {} ({:.1} MB, {:.3} MB per drone-minute)",
+            log.path.display(),
+            log.mb,
+            log.mb_per_drone_minute
+        );
+    }
     if let Some(path) = json {
         let keyed: BTreeMap<String, &ScaleResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
         write_json(path, &serde_json::json!({ "benchmark": "scale", "seed": seed, "agents": keyed }))?;

@@ -64,6 +64,10 @@ enum Cmd {
         /// Do not write a flight log.
         #[arg(long)]
         no_log: bool,
+        /// What the log keeps: everything, or no SITL ground truth and the scene at 1 Hz
+        /// (large swarms; report and replay need no more).
+        #[arg(long, value_enum, default_value = "full")]
+        log_detail: LogDetailArg,
         /// Pace the simulation at wall-clock speed, as a real flight runs.
         #[arg(long)]
         realtime: bool,
@@ -219,6 +223,7 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             log,
             no_log,
+            log_detail,
             realtime,
             live,
             no_console,
@@ -239,7 +244,11 @@ fn run(cli: Cli) -> Result<()> {
                 Transport::Mavlink => SimTransport::Mavlink,
             };
             let console = (realtime || live.is_some()) && watch::wants_console(no_console);
-            let flags = SimFlags { threads, log, realtime, live, transport, natnet, console, verbose, bus };
+            let log_detail = match log_detail {
+                LogDetailArg::Full => skein_station::flightlog::LogDetail::Full,
+                LogDetailArg::Lean => skein_station::flightlog::LogDetail::Lean,
+            };
+            let flags = SimFlags { threads, log, log_detail, realtime, live, transport, natnet, console, verbose, bus };
             sim(&config, seed.unwrap_or(1), summary_json.as_deref(), flags)
         }
         Cmd::Sitl { config, seed, duration } => sitl(&config, seed, duration),
@@ -260,6 +269,7 @@ fn run(cli: Cli) -> Result<()> {
 struct SimFlags {
     threads: Option<usize>,
     log: Option<Option<PathBuf>>,
+    log_detail: skein_station::flightlog::LogDetail,
     realtime: bool,
     live: Option<std::net::SocketAddr>,
     transport: SimTransport,
@@ -267,6 +277,15 @@ struct SimFlags {
     console: bool,
     verbose: bool,
     bus: skein_station::BusRuntime,
+}
+
+/// `skein sim --log-detail`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum LogDetailArg {
+    /// Everything (in SITL the plant's ground truth at 100 Hz).
+    Full,
+    /// No SITL ground truth, the scene every fifth round.
+    Lean,
 }
 
 /// Where log lines go while the console has the terminal (else standard error).
@@ -331,6 +350,7 @@ fn sim(config: &Path, seed: u64, summary_json: Option<&Path>, flags: SimFlags) -
     let options = SimOptions {
         threads: flags.threads,
         log,
+        log_detail: flags.log_detail,
         live: flags.live,
         realtime: flags.realtime,
         transport: flags.transport,

@@ -161,7 +161,7 @@ fn print_summary(s: &ReportSummary, r_min: f64, c: &LogContents) -> Result<()> {
         ),
         None => say!("  controller   no data (no rounds)"),
     }
-    let flown = if c.kind == FlightKind::SitlSwarm { "simulated" } else { "flown" };
+    let flown = if matches!(c.kind, FlightKind::SitlSwarm | FlightKind::SitlSwarmLean) { "simulated" } else { "flown" };
     match (s.sim_time_s, s.wall_time_s) {
         (Some(t), Some(w)) => say!("  time         {t:.2} s {flown} in {w:.2} s"),
         (Some(t), None) => say!("  time         {t:.2} s {flown} in the log; wall time no data"),

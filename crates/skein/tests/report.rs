@@ -97,6 +97,33 @@ fn a_complete_sitl_log_is_a_clean_flight_and_its_truncated_copies_are_untrusted(
 }
 
 #[test]
+fn a_lean_log_keeps_no_ground_truth_a_fifth_of_the_scene_and_still_reports_and_replays() {
+    let (full, lean) = (sim_log("detail-full.mcap"), scratch("detail-lean.mcap"));
+    let out = skein(&["sim", "--seed", "2", "--log", lean.to_str().unwrap(), "--log-detail", "lean"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let count = |log: &Path, topic: &str| {
+        let reader = skein_log::LogReader::open(log).unwrap();
+        reader.topic(topic).count()
+    };
+    let (scene_full, scene_lean) = (count(&full, skein_log::topics::SCENE), count(&lean, skein_log::topics::SCENE));
+    assert!(count(&full, skein_log::topics::TRUTH) > 100 && count(&lean, skein_log::topics::TRUTH) == 0);
+    assert!(
+        scene_lean > 0 && scene_lean * 5 <= scene_full + 5 && scene_lean * 5 + 5 >= scene_full,
+        "{scene_lean} {scene_full}"
+    );
+    assert_eq!(count(&full, skein_log::topics::ROUNDS), count(&lean, skein_log::topics::ROUNDS));
+    assert!(std::fs::metadata(&lean).unwrap().len() < std::fs::metadata(&full).unwrap().len() * 3 / 4);
+    let (code, stdout, stderr, json) = report(&lean);
+    assert_eq!(code, Some(0), "{stdout}{stderr}");
+    assert!(stdout.contains("a SITL swarm flight logged lean (from the station's mocap estimates"), "{stdout}");
+    assert!(stdout.contains("simulated in"), "{stdout}");
+    assert_eq!(json.unwrap()["agents"], 10);
+    let replay = skein(&["replay", lean.to_str().unwrap(), "--check"]);
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    assert!(String::from_utf8_lossy(&replay.stdout).contains("reproduced bit for bit"));
+}
+
+#[test]
 fn a_file_that_is_no_skein_log_is_nothing_to_judge() {
     let junk = scratch("junk.mcap");
     std::fs::write(&junk, b"not a flight log at all").unwrap();

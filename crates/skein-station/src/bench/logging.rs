@@ -1,7 +1,7 @@
 //! `skein bench logging`: what a flight log costs, in disk and in flight-loop time.
 //!
 //! A swarm of N drones in a grid 1 m apart flies 1 m along +x (a wave: every drone moves,
-//! neighbours stay clear) in SITL with a log. Reported: MB of log per drone-minute of flight,
+//! neighbours stay clear) in SITL with a log, full and lean ([`LogDetail`]). Reported: MB of log per drone-minute of flight,
 //! and the wall time the flight loop spent in the recorder per round (encoding, compression,
 //! writing), measured around each observer call.
 
@@ -19,7 +19,7 @@ use skein_types::{Setpoint, State, Vec3};
 
 use crate::{
     config::{DroneConfig, FlightConfig},
-    flightlog::FlightLog,
+    flightlog::{FlightLog, LogDetail},
     observer::{EventLevel, FlightObserver, RoundView},
     sim::{SimError, SitlRig},
     swarm::FlightReport,
@@ -30,6 +30,8 @@ use crate::{
 pub struct LoggingCost {
     /// Drones.
     pub agents: usize,
+    /// What the log kept: `full` or `lean` ([`LogDetail`]).
+    pub detail: &'static str,
     /// Simulated flight time (s).
     pub flight_s: f64,
     /// Log size (bytes).
@@ -57,16 +59,22 @@ pub enum LoggingBenchError {
     Other(String),
 }
 
-/// Measure the cost of logging a wave flight of each size in `agents`, logs written in `dir`.
+/// Measure the cost of logging a wave flight of each size in `agents`, full and lean, logs
+/// written in `dir`.
 pub fn run_logging(
     template: &FlightConfig,
     agents: &[usize],
     dir: &Path,
 ) -> Result<Vec<LoggingCost>, LoggingBenchError> {
-    agents.iter().map(|&n| one(template, n, dir)).collect()
+    let cases = agents.iter().flat_map(|&n| [(n, LogDetail::Full), (n, LogDetail::Lean)]);
+    cases.map(|(n, detail)| one(template, n, detail, dir)).collect()
 }
 
-fn one(template: &FlightConfig, n: usize, dir: &Path) -> Result<LoggingCost, LoggingBenchError> {
+fn one(template: &FlightConfig, n: usize, detail: LogDetail, dir: &Path) -> Result<LoggingCost, LoggingBenchError> {
+    let name = match detail {
+        LogDetail::Full => "full",
+        LogDetail::Lean => "lean",
+    };
     let side = (n as f64).sqrt().ceil() as usize;
     let mut cfg = template.clone();
     cfg.mpc.workspace_min = Vec3::new(-1.0, -1.0, 0.2);
@@ -84,11 +92,12 @@ fn one(template: &FlightConfig, n: usize, dir: &Path) -> Result<LoggingCost, Log
         })
         .collect();
     let cfg = cfg.with_drones(drones).map_err(|e| LoggingBenchError::Other(e.to_string()))?;
-    let path: PathBuf = dir.join(format!("logging-{n}.mcap"));
+    let path: PathBuf = dir.join(format!("logging-{n}-{name}.mcap"));
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().map_err(SimError::from)?;
     let (out, messages, timed) = rt.block_on(async {
         let rig = SitlRig::new(&cfg, 1)?;
-        let rec = FlightLog::new(&cfg, 1).with_truth(rig.sitl.clone()).with_file(&path).map_err(SimError::from)?;
+        let rec = FlightLog::new(&cfg, 1).with_detail(detail).with_truth(rig.sitl.clone());
+        let rec = rec.with_file(&path).map_err(SimError::from)?;
         let mut timed = Timed { inner: rec, us: 0.0 };
         let out = rig.fly_observed(&cfg, 1, &mut timed).await?;
         let messages = timed.inner.finish(&out.summary, &out.report).map_err(SimError::from)?;
@@ -100,6 +109,7 @@ fn one(template: &FlightConfig, n: usize, dir: &Path) -> Result<LoggingCost, Log
     let steps = &out.report.step_us;
     Ok(LoggingCost {
         agents: n,
+        detail: name,
         flight_s,
         bytes,
         messages,

@@ -16,7 +16,8 @@ use skein_types::Vec3;
 use crate::{
     bench::{BenchError, TransitionSpec, random_drones, trial_seed},
     config::FlightConfig,
-    sim::run_sim,
+    flightlog::LogDetail,
+    sim::{SimOptions, run_sim_with},
 };
 
 /// The room of the reference run (m) and how many drones it held.
@@ -54,6 +55,19 @@ pub struct ScaleResult {
     /// Peak resident memory of the process during this flight (MB); null where the OS
     /// does not tell (`VmHWM` in `/proc/self/status`, reset before each flight).
     pub peak_rss_mb: Option<f64>,
+    /// The flight log, when one was written: its path, size and size per drone-minute.
+    pub log: Option<ScaleLog>,
+}
+
+/// A flight log written by the benchmark (lean: [`crate::flightlog::LogDetail::Lean`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct ScaleLog {
+    /// Where.
+    pub path: std::path::PathBuf,
+    /// Size (MB, 10^6 bytes).
+    pub mb: f64,
+    /// Size per drone-minute of flight (MB).
+    pub mb_per_drone_minute: f64,
 }
 
 /// Median, 99th percentile and maximum.
@@ -80,13 +94,13 @@ pub fn room_m(n: usize) -> [f64; 3] {
     BASE_ROOM_M.map(|side| side * k)
 }
 
-/// Fly one random transition per size in `agents` (seeded by `seed`), `deadline_s` each;
-/// `progress(n)` before each flight.
+/// Fly one random transition per size in `agents` (seeded by `seed`), `deadline_s` each,
+/// with a lean flight log in `log_dir` if given; `progress(n)` before each flight.
 pub fn run_scale(
     template: &FlightConfig,
     agents: &[usize],
-    seed: u64,
-    deadline_s: f64,
+    (seed, deadline_s): (u64, f64),
+    log_dir: Option<&std::path::Path>,
     mut progress: impl FnMut(usize),
 ) -> Result<Vec<(usize, ScaleResult)>, BenchError> {
     let spec = TransitionSpec { deadline_s, ..TransitionSpec::default() };
@@ -102,7 +116,9 @@ pub fn run_scale(
         let flight_seed = trial_seed(seed, n, 0);
         let flight = cfg.with_drones(random_drones(&cfg, &spec, n, flight_seed)?)?;
         reset_peak_rss();
-        let sim = run_sim(&flight, flight_seed, None)?;
+        let log = log_dir.map(|dir| dir.join(format!("scale-{n}.mcap")));
+        let options = SimOptions { log: log.clone(), log_detail: LogDetail::Lean, ..SimOptions::default() };
+        let sim = run_sim_with(&flight, flight_seed, &options)?;
         let (m, s) = (&sim.metrics, &sim.summary);
         let round_ms: Vec<f64> = sim.report.round_us.iter().map(|us| us * 1e-3).collect();
         out.push((
@@ -120,6 +136,11 @@ pub fn run_scale(
                 min_distance_m: m.min_distance_m(),
                 min_scaled_distance_m: m.min_scaled_distance_m(),
                 peak_rss_mb: peak_rss_mb(),
+                log: log.and_then(|path| {
+                    let mb = std::fs::metadata(&path).ok()?.len() as f64 / 1e6;
+                    let mb_per_drone_minute = mb / (n as f64 * s.sim_time_s.max(1e-9) / 60.0);
+                    Some(ScaleLog { path, mb, mb_per_drone_minute })
+                }),
             },
         ));
     }
@@ -145,6 +166,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
+    use crate::sim::run_sim;
 
     #[test]
     fn rooms_keep_the_reference_density() {

@@ -12,6 +12,9 @@ use skein_types::ns_to_s;
 pub enum FlightKind {
     /// A swarm flown in SITL (`skein sim`): the log holds ground truth (`/sitl/truth`).
     SitlSwarm,
+    /// A swarm flown in SITL and logged lean (`--log-detail lean`): no ground truth, so the
+    /// summary rests on the station's mocap estimates, as for a real flight.
+    SitlSwarmLean,
     /// A swarm flown for real (`skein fly`): the station's mocap estimates only.
     RealSwarm,
     /// A leader-follower formation (`skein sim` on a formation config).
@@ -26,6 +29,9 @@ impl FlightKind {
     pub fn describe(self) -> &'static str {
         match self {
             Self::SitlSwarm => "a SITL swarm flight",
+            Self::SitlSwarmLean => {
+                "a SITL swarm flight logged lean (from the station's mocap estimates, no ground truth)"
+            }
             Self::RealSwarm => "a real swarm flight (from the station's mocap estimates, not ground truth)",
             Self::Formation => "a formation flight",
             Self::Swarm => "a swarm flight (SITL or real: the log holds nothing to tell)",
@@ -35,7 +41,7 @@ impl FlightKind {
     /// The record a complete log of this kind ends with.
     pub fn end_topic(self) -> &'static str {
         match self {
-            Self::SitlSwarm | Self::RealSwarm | Self::Swarm => skein_log::topics::END,
+            Self::SitlSwarm | Self::SitlSwarmLean | Self::RealSwarm | Self::Swarm => skein_log::topics::END,
             Self::Formation => skein_log::topics::FORMATION_SUMMARY,
         }
     }
@@ -44,7 +50,7 @@ impl FlightKind {
     fn samples_name(self) -> &'static str {
         match self {
             Self::SitlSwarm => "ground truth",
-            Self::RealSwarm => "state estimates",
+            Self::RealSwarm | Self::SitlSwarmLean => "state estimates",
             Self::Formation => "formation states",
             Self::Swarm => "trajectory samples (ground truth or estimates)",
         }
