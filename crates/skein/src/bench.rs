@@ -1,13 +1,10 @@
 //! `skein bench ...`: the benchmarks, each printing its figures (and JSON with `--json`).
 
-use std::{
-    collections::BTreeMap,
-    path::{Path, PathBuf},
-};
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Subcommand;
-use skein_station::bench::{SizeResult, TransitionSpec, run_transitions};
+use skein_station::bench::TransitionSpec;
 
 use crate::{BENCH_CONFIG, DEFAULT_CONFIG, LAB_CONFIG, shipped, write_json};
 
@@ -117,7 +114,7 @@ pub(crate) enum BenchCmd {
         /// The setting: Luis & Schoellig's 4 m^3 cube (RA-L 2019), or Luis, Vukosavljev &
         /// Schoellig's online one (RA-L 2020: 3 x 3 x 2 m, r_min 0.3 m; 30 drones, 50 trials).
         #[arg(long, value_enum, default_value = "luis-schoellig")]
-        preset: TransitionPreset,
+        preset: crate::bench_transitions::TransitionPreset,
         /// Swarm sizes [default: 4,8,12,16,20,30; the online setting: 30].
         #[arg(long, value_delimiter = ',', num_args = 1..)]
         agents: Option<Vec<usize>>,
@@ -325,11 +322,22 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
         BenchCmd::Transitions { preset, agents, trials, seed, json, config } => {
             let (spec, default_agents, default_trials) = match preset {
-                TransitionPreset::LuisSchoellig => (TransitionSpec::default(), vec![4, 8, 12, 16, 20, 30], 20),
-                TransitionPreset::LuisVukosavljev => (TransitionSpec::luis_vukosavljev(), vec![30], 50),
+                crate::bench_transitions::TransitionPreset::LuisSchoellig => {
+                    (TransitionSpec::default(), vec![4, 8, 12, 16, 20, 30], 20)
+                }
+                crate::bench_transitions::TransitionPreset::LuisVukosavljev => {
+                    (TransitionSpec::luis_vukosavljev(), vec![30], 50)
+                }
             };
             let agents = agents.unwrap_or(default_agents);
-            transitions(&config, &spec, &agents, trials.unwrap_or(default_trials), seed, json.as_deref())
+            crate::bench_transitions::transitions(
+                &config,
+                &spec,
+                &agents,
+                trials.unwrap_or(default_trials),
+                seed,
+                json.as_deref(),
+            )
         }
         BenchCmd::Scale { agents, seed, deadline, log_dir, json, config } => {
             crate::bench_scale::scale(&config, &agents, (seed, deadline), log_dir.as_deref(), json.as_deref())
@@ -529,51 +537,6 @@ fn faults(config: &Path, onsets: usize, json: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
-/// The settings `skein bench transitions` flies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub(crate) enum TransitionPreset {
-    /// Luis & Schoellig, RA-L 2019: a 4 m^3 cube, the template's r_min.
-    LuisSchoellig,
-    /// Luis, Vukosavljev & Schoellig, RA-L 2020: 3 x 3 x 2 m, r_min 0.3 m.
-    LuisVukosavljev,
-}
-
-fn transitions(
-    config: &Path,
-    spec: &TransitionSpec,
-    agents: &[usize],
-    trials: usize,
-    seed: u64,
-    json: Option<&Path>,
-) -> Result<()> {
-    let template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
-    let [x, y, z] = spec.room_m;
-    let r_min = spec.r_min_m.unwrap_or(template.mpc.r_min_m);
-    say!(
-        "room {x} x {y} x {z} m, r_min {r_min} m, {} s deadline, {} m arrival tolerance",
-        spec.deadline_s,
-        spec.goal_tol_m
-    );
-    let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials, {elapsed} elapsed, eta {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let results = run_transitions(&template, spec, agents, trials, seed, |done, _| bar.set_position(done as u64))?;
-    bar.finish_and_clear();
-    print_transitions(&results)?;
-    if let Some(path) = json {
-        let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
-        let setting = serde_json::json!({ "room_m": spec.room_m, "r_min_m": r_min, "deadline_s": spec.deadline_s });
-        write_json(
-            path,
-            &serde_json::json!({ "benchmark": "transitions", "seed": seed, "setting": setting, "agents": keyed }),
-        )?;
-        say!("results written to {}", path.display());
-    }
-    Ok(())
-}
-
 fn links(drones: usize, seconds: f64, json: Option<&Path>) -> Result<()> {
     use skein_station::bench::links::{Wire, run_links};
     if !(drones > 0 && seconds > 0.0 && seconds.is_finite()) {
@@ -687,51 +650,6 @@ fn mocap(rates: &[f64], bodies: &[usize], seconds: f64, json: Option<&Path>) -> 
     if let Some(path) = json {
         write_json(path, &results)?;
         say!("results written to {}", path.display());
-    }
-    Ok(())
-}
-
-fn print_transitions(results: &BTreeMap<usize, SizeResult>) -> Result<()> {
-    say!(
-        "{:>4} {:>7} {:>9} {:>14} {:>10} {:>9} {:>9}  {}",
-        "N",
-        "trials",
-        "success",
-        "transition s",
-        "compute s",
-        "med us",
-        "p99 us",
-        "failures: not arrived / collision / left cube"
-    );
-    for (n, r) in results {
-        let tt = match (r.transition_time_mean_s, r.transition_time_std_s) {
-            (Some(m), Some(s)) => format!("{m:.2} +- {s:.2}"),
-            _ => "-".into(),
-        };
-        let f = r.failures;
-        say!(
-            "{n:>4} {:>7} {:>8.0}% {tt:>14} {:>10.2} {:>9.0} {:>9.0}  {} / {} / {}",
-            r.trials,
-            100.0 * r.success_rate,
-            r.compute_time_total_s,
-            r.qp.median_us,
-            r.qp.p99_us,
-            f.not_arrived,
-            f.collision,
-            f.left_workspace
-        );
-        if f.not_arrived + f.collision + f.left_workspace > 0 {
-            say!(
-                "      why: collisions {} planned (near-term slack > margin) + {} tracking; without a collision, \
-                 {} with a drone > {} m from its goal, {} all within it; {} with a failed solve",
-                f.collision_planned,
-                f.collision_tracking,
-                f.not_arrived_far,
-                skein_station::bench::transitions::FAR_FROM_GOAL_M,
-                f.not_arrived_near,
-                f.failed_solves
-            );
-        }
     }
     Ok(())
 }

@@ -22,6 +22,7 @@ mod bench_garbage;
 mod bench_qp;
 mod bench_robustness;
 mod bench_scale;
+mod bench_transitions;
 mod formation;
 mod report_cmd;
 mod shipped;
