@@ -97,7 +97,8 @@ impl FlightLog {
         }
     }
 
-    /// Keep `detail` of the flight (before [`Self::with_truth`], which a lean log ignores).
+    /// Keep `detail` of the flight (call it before [`Self::with_truth`]: a lean log marks the
+    /// flight as SITL but records no ground truth).
     pub fn with_detail(mut self, detail: LogDetail) -> Self {
         self.detail = detail;
         self
