@@ -63,16 +63,6 @@ impl Spline3 {
         pc.coef[..=self.knots.degree()].iter().rev().fold(Vector3::zeros(), |acc, c| acc * s + c)
     }
 
-    /// Point on the curve at `t` by the Cox-de Boor recursion (the reference for [`Self::eval`]).
-    pub fn eval_de_boor(&self, t: f64) -> Vector3<f64> {
-        let t = t.clamp(self.knots.t_start(), self.knots.t_end());
-        let p = self.knots.degree();
-        let mu = self.knots.span(t);
-        let mut b = [0.0; MAX_DEGREE + 1];
-        self.knots.nonzero_basis_into(mu, t, &mut b);
-        (0..=p).fold(Vector3::zeros(), |acc, r| acc + self.ctrl[mu - p + r] * b[r])
-    }
-
     /// The derivative curve (degree `p - 1`).
     pub fn derivative(&self) -> Result<Self, SplineError> {
         let m = derivative_map(&self.knots, 1)?;
@@ -133,6 +123,16 @@ mod tests {
         assert!((d.eval(0.7) - fd).norm() < 1e-6);
     }
 
+    /// Point on `s` at `t` by the Cox-de Boor recursion, the reference for `eval`.
+    fn de_boor(s: &Spline3, t: f64) -> Vector3<f64> {
+        let t = t.clamp(s.knots.t_start(), s.knots.t_end());
+        let p = s.knots.degree();
+        let mu = s.knots.span(t);
+        let mut b = [0.0; MAX_DEGREE + 1];
+        s.knots.nonzero_basis_into(mu, t, &mut b);
+        (0..=p).fold(Vector3::zeros(), |acc, r| acc + s.ctrl[mu - p + r] * b[r])
+    }
+
     #[test]
     fn the_polynomial_pieces_match_the_de_boor_recursion_on_every_span() {
         // Clamped uniform and irregular knots (a double interior knot), degrees 1 to 7.
@@ -148,7 +148,7 @@ mod tests {
                 let s = Spline3::new(k.clone(), ctrl).unwrap();
                 for j in 0..=400 {
                     let t = k.t_end() * j as f64 / 400.0;
-                    let (fast, reference) = (s.eval(t), s.eval_de_boor(t));
+                    let (fast, reference) = (s.eval(t), de_boor(&s, t));
                     assert!((fast - reference).norm() < 1e-12, "p {p} t {t}: {fast:?} vs {reference:?}");
                 }
             }

@@ -11,10 +11,9 @@
 
 use serde::Serialize;
 use skein_metrics::QpStats;
-use skein_types::Vec3;
 
 use crate::{
-    bench::{BenchError, TransitionSpec, random_drones, trial_seed},
+    bench::{BenchError, TransitionSpec, bench_config, random_drones, trial_seed},
     config::FlightConfig,
     flightlog::LogDetail,
     sim::{SimOptions, run_sim_with},
@@ -94,6 +93,11 @@ pub fn room_m(n: usize) -> [f64; 3] {
     BASE_ROOM_M.map(|side| side * k)
 }
 
+/// The transition benchmark's setting in the room for `n` drones.
+fn room_spec(n: usize, deadline_s: f64) -> TransitionSpec {
+    TransitionSpec { room_m: room_m(n), floor_m: FLOOR_M, deadline_s, ..TransitionSpec::default() }
+}
+
 /// Fly one random transition per size in `agents` (seeded by `seed`), `deadline_s` each,
 /// with a lean flight log in `log_dir` if given; `progress(n)` before each flight.
 pub fn run_scale(
@@ -103,16 +107,12 @@ pub fn run_scale(
     log_dir: Option<&std::path::Path>,
     mut progress: impl FnMut(usize),
 ) -> Result<Vec<(usize, ScaleResult)>, BenchError> {
-    let spec = TransitionSpec { deadline_s, ..TransitionSpec::default() };
     let mut out = Vec::new();
     for &n in agents {
         progress(n);
         let room = room_m(n);
-        let mut cfg = template.clone();
-        cfg.mpc.workspace_min = Vec3::new(-room[0] / 2.0, -room[1] / 2.0, FLOOR_M);
-        cfg.mpc.workspace_max = Vec3::new(room[0] / 2.0, room[1] / 2.0, FLOOR_M + room[2]);
-        cfg.mission.goal_tol_m = spec.goal_tol_m;
-        cfg.mission.max_time_s = spec.deadline_s;
+        let spec = room_spec(n, deadline_s);
+        let cfg = bench_config(template, &spec);
         let flight_seed = trial_seed(seed, n, 0);
         let flight = cfg.with_drones(random_drones(&cfg, &spec, n, flight_seed)?)?;
         reset_peak_rss();
@@ -184,12 +184,9 @@ mod tests {
         // gives each drone only its neighbourhood, through the grid; a bus that could lose
         // a message (with probability 1e-12, so none is lost) gives every drone every plan.
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/bench/transitions.toml");
-        let mut cfg = FlightConfig::load_template(std::path::Path::new(path)).unwrap();
-        let room = room_m(40);
-        cfg.mpc.workspace_min = Vec3::new(-room[0] / 2.0, -room[1] / 2.0, FLOOR_M);
-        cfg.mpc.workspace_max = Vec3::new(room[0] / 2.0, room[1] / 2.0, FLOOR_M + room[2]);
-        cfg.mission.max_time_s = 6.0;
-        let spec = TransitionSpec::default();
+        let template = FlightConfig::load_template(std::path::Path::new(path)).unwrap();
+        let spec = room_spec(40, 6.0);
+        let cfg = bench_config(&template, &spec);
         let grid = cfg.with_drones(random_drones(&cfg, &spec, 40, 3).unwrap()).unwrap();
         let mut every = grid.clone();
         every.bus.drop_prob = 1e-12;

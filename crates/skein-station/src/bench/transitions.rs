@@ -113,8 +113,8 @@ pub struct Failures {
 pub const FAR_FROM_GOAL_M: f64 = 0.1;
 
 impl Failures {
-    /// Count one trial's failures.
-    fn count(&mut self, sim: &crate::sim::SimOutcome, goals: &[Vec3], arrived: bool, margin_m: f64) {
+    /// Count one trial's failures; whether it had any.
+    fn count(&mut self, sim: &crate::sim::SimOutcome, goals: &[Vec3], arrived: bool, margin_m: f64) -> bool {
         let m = &sim.metrics;
         let (collided, left) = (m.collisions() > 0, m.workspace_violations() > 0);
         self.not_arrived += usize::from(!arrived);
@@ -130,6 +130,7 @@ impl Failures {
         }
         let o = sim.report.outcomes;
         self.failed_solves += usize::from(o.keep_previous + o.brake > 0);
+        !arrived || collided || left
     }
 }
 
@@ -178,10 +179,8 @@ pub fn run_transitions(
             let sim = run_sim(&flight, trial_seed, None)?;
             let m = &sim.metrics;
             let arrived = m.transition_time_s().is_some_and(|t| t < spec.deadline_s);
-            let (collided, left) = (m.collisions() > 0, m.workspace_violations() > 0);
             let goals: Vec<Vec3> = flight.drones.iter().map(|d| d.goal_world).collect();
-            failures.count(&sim, &goals, arrived, flight.mpc.margin_m);
-            if arrived && !collided && !left {
+            if !failures.count(&sim, &goals, arrived, flight.mpc.margin_m) {
                 ok_times.extend(m.transition_time_s());
             }
             compute_s += sim.report.step_us.iter().sum::<f64>() * 1e-6;
