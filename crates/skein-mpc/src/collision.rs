@@ -166,7 +166,10 @@ pub(crate) fn conflicts(
         let mut last_w = None;
         for (q, c) in cuts.windows(2).enumerate() {
             sep = piece_separation(p, r_need, (c[0], c[1]), own_prev, &theirs, sep);
-            let normal = separating_normal(p, r_need, (me, nb.id), sep);
+            let mut normal = separating_normal(p, r_need, (me, nb.id), sep);
+            if p.recursive_feasibility && obstacle.is_none() {
+                normal = feasible_normal(h, p, r_need, (c[0], c[1]), (own_prev, &theirs), normal);
+            }
             let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
             let key = (c[0].to_bits(), c[1].to_bits());
             let e = match maps.iter().position(|(k, _)| *k == key) {
@@ -216,6 +219,39 @@ fn piece_separation(
     let (ds, ps) = (scale(d), scale(prev));
     let turn_ok = ds.dot(&ps) >= p.normal_turn_max_deg.to_radians().cos() * ds.norm() * ps.norm();
     if ds.norm() >= r && turn_ok { d } else { prev }
+}
+
+/// Recursive feasibility: `normal` if the previous plans already meet the piece's plane
+/// with it (every Bezier point of their difference at least `r` along it, scaled space),
+/// otherwise the normal that leaves them the most room (the direction of the point of the
+/// difference's Bezier hull nearest the origin), which both drones compute alike. With
+/// spans one round long the previous plans, shifted by a round, are single polynomials on
+/// each piece, so the previous plan meets its rows whenever the pair's plans were `r` apart
+/// in this sense: the QP stays feasible without slack.
+fn feasible_normal(
+    h: &Horizon,
+    p: &DmpcParams,
+    r: f64,
+    (a, b): (f64, f64),
+    (own, theirs): (&Track<'_>, &Track<'_>),
+    normal: Vec3,
+) -> Vec3 {
+    let deg = p.degree;
+    let samples: Vec<Vec3> = (0..=deg)
+        .map(|m| a + (b - a) * m as f64 / deg as f64)
+        .map(|s| {
+            let d = own.position(s) - theirs.position(s);
+            Vec3::new(d.x, d.y, d.z / p.z_scale)
+        })
+        .collect();
+    let bezier: Vec<Vec3> = (0..=deg).map(|m| (0..=deg).map(|q| samples[q] * h.colloc_inv[(m, q)]).sum()).collect();
+    if bezier.iter().all(|d| normal.dot(d) >= r) {
+        return normal;
+    }
+    match crate::hull::nearest_to_origin(&bezier) {
+        Some(x) => x / x.norm(),
+        None => normal,
+    }
 }
 
 /// Sorted, de-duplicated cut points in `[0, t_end]`: our knots and the neighbour's.
@@ -340,6 +376,27 @@ mod tests {
         assert_eq!(c[0].rows.len(), 8);
         assert!(c[0].rows[..4].iter().all(|r| r.near) && c[0].rows[4..].iter().all(|r| !r.near));
         assert_ne!(c[0].rows[0].w, c[0].rows[4].w);
+    }
+
+    #[test]
+    fn a_plane_the_previous_plans_miss_gives_way_to_the_widest_one() {
+        let p = DmpcParams { recursive_feasibility: true, n_ctrl: 8, ..DmpcParams::default() };
+        let h = Horizon::new(&p).unwrap();
+        let r = 0.38;
+        // They pass us 0.5 m to the side: d(s) = (0.5 - s, 0.5, 0).
+        let own = Track::ConstVel { pos_world: Vec3::new(0.0, 0.0, 1.0), vel_world: Vec3::zeros() };
+        let theirs = Track::ConstVel { pos_world: Vec3::new(-0.5, -0.5, 1.0), vel_world: Vec3::x() };
+        let now = Vec3::new(1.0, 1.0, 0.0).normalize();
+        // Early on the current separation still clears r: kept.
+        assert_eq!(feasible_normal(&h, &p, r, (0.0, 0.2), (&own, &theirs), now), now);
+        // Abreast, it clears only 0.28 m: replaced by the widest plane, straight across.
+        let n = feasible_normal(&h, &p, r, (0.4, 0.6), (&own, &theirs), now);
+        assert!((n - Vec3::y()).norm() < 1e-9, "{n}");
+        // The neighbour, looking from the other side, gets exactly the opposite plane.
+        assert_eq!(feasible_normal(&h, &p, r, (0.4, 0.6), (&theirs, &own), -now), -n);
+        // Plans through each other leave no plane to find: the given one is kept.
+        let through = Track::ConstVel { pos_world: Vec3::new(-0.5, 0.0, 1.0), vel_world: Vec3::x() };
+        assert_eq!(feasible_normal(&h, &p, r, (0.4, 0.6), (&own, &through), now), now);
     }
 
     #[test]

@@ -12,6 +12,7 @@ mod controller;
 mod deadlock;
 mod give_way;
 mod horizon;
+mod hull;
 mod neighbourhood;
 mod params;
 mod plan;

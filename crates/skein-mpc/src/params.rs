@@ -92,6 +92,11 @@ pub struct DmpcParams {
     pub solver: SolverParams,
     /// Robust sharing (`[mpc.robust]`): when and how plans stay safe under delay and loss.
     pub robust: RobustConfig,
+    /// Recursive feasibility of the synchronous controller: every plan ends at rest (velocity
+    /// and acceleration), its spans are one round long (`n_ctrl = horizon_steps + degree`),
+    /// and each collision plane is one the previous plans already meet, so the previous plan,
+    /// shifted by a round and held at its end, always meets every row (`docs/dmpc.md`).
+    pub recursive_feasibility: bool,
     /// Every plan ends at rest (its end velocity within 1e-6 m/s): set by the robust
     /// controller, whose plans must be safe to hold for ever; not settable from a config.
     #[serde(skip)]
@@ -219,6 +224,7 @@ impl Default for DmpcParams {
             replan_vel_mps: 0.3,
             solver: SolverParams::default(),
             robust: RobustConfig::default(),
+            recursive_feasibility: false,
             end_at_rest: false,
         }
     }
@@ -301,6 +307,13 @@ impl DmpcParams {
         c.range("give_way_near_m", self.give_way_near_m, 0.0, 100.0);
         c.above("replan_pos_m", self.replan_pos_m, 0.0, 10.0);
         c.above("replan_vel_mps", self.replan_vel_mps, 0.0, 10.0);
+        let aligned = self.n_ctrl == self.horizon_steps + self.degree;
+        let why = format!(
+            "needs spans one round long: n_ctrl = horizon_steps + degree = {}, got {}",
+            self.horizon_steps + self.degree,
+            self.n_ctrl
+        );
+        c.require("recursive_feasibility", !self.recursive_feasibility || aligned, why);
         c.section("solver", |c| {
             c.above("tol", self.solver.tol, 0.0, 1e-2);
             c.count("max_iter", u64::from(self.solver.max_iter), 1, 10_000);
@@ -346,6 +359,10 @@ mod tests {
         p.n_ctrl = 3;
         assert_eq!(p.validate().unwrap_err().field, "n_ctrl");
         p.n_ctrl = 5;
+        p.recursive_feasibility = true;
+        assert_eq!(p.validate().unwrap_err().field, "recursive_feasibility");
+        p.n_ctrl = 8;
+        p.validate().unwrap();
         p.workspace_max.z = 0.0;
         assert_eq!(p.validate().unwrap_err().field, "workspace");
     }

@@ -226,9 +226,13 @@ fn axis_terms(
         (coefs, c0)
     };
     let a_max = p.acc_max_mps2[d];
+    // Recursive feasibility: the plan also ends without acceleration, so that it can be
+    // shifted by a round and held (last three control points equal).
+    let last_acc = h.m2.ncols() - 1;
     for j in 0..h.m2.ncols() {
         let (coefs, c0) = split(&h.m2, j);
-        bld.boxed(&coefs, c0, -a_max, a_max);
+        let bound = if p.recursive_feasibility && j == last_acc { END_REST_MPS2 } else { a_max };
+        bld.boxed(&coefs, c0, -bound, bound);
     }
     // Velocity control point 0 is v0 itself; tolerate an initial overspeed while braking.
     // Rows the input bounds already imply are left out: they cannot bind.
@@ -237,7 +241,8 @@ fn axis_terms(
     for j in 1..h.m1.ncols() {
         let bound = if j == 1 { v_max } else { p.vel_max_mps[d] };
         // Ending at rest: the last velocity control point is the end velocity.
-        let (bound, always) = if p.end_at_rest && j == last { (END_REST_MPS, true) } else { (bound, false) };
+        let rest = p.end_at_rest || p.recursive_feasibility;
+        let (bound, always) = if rest && j == last { (END_REST_MPS, true) } else { (bound, false) };
         if always || v0.abs() + a_max * h.vel_reach[j] > bound {
             let (coefs, c0) = split(&h.m1, j);
             bld.boxed(&coefs, c0, -bound, bound);
@@ -257,6 +262,8 @@ fn axis_terms(
 
 /// How slow a plan that ends at rest may still move at its end (m/s).
 const END_REST_MPS: f64 = 1e-6;
+/// How much acceleration a recursively feasible plan may keep at its end (m/s^2).
+const END_REST_MPS2: f64 = 1e-6;
 
 /// A solve that gave nothing usable.
 fn failed(status: QpStatus, iterations: u32) -> QpSolution {

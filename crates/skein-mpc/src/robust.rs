@@ -89,8 +89,13 @@ pub struct RobustDmpc {
 impl RobustDmpc {
     /// Controller for drone `id` flying to `goal_world`; its plans always end at rest.
     pub fn new(id: DroneId, params: DmpcParams, goal_world: Vec3, robust: RobustParams) -> Result<Self, StepError> {
-        let params =
-            DmpcParams { end_at_rest: true, horizon_steps: robust.horizon_steps, n_ctrl: robust.n_ctrl, ..params };
+        let params = DmpcParams {
+            end_at_rest: true,
+            recursive_feasibility: false,
+            horizon_steps: robust.horizon_steps,
+            n_ctrl: robust.n_ctrl,
+            ..params
+        };
         let inner = DmpcController::new(id, params, goal_world)?;
         Ok(Self {
             inner,

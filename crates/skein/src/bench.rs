@@ -130,6 +130,10 @@ pub(crate) enum BenchCmd {
         /// Controller template.
         #[arg(long, default_value = BENCH_CONFIG)]
         config: PathBuf,
+        /// Fly the template recursively feasible (`[mpc] recursive_feasibility`, with
+        /// `n_ctrl = horizon_steps + degree`): plans end at rest, no planned collision.
+        #[arg(long)]
+        recursive_feasibility: bool,
     },
     /// Scale: random transitions from 10 to 1000 drones at the density of the 100-agent C++
     /// run (100 in 6 x 6 x 3 m), one flight per size: round compute, real-time factor,
@@ -320,7 +324,7 @@ pub(crate) enum BenchCmd {
 /// Run one benchmark.
 pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
-        BenchCmd::Transitions { preset, agents, trials, seed, json, config } => {
+        BenchCmd::Transitions { preset, agents, trials, seed, json, config, recursive_feasibility } => {
             let (spec, default_agents, default_trials) = match preset {
                 crate::bench_transitions::TransitionPreset::LuisSchoellig => {
                     (TransitionSpec::default(), vec![4, 8, 12, 16, 20, 30], 20)
@@ -331,7 +335,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
             };
             let agents = agents.unwrap_or(default_agents);
             crate::bench_transitions::transitions(
-                &config,
+                (&config, recursive_feasibility),
                 &spec,
                 &agents,
                 trials.unwrap_or(default_trials),

@@ -18,21 +18,30 @@ pub(crate) enum TransitionPreset {
     LuisVukosavljev,
 }
 
+/// Fly `spec` with the template at `config`, made recursively feasible if asked.
 pub(crate) fn transitions(
-    config: &Path,
+    (config, recursive): (&Path, bool),
     spec: &TransitionSpec,
     agents: &[usize],
     trials: usize,
     seed: u64,
     json: Option<&Path>,
 ) -> Result<()> {
-    let template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
+    let mut template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
+    if recursive {
+        let mpc = &mut template.mpc;
+        mpc.recursive_feasibility = true;
+        mpc.n_ctrl = mpc.horizon_steps + mpc.degree;
+        mpc.validate().map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
+    }
+    let feasible = template.mpc.recursive_feasibility;
     let [x, y, z] = spec.room_m;
     let r_min = spec.r_min_m.unwrap_or(template.mpc.r_min_m);
     say!(
-        "room {x} x {y} x {z} m, r_min {r_min} m, {} s deadline, {} m arrival tolerance",
+        "room {x} x {y} x {z} m, r_min {r_min} m, {} s deadline, {} m arrival tolerance{}",
         spec.deadline_s,
-        spec.goal_tol_m
+        spec.goal_tol_m,
+        if feasible { "; recursively feasible plans (ending at rest)" } else { "" }
     );
     let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
     bar.set_style(
@@ -44,7 +53,12 @@ pub(crate) fn transitions(
     print_transitions(&results)?;
     if let Some(path) = json {
         let keyed: BTreeMap<String, &SizeResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
-        let setting = serde_json::json!({ "room_m": spec.room_m, "r_min_m": r_min, "deadline_s": spec.deadline_s });
+        let setting = serde_json::json!({
+            "room_m": spec.room_m,
+            "r_min_m": r_min,
+            "deadline_s": spec.deadline_s,
+            "recursive_feasibility": feasible,
+        });
         write_json(
             path,
             &serde_json::json!({ "benchmark": "transitions", "seed": seed, "setting": setting, "agents": keyed }),
