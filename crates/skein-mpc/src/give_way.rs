@@ -8,6 +8,11 @@
 //! ellipsoidal metric) aims at the nearest point outside that tube instead of its goal, for
 //! as long as it stays in the tube and the neighbour was stuck within `give_way_hold_s`.
 //! Once the neighbour has gone past, the path ahead no longer comes near and it returns.
+//!
+//! With recursively feasible plans ([`DmpcParams::recursive_feasibility`]) no drone can
+//! squeeze past another on slack, and stuck drones far from their goals jam each other for
+//! good; so there a stuck drone, however far from its goal, also gives way to a stuck
+//! neighbour with further to go (ties: the smaller id goes first).
 
 use skein_types::{DroneId, Vec3};
 
@@ -43,7 +48,11 @@ impl GiveWay {
                 }
             }
         }
-        if stuck || (goal - pos).norm() > p.give_way_near_m {
+        // Recursively feasible plans cannot squeeze past each other on slack, so there a
+        // stuck drone, wherever it is, also gives way to a stuck neighbour with further to go.
+        let my_way = (goal - pos).norm();
+        let by_priority = stuck && p.recursive_feasibility;
+        if !by_priority && (stuck || my_way > p.give_way_near_m) {
             return target;
         }
         let hold_ns = (p.give_way_hold_s * 1e9) as u64;
@@ -58,7 +67,14 @@ impl GiveWay {
                 continue;
             }
             let a_w = Track::of_plan(nb.plan, t_ns).position(0.0);
-            if (intent.goal_world - a_w).norm() <= p.deadlock_dist_m {
+            let their_way = (intent.goal_world - a_w).norm();
+            if their_way <= p.deadlock_dist_m {
+                continue;
+            }
+            // Stuck ourselves, we give way only to a neighbour with further to go (ties: the
+            // smaller id goes first), so that of two drones blocking each other one yields.
+            let first = their_way > my_way || (their_way == my_way && nb.id < me);
+            if stuck && !first {
                 continue;
             }
             let (a, b) = (a_w.component_mul(&scale), intent.goal_world.component_mul(&scale));
@@ -108,6 +124,25 @@ mod tests {
             stuck,
             obstacle_m: None,
         })
+    }
+
+    #[test]
+    fn of_two_stuck_drones_the_one_with_less_way_to_go_yields_when_plans_are_feasible() {
+        let p = DmpcParams { recursive_feasibility: true, n_ctrl: 8, ..DmpcParams::default() };
+        // Head on, both stuck and far from their goals: a has 1.4 m to go, b 1.0 m.
+        let (a, b) = (Vec3::new(-0.2, 0.0, 1.0), Vec3::new(0.2, 0.01, 1.0));
+        let (goal_a, goal_b) = (Vec3::new(1.2, 0.0, 1.0), Vec3::new(-0.8, 0.0, 1.0));
+        let (plan_a, plan_b) = (hold(a, goal_a, true), hold(b, goal_b, true));
+        let target = |p: &DmpcParams, me: (DroneId, Vec3), goal, them: (DroneId, &Plan)| {
+            let nbs = [Neighbour { id: them.0, plan: them.1 }];
+            GiveWay::default().target(p, 0, me, (goal, goal), true, &nbs)
+        };
+        assert_eq!(target(&p, (DroneId(0), a), goal_a, (DroneId(1), &plan_b)), goal_a);
+        let aside = target(&p, (DroneId(1), b), goal_b, (DroneId(0), &plan_a));
+        assert!((aside.y - (p.r_plan_m() + p.give_way_clearance_m)).abs() < 1e-9, "b steps aside: {aside:?}");
+        // Plans that may squeeze past on slack keep the old rule: neither yields.
+        let soft = DmpcParams::default();
+        assert_eq!(target(&soft, (DroneId(1), b), goal_b, (DroneId(0), &plan_a)), goal_b);
     }
 
     #[test]
