@@ -131,7 +131,8 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value = BENCH_CONFIG)]
         config: PathBuf,
         /// Fly the template recursively feasible (`[mpc] recursive_feasibility`, with
-        /// `n_ctrl = horizon_steps + degree`): plans end at rest, no planned collision.
+        /// `n_ctrl = horizon_steps + degree`, and blocked drones detouring after 2 rounds below
+        /// 0.1 m/s): plans end at rest, no planned collision.
         #[arg(long)]
         recursive_feasibility: bool,
     },

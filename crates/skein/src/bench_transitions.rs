@@ -18,6 +18,11 @@ pub(crate) enum TransitionPreset {
     LuisVukosavljev,
 }
 
+/// `--recursive-feasibility`: a blocked drone detours after this many rounds ...
+const FEASIBLE_DEADLOCK_ROUNDS: u32 = 2;
+/// ... below this speed (m/s).
+const FEASIBLE_DEADLOCK_SPEED_MPS: f64 = 0.1;
+
 /// Fly `spec` with the template at `config`, made recursively feasible if asked.
 pub(crate) fn transitions(
     (config, recursive): (&Path, bool),
@@ -32,16 +37,25 @@ pub(crate) fn transitions(
         let mpc = &mut template.mpc;
         mpc.recursive_feasibility = true;
         mpc.n_ctrl = mpc.horizon_steps + mpc.degree;
+        // Measured (docs/benchmarks.md): without slack to squeeze past, a blocked drone should
+        // detour sooner (2 rounds below 0.1 m/s; N = 30: 36 % instead of 4 %).
+        (mpc.deadlock_rounds, mpc.deadlock_speed_mps) = (FEASIBLE_DEADLOCK_ROUNDS, FEASIBLE_DEADLOCK_SPEED_MPS);
         mpc.validate().map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
     }
-    let feasible = template.mpc.recursive_feasibility;
+    let mpc = &template.mpc;
+    let feasible = mpc.recursive_feasibility.then(|| {
+        format!(
+            "; recursively feasible plans (ending at rest; detour after {} rounds below {} m/s)",
+            mpc.deadlock_rounds, mpc.deadlock_speed_mps
+        )
+    });
     let [x, y, z] = spec.room_m;
     let r_min = spec.r_min_m.unwrap_or(template.mpc.r_min_m);
     say!(
         "room {x} x {y} x {z} m, r_min {r_min} m, {} s deadline, {} m arrival tolerance{}",
         spec.deadline_s,
         spec.goal_tol_m,
-        if feasible { "; recursively feasible plans (ending at rest)" } else { "" }
+        feasible.as_deref().unwrap_or("")
     );
     let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
     bar.set_style(
@@ -57,7 +71,9 @@ pub(crate) fn transitions(
             "room_m": spec.room_m,
             "r_min_m": r_min,
             "deadline_s": spec.deadline_s,
-            "recursive_feasibility": feasible,
+            "recursive_feasibility": mpc.recursive_feasibility,
+            "deadlock_rounds": mpc.deadlock_rounds,
+            "deadlock_speed_mps": mpc.deadlock_speed_mps,
         });
         write_json(
             path,
