@@ -9,10 +9,11 @@
 //! as long as it stays in the tube and the neighbour was stuck within `give_way_hold_s`.
 //! Once the neighbour has gone past, the path ahead no longer comes near and it returns.
 //!
-//! With recursively feasible plans ([`DmpcParams::recursive_feasibility`]) no drone can
-//! squeeze past another on slack, and stuck drones far from their goals jam each other for
-//! good; so there a stuck drone, however far from its goal, also gives way to a stuck
-//! neighbour with further to go (ties: the smaller id goes first).
+//! With plans that end at rest (recursively feasible, [`DmpcParams::recursive_feasibility`],
+//! or the robust controller's) no drone can squeeze past another on slack, and stuck drones
+//! far from their goals jam each other for good; so there a stuck drone, however far from
+//! its goal, also gives way to a stuck neighbour with further to go (ties: the smaller id goes
+//! first).
 
 use skein_types::{DroneId, Vec3};
 
@@ -48,10 +49,11 @@ impl GiveWay {
                 }
             }
         }
-        // Recursively feasible plans cannot squeeze past each other on slack, so there a
-        // stuck drone, wherever it is, also gives way to a stuck neighbour with further to go.
+        // Plans that end at rest (recursively feasible, or the robust controller's) cannot
+        // squeeze past each other on slack, so there a stuck drone, wherever it is, also gives
+        // way to a stuck neighbour with further to go.
         let my_way = (goal - pos).norm();
-        let by_priority = stuck && p.recursive_feasibility;
+        let by_priority = stuck && (p.recursive_feasibility || p.end_at_rest);
         if !by_priority && (stuck || my_way > p.give_way_near_m) {
             return target;
         }

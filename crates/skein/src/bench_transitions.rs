@@ -18,11 +18,6 @@ pub(crate) enum TransitionPreset {
     LuisVukosavljev,
 }
 
-/// `--recursive-feasibility`: a blocked drone detours after this many rounds ...
-const FEASIBLE_DEADLOCK_ROUNDS: u32 = 2;
-/// ... below this speed (m/s).
-const FEASIBLE_DEADLOCK_SPEED_MPS: f64 = 0.1;
-
 /// Fly `spec` with the template at `config`, made recursively feasible if asked.
 pub(crate) fn transitions(
     (config, recursive): (&Path, bool),
@@ -37,9 +32,9 @@ pub(crate) fn transitions(
         let mpc = &mut template.mpc;
         mpc.recursive_feasibility = true;
         mpc.n_ctrl = mpc.horizon_steps + mpc.degree;
-        // Measured (docs/benchmarks.md): without slack to squeeze past, a blocked drone should
-        // detour sooner (2 rounds below 0.1 m/s; N = 30: 36 % instead of 4 %).
-        (mpc.deadlock_rounds, mpc.deadlock_speed_mps) = (FEASIBLE_DEADLOCK_ROUNDS, FEASIBLE_DEADLOCK_SPEED_MPS);
+        // Without slack to squeeze past, a blocked drone should detour sooner (N = 30: 36 %
+        // instead of 4 %).
+        skein_station::bench::detour_sooner(mpc);
         mpc.validate().map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
     }
     let mpc = &template.mpc;

@@ -16,7 +16,9 @@ pub mod robustness;
 pub mod scale;
 pub mod transitions;
 
-pub use transitions::{BenchError, Failures, SizeResult, TransitionSpec, random_drones, run_transitions};
+pub use transitions::{
+    BenchError, Failures, SizeResult, TransitionSpec, detour_sooner, random_drones, run_transitions,
+};
 pub(crate) use transitions::{bench_config, trial_seed};
 
 /// Run `run` on every job on `threads` threads pulling from one queue, reporting

@@ -64,6 +64,9 @@ impl Scenario {
                 cfg.with_drones(drones)?
             }
         };
+        if matches!(self, Scenario::Transitions { .. }) && sharing != Sharing::Synchronous {
+            super::detour_sooner(&mut cfg.mpc);
+        }
         cfg.bus = bus;
         cfg.mpc.robust.sharing = sharing;
         cfg.mission.max_time_s = cfg.mission.max_time_s.max(deadline_s);

@@ -217,6 +217,15 @@ pub(crate) fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
     mix(mix(mix(seed.wrapping_add(0x9E37_79B9_7F4A_7C15)) ^ n as u64) ^ trial as u64)
 }
 
+/// Replace the transition template's deadlock tuning (a drone counts as blocked after 3
+/// rounds below 0.2 m/s: drones jostle past each other on slack) by the one measured for
+/// plans that end at rest, recursively feasible or robust (2 rounds below 0.1 m/s): they
+/// cannot squeeze past, and waiting longer only jams (`docs/benchmarks.md`).
+pub fn detour_sooner(mpc: &mut skein_mpc::DmpcParams) {
+    mpc.deadlock_rounds = 2;
+    mpc.deadlock_speed_mps = 0.1;
+}
+
 /// The template with the benchmark's workspace, r_min, tolerance and deadline imposed.
 pub(crate) fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> FlightConfig {
     let mut cfg = template.clone();
