@@ -158,6 +158,9 @@ pub(crate) enum BenchCmd {
         /// Controller template.
         #[arg(long, default_value = BENCH_CONFIG)]
         config: PathBuf,
+        /// Fly the template recursively feasible, as `bench transitions --recursive-feasibility`.
+        #[arg(long)]
+        recursive_feasibility: bool,
     },
     /// Collision avoidance under delay and loss: the robust controller beside the synchronous
     /// one, every delay (constant and Gaussian, eq. 4.6) and loss, SITL flights judged on
@@ -344,8 +347,9 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
                 json.as_deref(),
             )
         }
-        BenchCmd::Scale { agents, seed, deadline, log_dir, json, config } => {
-            crate::bench_scale::scale(&config, &agents, (seed, deadline), log_dir.as_deref(), json.as_deref())
+        BenchCmd::Scale { agents, seed, deadline, log_dir, json, config, recursive_feasibility } => {
+            let template = (config.as_path(), recursive_feasibility);
+            crate::bench_scale::scale(template, &agents, (seed, deadline), log_dir.as_deref(), json.as_deref())
         }
         BenchCmd::Robustness {
             delays,

@@ -10,7 +10,7 @@ use crate::{shipped, write_json};
 
 /// Run the benchmark and print its table.
 pub(crate) fn scale(
-    config: &Path,
+    (config, recursive): (&Path, bool),
     agents: &[usize],
     (seed, deadline_s): (u64, f64),
     log_dir: Option<&Path>,
@@ -22,7 +22,14 @@ pub(crate) fn scale(
     if !(deadline_s.is_finite() && deadline_s > 0.0) {
         bail!("--deadline must be positive");
     }
-    let template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
+    let mut template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
+    let feasible = if recursive {
+        let line = skein_station::bench::recursively_feasible(&mut template.mpc);
+        template.mpc.validate().map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
+        format!("; {line}")
+    } else {
+        String::new()
+    };
     if let Some(dir) = log_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -35,8 +42,8 @@ pub(crate) fn scale(
         None => "no flight log (--log-dir DIR writes lean ones)".to_string(),
     };
     say!(
-        "random transitions at 100 drones per 6 x 6 x 3 m ({}), {deadline_s} s deadline, one SITL flight per size, \
-         {logged}",
+        "random transitions at 100 drones per 6 x 6 x 3 m ({}{feasible}), {deadline_s} s deadline, one SITL flight \
+         per size, {logged}",
         config.display()
     );
     let bar = indicatif::ProgressBar::new_spinner();
@@ -57,7 +64,13 @@ pub(crate) fn scale(
     }
     if let Some(path) = json {
         let keyed: BTreeMap<String, &ScaleResult> = results.iter().map(|(n, r)| (n.to_string(), r)).collect();
-        write_json(path, &serde_json::json!({ "benchmark": "scale", "seed": seed, "agents": keyed }))?;
+        let json = serde_json::json!({
+            "benchmark": "scale",
+            "seed": seed,
+            "recursive_feasibility": template.mpc.recursive_feasibility,
+            "agents": keyed,
+        });
+        write_json(path, &json)?;
         say!("results written to {}", path.display());
     }
     Ok(())

@@ -28,22 +28,14 @@ pub(crate) fn transitions(
     json: Option<&Path>,
 ) -> Result<()> {
     let mut template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
-    if recursive {
-        let mpc = &mut template.mpc;
-        mpc.recursive_feasibility = true;
-        mpc.n_ctrl = mpc.horizon_steps + mpc.degree;
-        // Without slack to squeeze past, a blocked drone should detour sooner (N = 30: 36 %
-        // instead of 4 %).
-        skein_station::bench::detour_sooner(mpc);
-        mpc.validate().map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
-    }
+    let feasible = if recursive {
+        let line = skein_station::bench::recursively_feasible(&mut template.mpc);
+        template.mpc.validate().map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
+        Some(format!("; {line}"))
+    } else {
+        None
+    };
     let mpc = &template.mpc;
-    let feasible = mpc.recursive_feasibility.then(|| {
-        format!(
-            "; recursively feasible plans (ending at rest; detour after {} rounds below {} m/s)",
-            mpc.deadlock_rounds, mpc.deadlock_speed_mps
-        )
-    });
     let [x, y, z] = spec.room_m;
     let r_min = spec.r_min_m.unwrap_or(template.mpc.r_min_m);
     say!(
