@@ -29,8 +29,8 @@ pub(crate) fn transitions(
 ) -> Result<()> {
     let mut template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
     let feasible = if recursive {
-        let line = skein_station::bench::recursively_feasible(&mut template.mpc);
-        template.mpc.validate().map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
+        let line = skein_station::bench::recursively_feasible(&mut template.mpc)
+            .map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
         Some(format!("; {line}"))
     } else {
         None

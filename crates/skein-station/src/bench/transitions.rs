@@ -228,15 +228,17 @@ pub fn detour_sooner(mpc: &mut skein_mpc::DmpcParams) {
 
 /// The template flown recursively feasible (`--recursive-feasibility` of the transition and
 /// scale benchmarks): `[mpc] recursive_feasibility`, spans one round long
-/// (`n_ctrl = horizon_steps + degree`) and [`detour_sooner`]. Returns a line saying so.
-pub fn recursively_feasible(mpc: &mut skein_mpc::DmpcParams) -> String {
+/// (`n_ctrl = horizon_steps + degree`) and [`detour_sooner`], validated. Returns a line
+/// saying so.
+pub fn recursively_feasible(mpc: &mut skein_mpc::DmpcParams) -> Result<String, skein_mpc::ParamError> {
     mpc.recursive_feasibility = true;
     mpc.n_ctrl = mpc.horizon_steps + mpc.degree;
     detour_sooner(mpc);
-    format!(
+    mpc.validate()?;
+    Ok(format!(
         "recursively feasible plans (ending at rest; detour after {} rounds below {} m/s)",
         mpc.deadlock_rounds, mpc.deadlock_speed_mps
-    )
+    ))
 }
 
 /// The template with the benchmark's workspace, r_min, tolerance and deadline imposed.
