@@ -21,22 +21,35 @@
 //! trajectory rather than on the midpoint, and we keep the whole `r_plan + obstacle_m` on
 //! our side, so the same convex-hull argument holds with the neighbour's plan fixed.
 
-use skein_spline::{SplineError, bezier_map};
+use skein_spline::{BezierWindow, MAX_DEGREE, SplineError};
 use skein_types::{DroneId, Vec3, ellipsoidal_distance};
 
 use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon, separation::box_distance};
 
-/// One linear collision row: `sum_l e[l] (w . P_l) + slack >= rhs`.
+/// One linear collision row: `sum_l e_l (w . P_l) + slack >= rhs`.
 #[derive(Debug, Clone)]
 pub(crate) struct CollisionRow {
-    /// Bezier extraction coefficients over our control points (a row of a span's `E`).
-    pub e: Vec<f64>,
+    /// Our first control point the row depends on.
+    pub first: usize,
+    /// Bezier extraction coefficients `e_l` of control points `first..=first + p` (a row of
+    /// a piece's extraction map, where it is non-zero).
+    pub e: [f64; MAX_DEGREE + 1],
     /// Scaled plane normal `diag(1, 1, 1/z_scale) n`.
     pub w: Vec3,
     /// `r_plan / 2 + w . M_m`, `M_m` the matching Bezier point of the midpoint.
     pub rhs: f64,
     /// True for pieces starting within `slack_near_s`: they share the near-term slack.
     pub near: bool,
+}
+
+impl CollisionRow {
+    /// Coefficient `e_l` of our control point `l`.
+    pub fn coef(&self, l: usize) -> f64 {
+        match l.checked_sub(self.first) {
+            Some(r) if r <= MAX_DEGREE => self.e[r],
+            _ => 0.0,
+        }
+    }
 }
 
 /// The constraints against one neighbour in conflict.
@@ -52,6 +65,10 @@ pub(crate) struct Conflict {
 
 /// Samples per round step for the dense conflict check.
 const CHECK_SAMPLES_PER_STEP: usize = 10;
+/// The coarse pass of the check takes every `COARSE_STRIDE`-th sample (it divides
+/// [`CHECK_SAMPLES_PER_STEP`]), so every sample is at most `COARSE_REACH` samples from one.
+const COARSE_STRIDE: usize = 5;
+const COARSE_REACH: f64 = 2.0;
 
 /// A trajectory known over the horizon, as a function of local time `s` from the round.
 #[derive(Debug, Clone, Copy)]
@@ -74,13 +91,28 @@ impl Track<'_> {
     /// plan's final velocity: a neighbour still moving when its horizon ends is assumed to
     /// keep moving, not to stop dead.
     pub fn position(&self, s: f64) -> Vec3 {
+        self.position_from(s, &mut { usize::MAX })
+    }
+
+    /// [`Self::position`] with a piece hint: faster along ascending times (a grid).
+    pub fn position_from(&self, s: f64, hint: &mut usize) -> Vec3 {
         match self {
             Track::Plan { plan, offset_s, end: (end_pos, end_vel) } => {
                 let local = s + offset_s;
                 let end = plan.duration_s();
-                if local > end { end_pos + end_vel * (local - end) } else { plan.position_local(local) }
+                if local > end { end_pos + end_vel * (local - end) } else { plan.position_local_from(local, hint) }
             }
             Track::ConstVel { pos_world, vel_world } => pos_world + vel_world * s,
+        }
+    }
+
+    /// An upper bound on the speed (ellipsoid-scaled metric, m/s) over the whole track.
+    pub(crate) fn speed_bound(&self, z_scale: f64) -> f64 {
+        match self {
+            // Before its start a plan holds; past its end it goes on at its end velocity,
+            // which lies in the velocity hull too.
+            Track::Plan { plan, .. } => plan.speed_bound(z_scale),
+            Track::ConstVel { vel_world, .. } => ellipsoidal_distance(vel_world, z_scale),
         }
     }
 
@@ -126,9 +158,10 @@ pub(crate) fn conflicts(
     // Our previous plan on the grid, evaluated once for every neighbour that needs it.
     let mut own: Option<Vec<Vec3>> = None;
     let mut own_box = None;
+    let mut own_speed = None;
     // Bezier extraction maps by piece: neighbours' plans share breakpoints (they start on
     // rounds), so most pieces repeat from one neighbour to the next.
-    let mut maps: Vec<((u64, u64), nalgebra::DMatrix<f64>)> = Vec::new();
+    let mut maps: Vec<((u64, u64), BezierWindow)> = Vec::new();
     for nb in neighbours.iter().filter(|nb| nb.id != me) {
         let theirs = Track::of_plan(nb.plan, t_ns);
         let obstacle = nb.plan.intent().and_then(|i| i.obstacle_m).map(|m| m.max(0.0));
@@ -142,23 +175,25 @@ pub(crate) fn conflicts(
         if box_distance(*own_box, theirs.bounds(t_end), p.z_scale) >= r_detect {
             continue;
         }
-        let own = own.get_or_insert_with(|| grid.iter().map(|&s| own_prev.position(s)).collect());
-        let inv_z2 = 1.0 / (p.z_scale * p.z_scale);
-        let predicted_min_m = grid
-            .iter()
-            .zip(own.iter())
-            .map(|(&s, o)| {
-                let d = o - theirs.position(s);
-                d.x * d.x + d.y * d.y + d.z * d.z * inv_z2
-            })
-            .fold(f64::INFINITY, f64::min)
-            .sqrt();
+        let own = own.get_or_insert_with(|| {
+            let mut hint = 0;
+            grid.iter().map(|&s| own_prev.position_from(s, &mut hint)).collect()
+        });
+        // A coarse pass first: every grid sample lies within COARSE_REACH samples of a
+        // coarse one, and the distance changes at most as fast as the two speeds together.
+        let own_speed = *own_speed.get_or_insert_with(|| own_prev.speed_bound(p.z_scale));
+        let drift = (COARSE_REACH * t_end / n_grid as f64) * (own_speed + theirs.speed_bound(p.z_scale));
+        let coarse = grid_min(&theirs, &grid, own, COARSE_STRIDE, p.z_scale);
+        if coarse - drift > r_detect + 1e-9 {
+            continue;
+        }
+        let predicted_min_m = grid_min(&theirs, &grid, own, 1, p.z_scale);
         if predicted_min_m >= r_detect {
             continue;
         }
         let now = own[0] - theirs.position(0.0);
         let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
-        let mut rows = Vec::new();
+        let mut rows = Vec::with_capacity(cuts.len() * (p.degree + 1));
         // Cooperative: each keeps half of r_plan from the midpoint. Obstacle: we keep it all.
         let r_need = p.r_plan_m() + extra;
         let half = if obstacle.is_some() { r_need } else { 0.5 * r_need };
@@ -173,10 +208,11 @@ pub(crate) fn conflicts(
             let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
             let key = (c[0].to_bits(), c[1].to_bits());
             let e = match maps.iter().position(|(k, _)| *k == key) {
-                Some(i) => &maps[i].1,
+                Some(i) => maps[i].1,
                 None => {
-                    maps.push((key, bezier_map(&h.knots, c[0], c[1])?));
-                    &maps[maps.len() - 1].1
+                    let e = h.bezier.window(&h.knots, c[0], c[1])?;
+                    maps.push((key, e));
+                    e
                 }
             };
             let mid = match obstacle {
@@ -192,11 +228,33 @@ pub(crate) fn conflicts(
             let first = usize::from(q > 0 && last_w == Some(w));
             last_w = Some(w);
             let near = c[0] < p.slack_near_s - 1e-9;
-            rows.extend((first..=p.degree).map(|m| CollisionRow { e: row(e, m), w, rhs: half + mid[m], near }));
+            rows.extend((first..=p.degree).map(|m| CollisionRow {
+                first: e.first,
+                e: e.e[m],
+                w,
+                rhs: half + mid[m],
+                near,
+            }));
         }
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }
     Ok(out)
+}
+
+/// Smallest ellipsoidal distance between `theirs` and our samples `own` over every
+/// `stride`-th point of `grid` (the last one included when `stride` divides the grid).
+fn grid_min(theirs: &Track<'_>, grid: &[f64], own: &[Vec3], stride: usize, z_scale: f64) -> f64 {
+    let inv_z2 = 1.0 / (z_scale * z_scale);
+    let mut hint = 0;
+    grid.iter()
+        .zip(own)
+        .step_by(stride)
+        .map(|(&s, o)| {
+            let d = o - theirs.position_from(s, &mut hint);
+            d.x * d.x + d.y * d.y + d.z * d.z * inv_z2
+        })
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
 }
 
 /// The separation (world frame, from them to us) whose direction gives a piece its plane
@@ -300,10 +358,6 @@ fn anchor_range(p: &DmpcParams, w: Vec3, half: f64) -> (f64, f64) {
     if lo <= hi { (lo, hi) } else { (f64::NEG_INFINITY, f64::INFINITY) }
 }
 
-fn row(e: &nalgebra::DMatrix<f64>, m: usize) -> Vec<f64> {
-    e.row(m).iter().copied().collect()
-}
-
 /// Unit normal (scaled space) along the current separation `d_world` (from them to us),
 /// turned about +z by the right-hand-rule angle. Antisymmetric: the neighbour gets `-n`.
 ///
@@ -338,7 +392,7 @@ mod tests {
     use super::*;
     use crate::{DmpcController, StepInput};
     use skein_spline::{Knots, Spline3};
-    use skein_types::State;
+    use skein_types::{State, s_to_ns};
 
     /// A plan moving at constant velocity: control points at the Greville abscissae.
     fn line(t0_ns: u64, p0: Vec3, v: Vec3) -> Plan {
@@ -357,6 +411,44 @@ mod tests {
         // Along +x the shrunk box is [-1.97, 1.97]: the anchor keeps 0.125 m inside it.
         let (lo, hi) = anchor_range(&p, Vec3::x(), 0.125);
         assert!((lo + 1.845).abs() < 1e-12 && (hi - 1.845).abs() < 1e-12, "{lo} {hi}");
+    }
+
+    #[test]
+    fn the_coarse_pass_never_overestimates_the_grid_minimum() {
+        // The skip is safe if the coarse minimum less the drift bound is a lower bound of
+        // the full grid's: random plans (fast, slow, offset, braking) against each other.
+        let p = DmpcParams::default();
+        let k = Knots::clamped_uniform(p.degree, p.n_ctrl, p.horizon_s()).unwrap();
+        let mut seed = 7_u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let t_end = p.horizon_s();
+        let n_grid = CHECK_SAMPLES_PER_STEP * p.horizon_steps;
+        let grid: Vec<f64> = (0..=n_grid).map(|i| t_end * i as f64 / n_grid as f64).collect();
+        let mut skips = 0;
+        for case in 0..400 {
+            let mut plan = || {
+                let c0 = Vec3::new(rnd(), rnd(), 1.0 + 0.5 * rnd());
+                if case % 7 == 0 {
+                    return Plan::brake(0, c0, Vec3::new(rnd(), rnd(), rnd()) * 2.0, Vec3::repeat(4.0));
+                }
+                let ctrl = (0..p.n_ctrl).map(|_| c0 + Vec3::new(rnd(), rnd(), rnd()) * 0.6).collect();
+                Plan::from_spline(s_to_ns(0.2 * (case % 3) as f64), Spline3::new(k.clone(), ctrl).unwrap()).unwrap()
+            };
+            let (a, b) = (plan(), plan());
+            let t_ns = s_to_ns(0.4);
+            let (own, theirs) = (Track::of_plan(&a, t_ns), Track::of_plan(&b, t_ns));
+            let own_grid: Vec<Vec3> = grid.iter().map(|&s| own.position(s)).collect();
+            let speeds = own.speed_bound(p.z_scale) + theirs.speed_bound(p.z_scale);
+            let drift = COARSE_REACH * t_end / n_grid as f64 * speeds;
+            let coarse = grid_min(&theirs, &grid, &own_grid, COARSE_STRIDE, p.z_scale);
+            let fine = grid_min(&theirs, &grid, &own_grid, 1, p.z_scale);
+            assert!(coarse - drift <= fine + 1e-12, "case {case}: {coarse} - {drift} > {fine}");
+            skips += usize::from(coarse - drift > 0.5);
+        }
+        assert!(skips > 40, "the coarse pass decides some cases: {skips}");
     }
 
     #[test]

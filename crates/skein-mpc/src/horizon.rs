@@ -1,7 +1,7 @@
 //! Matrices of the horizon that do not change from round to round.
 
 use nalgebra::DMatrix;
-use skein_spline::{Knots, SplineError, bernstein, derivative_map, gram};
+use skein_spline::{BezierExtractor, Knots, SplineError, bernstein, derivative_map, gram};
 
 use crate::DmpcParams;
 
@@ -35,6 +35,8 @@ pub(crate) struct Horizon {
     pub vel_reach: Vec<f64>,
     /// Inverse Bernstein collocation at `u_m = m / p`: samples -> Bezier points.
     pub colloc_inv: DMatrix<f64>,
+    /// Bezier extraction of a piece of our plan (collision rows).
+    pub bezier: BezierExtractor,
 }
 
 impl Horizon {
@@ -81,6 +83,7 @@ impl Horizon {
             pos_reach,
             vel_reach,
             colloc_inv,
+            bezier: BezierExtractor::new(deg)?,
         })
     }
 

@@ -385,8 +385,14 @@ impl Plan {
 
     /// Position at local time `s` (s); cheaper than a full sample.
     pub fn position_local(&self, s: f64) -> Vec3 {
+        self.position_local_from(s, &mut { usize::MAX })
+    }
+
+    /// [`Self::position_local`] with a piece hint (see [`Spline3::eval_from`]): faster along
+    /// ascending times.
+    pub fn position_local_from(&self, s: f64, hint: &mut usize) -> Vec3 {
         match &self.traj {
-            Trajectory::Spline { pos, .. } => pos.eval(s.max(0.0)),
+            Trajectory::Spline { pos, .. } => pos.eval_from(s.max(0.0), hint),
             Trajectory::Brake { .. } => self.sample_local(s).pos_world,
         }
     }

@@ -83,9 +83,10 @@ struct Builder {
 }
 
 impl Builder {
-    fn new(n_var: usize) -> Self {
-        let (h, q, a) = (vec![0.0; n_var * n_var], vec![0.0; n_var], Vec::with_capacity(64 * n_var));
-        Self { n_var, h, q, a, b: vec![] }
+    /// A builder for `n_var` variables and at most `max_rows` rows (space reserved once).
+    fn new(n_var: usize, max_rows: usize) -> Self {
+        let (h, q, a) = (vec![0.0; n_var * n_var], vec![0.0; n_var], Vec::with_capacity(max_rows * n_var));
+        Self { n_var, h, q, a, b: Vec::with_capacity(max_rows) }
     }
 
     /// Add `v` to `H[i, j]` and `H[j, i]` (`i <= j`: the upper-triangle entry).
@@ -153,7 +154,9 @@ pub(crate) fn solve(
     // Variables: free control points, near slacks, far slacks, workspace slack.
     let wall = 3 * nf + 2 * nc;
     let var = |d: usize, l: usize| d * nf + (l - 2);
-    let mut bld = Builder::new(wall + 1);
+    // Per axis at most a pair of rows per acceleration, velocity and position control point.
+    let max_rows = 18 * h.n + wall + 1 + conflicts.iter().map(|c| c.rows.len()).sum::<usize>();
+    let mut bld = Builder::new(wall + 1, max_rows);
     let mut fixed = [[0.0; 2]; 3];
     for d in 0..3 {
         fixed[d] = [x0.pos_world[d], x0.pos_world[d] + h.p1_gain * x0.vel_world[d]];
@@ -172,16 +175,17 @@ pub(crate) fn solve(
         for row in &conflict.rows {
             let s = if row.near { 3 * nf + c } else { 3 * nf + nc + c };
             // sum_l e_l (w . P_l) + s >= rhs  <=>  -sum_free ... - s <= fixed part - rhs
-            let fixed_part: f64 = (0..3).map(|d| row.w[d] * (row.e[0] * fixed[d][0] + row.e[1] * fixed[d][1])).sum();
-            let coefs: Vec<(usize, f64)> = (0..3)
-                .flat_map(|d| (2..h.n).map(move |l| (d, l)))
-                .map(|(d, l)| (var(d, l), -row.e[l] * row.w[d]))
-                .filter(|&(_, v)| v.abs() > 1e-12)
-                .collect();
-            if coefs.is_empty() {
+            let fixed_part: f64 =
+                (0..3).map(|d| row.w[d] * (row.coef(0) * fixed[d][0] + row.coef(1) * fixed[d][1])).sum();
+            let window = row.first.max(2)..(row.first + p.degree + 1).min(h.n);
+            let coefs = (0..3)
+                .flat_map(|d| window.clone().map(move |l| (d, l)))
+                .map(|(d, l)| (var(d, l), -row.coef(l) * row.w[d]))
+                .filter(|&(_, v)| v.abs() > 1e-12);
+            if coefs.clone().next().is_none() {
                 continue; // fixed by the current state: nothing the plan can change
             }
-            bld.row(coefs.into_iter().chain([(s, -1.0)]), fixed_part - row.rhs);
+            bld.row(coefs.chain([(s, -1.0)]), fixed_part - row.rhs);
         }
     }
     let qp = bld.into_dense();

@@ -22,12 +22,19 @@ fn givens(a: f64, b: f64) -> Option<(f64, f64, f64)> {
 
 impl Factor {
     /// Factor `h` (`n x n`, symmetric); `None` unless it is positive definite.
+    ///
+    /// Zeros left of each row's first nonzero (its envelope) stay zero in `L` and in
+    /// `L^-1`, and both loops skip them: a block-diagonal `H` (the MPC's three axes and
+    /// diagonal slacks) factors in the time of its blocks.
     pub(crate) fn new(h: &[f64], n: usize) -> Option<Self> {
+        // first[i]: the first nonzero column of row i (at most i).
+        let first: Vec<usize> = (0..n).map(|i| (0..i).find(|&k| h[i * n + k] != 0.0).unwrap_or(i)).collect();
         // Cholesky H = L L' (lower, row-major).
         let mut l = vec![0.0; n * n];
         for i in 0..n {
-            for k in 0..=i {
-                let s: f64 = h[i * n + k] - (0..k).map(|m| l[i * n + m] * l[k * n + m]).sum::<f64>();
+            for k in first[i]..=i {
+                let from = first[i].max(first[k]);
+                let s: f64 = h[i * n + k] - (from..k).map(|m| l[i * n + m] * l[k * n + m]).sum::<f64>();
                 if i == k {
                     if !(s > 0.0 && s.is_finite()) {
                         return None;
@@ -39,15 +46,24 @@ impl Factor {
             }
         }
         // J = L^-T, so J[i][c] = (L^-1)[c][i]: column c of L^-1 (by forward substitution on
-        // L y = e_c, nonzero from row c on) is row c of J.
+        // L y = e_c, nonzero from row c on) is row c of J. Row i of L starts at first[i], so
+        // y[i] is zero where first[i] lies past every nonzero of y so far.
         let mut j = vec![0.0; n * n];
         let mut y = vec![0.0; n];
         for c in 0..n {
             y.fill(0.0);
+            let mut last_nonzero = c;
             for i in c..n {
+                let from = first[i].max(c);
+                if i > c && from > last_nonzero {
+                    continue;
+                }
                 let rhs = if i == c { 1.0 } else { 0.0 };
-                let s: f64 = l[i * n + c..i * n + i].iter().zip(&y[c..i]).map(|(a, b)| a * b).sum();
+                let s: f64 = l[i * n + from..i * n + i].iter().zip(&y[from..i]).map(|(a, b)| a * b).sum();
                 y[i] = (rhs - s) / l[i * n + i];
+                if y[i] != 0.0 {
+                    last_nonzero = i;
+                }
             }
             for (i, yi) in y.iter().enumerate().skip(c) {
                 j[i * n + c] = *yi;

@@ -180,18 +180,16 @@ impl<'a> Solver<'a> {
         let (mut jg, mut x) = (vec![0.0; n], vec![0.0; n]);
         f.jt_times_into(&qp.g, -1.0, &mut jg);
         f.j_tail_times_into(&jg, 0, &mut x);
-        let (mut start, mut nz) = (Vec::with_capacity(qp.m() + 1), Vec::new());
+        let nnz = qp.a.iter().filter(|v| **v != 0.0).count();
+        let (mut start, mut nz) = (Vec::with_capacity(qp.m() + 1), Vec::with_capacity(nnz));
+        let mut inv_norm = Vec::with_capacity(qp.m());
         start.push(0);
         for i in 0..qp.m() {
             nz.extend(qp.row(i).iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(j, v)| (j, *v)));
+            let norm = nz[start[i]..].iter().map(|(_, v)| v * v).sum::<f64>().sqrt();
+            inv_norm.push(if norm > 0.0 { 1.0 / norm } else { 0.0 });
             start.push(nz.len());
         }
-        let inv_norm = (0..qp.m())
-            .map(|i| {
-                let norm = dot(qp.row(i), qp.row(i)).sqrt();
-                if norm > 0.0 { 1.0 / norm } else { 0.0 }
-            })
-            .collect();
         Ok(Self {
             qp,
             settings,
@@ -200,8 +198,8 @@ impl<'a> Solver<'a> {
             inv_norm,
             start,
             nz,
-            active: Vec::new(),
-            u: Vec::new(),
+            active: Vec::with_capacity(n),
+            u: Vec::with_capacity(n),
             iterations: 0,
             d: vec![0.0; n],
             z: vec![0.0; n],

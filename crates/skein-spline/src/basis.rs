@@ -216,45 +216,6 @@ pub fn gram(knots: &Knots) -> DMatrix<f64> {
     g
 }
 
-/// Bezier extraction on `[a, b]`: a `(p + 1) x n` matrix `E` such that the curve restricted to
-/// `[a, b]` has Bezier control points `P E^T` (row `m` of `E` gives Bezier point `m`).
-///
-/// `[a, b]` must lie inside one knot span, where the curve is a single polynomial. The map is
-/// exact: the polynomial is sampled at `p + 1` points and the Bernstein collocation inverted.
-/// By the convex-hull property the curve on `[a, b]` lies in the hull of these points.
-pub fn bezier_map(knots: &Knots, a: f64, b: f64) -> Result<DMatrix<f64>, SplineError> {
-    let p = knots.degree();
-    if !(a.is_finite() && b.is_finite() && b > a) {
-        return Err(SplineError::InvalidArgument(format!("interval [{a}, {b}] is empty")));
-    }
-    let mid = 0.5 * (a + b);
-    let mu = knots.span(mid);
-    let k = knots.as_slice();
-    let tol = 1e-12 * (1.0 + knots.t_end().abs());
-    if a < k[mu] - tol || b > k[mu + 1] + tol {
-        return Err(SplineError::InvalidArgument(format!(
-            "interval [{a}, {b}] crosses a knot of span [{}, {}]",
-            k[mu],
-            k[mu + 1]
-        )));
-    }
-    let mut samples = DMatrix::zeros(p + 1, knots.n_ctrl());
-    let mut colloc = DMatrix::zeros(p + 1, p + 1);
-    for m in 0..=p {
-        let u = if p == 0 { 0.5 } else { m as f64 / p as f64 };
-        let t = a + u * (b - a);
-        for (r, v) in knots.nonzero_basis(mu, t).into_iter().enumerate() {
-            samples[(m, mu - p + r)] = v;
-        }
-        for j in 0..=p {
-            colloc[(m, j)] = bernstein(p, j, u);
-        }
-    }
-    let inv =
-        colloc.try_inverse().ok_or_else(|| SplineError::InvalidArgument("singular Bernstein collocation".into()))?;
-    Ok(inv * samples)
-}
-
 /// Bernstein polynomial `b_{j,p}(u) = C(p, j) u^j (1 - u)^(p - j)`.
 pub fn bernstein(p: usize, j: usize, u: f64) -> f64 {
     binomial(p, j) * u.powi(j as i32) * (1.0 - u).powi((p - j) as i32)
@@ -367,26 +328,5 @@ mod tests {
             // Integral of the partition of unity is the domain length.
             assert!((g.sum() - k.t_end()).abs() < 1e-12);
         }
-    }
-
-    #[test]
-    fn bezier_map_reproduces_the_curve_and_bounds_it() {
-        let k = knots();
-        let ctrl = [0.3, -1.2, 2.0, 0.7, 1.5];
-        for (a, b) in [(0.0, 0.5), (0.1, 0.35), (0.5, 1.0), (0.62, 0.9)] {
-            let e = bezier_map(&k, a, b).unwrap();
-            let bez: Vec<f64> = (0..4).map(|m| (0..5).map(|l| e[(m, l)] * ctrl[l]).sum()).collect();
-            let (lo, hi) = bez.iter().fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
-            for i in 0..=50 {
-                let u = i as f64 / 50.0;
-                let t = a + u * (b - a);
-                let from_bez: f64 = (0..4).map(|j| bernstein(3, j, u) * bez[j]).sum();
-                let direct = eval(&k, &ctrl, t);
-                assert!((from_bez - direct).abs() < 1e-12);
-                assert!(direct >= lo - 1e-12 && direct <= hi + 1e-12);
-            }
-        }
-        assert!(bezier_map(&k, 0.4, 0.6).is_err());
-        assert!(bezier_map(&k, 0.6, 0.6).is_err());
     }
 }

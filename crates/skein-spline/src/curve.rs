@@ -2,7 +2,7 @@
 
 use nalgebra::Vector3;
 
-use crate::{Knots, MAX_DEGREE, SplineError, derivative_map};
+use crate::{Knots, MAX_DEGREE, SplineError};
 
 /// A B-spline curve with 3-D control points, e.g. a position trajectory in the world frame.
 ///
@@ -49,6 +49,14 @@ impl Spline3 {
 
     /// Point on the curve at `t` (clamped to the domain): its polynomial piece by Horner.
     pub fn eval(&self, t: f64) -> Vector3<f64> {
+        // No hint: a binary search for the piece.
+        self.eval_from(t, &mut { usize::MAX })
+    }
+
+    /// [`Self::eval`], bit for bit, with its piece looked for from `hint` on (and `hint` set to
+    /// it) when `t` lies at or past the hinted piece's start: along ascending times (a
+    /// sampling grid) the span search walks on from the previous piece. Any `hint` is valid.
+    pub fn eval_from(&self, t: f64, hint: &mut usize) -> Vector3<f64> {
         // A clamped curve starts and ends exactly on its end control points.
         let (Some(first), Some(last)) = (self.ctrl.first(), self.ctrl.last()) else { return Vector3::zeros() };
         if t <= self.knots.t_start() {
@@ -57,17 +65,35 @@ impl Spline3 {
         if t >= self.knots.t_end() {
             return *last;
         }
-        let i = self.pieces.partition_point(|pc| pc.t0 <= t).saturating_sub(1);
+        let mut i = *hint;
+        if i < self.pieces.len() && self.pieces[i].t0 <= t {
+            while i + 1 < self.pieces.len() && self.pieces[i + 1].t0 <= t {
+                i += 1;
+            }
+        } else {
+            i = self.pieces.partition_point(|pc| pc.t0 <= t).saturating_sub(1);
+        }
+        *hint = i;
         let pc = &self.pieces[i];
         let s = t - pc.t0;
         pc.coef[..=self.knots.degree()].iter().rev().fold(Vector3::zeros(), |acc, c| acc * s + c)
     }
 
-    /// The derivative curve (degree `p - 1`).
+    /// The derivative curve (degree `p - 1`): control points
+    /// `c_i (P_{i+1} - P_i)`, `c_i = p / (k_{i+p+1} - k_{i+1})` (the columns of
+    /// [`crate::derivative_map`]).
     pub fn derivative(&self) -> Result<Self, SplineError> {
-        let m = derivative_map(&self.knots, 1)?;
-        let n = self.ctrl.len();
-        let ctrl = (0..n - 1).map(|c| (0..n).fold(Vector3::zeros(), |acc, l| acc + self.ctrl[l] * m[(l, c)])).collect();
+        let (p, k) = (self.knots.degree(), self.knots.as_slice());
+        let ctrl = self
+            .ctrl
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let dk = k[i + p + 1] - k[i + 1];
+                let c = if dk > 0.0 { p as f64 / dk } else { 0.0 };
+                w[0] * -c + w[1] * c
+            })
+            .collect();
         Self::new(self.knots.derivative()?, ctrl)
     }
 }
@@ -152,6 +178,34 @@ mod tests {
                     assert!((fast - reference).norm() < 1e-12, "p {p} t {t}: {fast:?} vs {reference:?}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn eval_from_a_hint_gives_eval_bit_for_bit_in_any_order() {
+        let knots = Knots::new(5, [vec![0.0; 6], vec![0.2, 0.2, 0.9], vec![1.6; 6]].concat()).unwrap();
+        let ctrl: Vec<_> = (0..9).map(|i| Vector3::new((i as f64).cos(), 0.3 * i as f64, (i * i) as f64)).collect();
+        let s = Spline3::new(knots, ctrl).unwrap();
+        let ascending: Vec<f64> = (-10..=170).map(|j| j as f64 * 0.01).collect();
+        let mixed = [0.5, 0.1, 1.59, 0.2, 0.2, -1.0, 3.0, 0.95, 0.0, 1.6];
+        for ts in [&ascending[..], &mixed[..]] {
+            let mut hint = 0;
+            let many: Vec<_> = ts.iter().map(|&t| s.eval_from(t, &mut hint)).collect();
+            let one: Vec<_> = ts.iter().map(|&t| s.eval(t)).collect();
+            assert_eq!(many, one);
+        }
+    }
+
+    #[test]
+    fn the_derivative_matches_the_derivative_map() {
+        let k = Knots::new(4, [vec![0.0; 5], vec![0.5, 0.5], vec![2.0; 5]].concat()).unwrap();
+        let ctrl: Vec<_> = (0..7).map(|i| Vector3::new(i as f64, (i as f64).sin(), -0.5 * (i * i) as f64)).collect();
+        let s = Spline3::new(k.clone(), ctrl.clone()).unwrap();
+        let m = crate::derivative_map(&k, 1).unwrap();
+        let d = s.derivative().unwrap();
+        for (c, got) in d.ctrl().iter().enumerate() {
+            let want = (0..7).fold(Vector3::zeros(), |acc, l| acc + ctrl[l] * m[(l, c)]);
+            assert_eq!(*got, want);
         }
     }
 

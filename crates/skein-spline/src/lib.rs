@@ -6,10 +6,12 @@
 //! `n x (n - r)` ([`derivative_map`]).
 
 mod basis;
+mod bezier;
 mod curve;
 mod quadrature;
 
-pub use basis::{Knots, MAX_DEGREE, bernstein, bezier_map, derivative_map, gram};
+pub use basis::{Knots, MAX_DEGREE, bernstein, derivative_map, gram};
+pub use bezier::{BezierExtractor, BezierWindow, bezier_map};
 pub use curve::Spline3;
 pub use quadrature::gauss_legendre;
 
