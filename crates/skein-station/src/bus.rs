@@ -46,8 +46,12 @@ pub struct WireStats {
     pub bad: u64,
 }
 
-/// A queued message: due round, its [`Stamp`], sender, receiver, payload.
+/// A queued message: due round, its [`Stamp`], sender, receiver ([`EVERYONE`] on a
+/// broadcast bus), payload.
 type Queued<M> = (u64, Stamp, usize, usize, Arc<M>);
+
+/// The receiver of a message that every other drone receives alike.
+const EVERYONE: usize = usize::MAX;
 
 /// When a message was sent: `(round, sequence number)`; the larger is the newer.
 type Stamp = (u64, u64);
@@ -56,27 +60,64 @@ type Stamp = (u64, u64);
 type Held<M> = Option<(Stamp, Arc<M>)>;
 
 /// Delayed, lossy, deterministic all-to-all bus carrying `M` (plans; assignment claims).
+///
+/// Without loss and jitter every receiver gets a sender's message in the same round, so
+/// then the bus keeps one slot per sender instead of one per pair: N messages a round
+/// instead of N^2, for the same deliveries.
 #[derive(Debug)]
 pub struct Bus<M = Plan> {
     cfg: BusConfig,
     seed: u64,
     seq: u64,
+    n: usize,
     pending: VecDeque<Queued<M>>,
+    /// Per receiver, per sender (lossy or jittered bus).
     latest: Vec<Vec<Held<M>>>,
+    /// Per sender, what every other drone holds (broadcast bus).
+    shared: Vec<Held<M>>,
     stats: BusStats,
 }
 
 impl<M> Bus<M> {
     /// Bus for `n` drones.
     pub fn new(n: usize, cfg: BusConfig, seed: u64) -> Self {
-        let latest = (0..n).map(|_| (0..n).map(|_| None).collect()).collect();
-        Self { cfg, seed, seq: 0, pending: VecDeque::new(), latest, stats: BusStats::default() }
+        let broadcast = cfg.drop_prob <= 0.0 && cfg.delay_std_rounds <= 0.0;
+        let held = |k: usize| (0..k).map(|_| None).collect::<Vec<_>>();
+        let (latest, shared) =
+            if broadcast { (Vec::new(), held(n)) } else { ((0..n).map(|_| held(n)).collect(), Vec::new()) };
+        Self { cfg, seed, seq: 0, n, pending: VecDeque::new(), latest, shared, stats: BusStats::default() }
+    }
+
+    fn broadcast(&self) -> bool {
+        self.latest.is_empty()
+    }
+
+    /// What `to` holds from `from`.
+    fn held(&self, to: usize, from: usize) -> Option<&(Stamp, Arc<M>)> {
+        if to == from || to >= self.n {
+            return None;
+        }
+        let slot = if self.broadcast() { self.shared.get(from) } else { self.latest[to].get(from) };
+        slot.and_then(|m| m.as_ref())
+    }
+
+    /// Queue a message, in order of due rounds.
+    fn queue(&mut self, m: Queued<M>) {
+        let at = self.pending.partition_point(|q| q.0 <= m.0);
+        self.pending.insert(at, m);
     }
 
     /// Send `from`'s message of round `round` to every other drone.
     pub fn publish(&mut self, round: u64, from: usize, plan: Arc<M>) {
         self.seq += 1;
-        for to in 0..self.latest.len() {
+        let stamp = (round, self.seq);
+        if self.broadcast() {
+            self.stats.sent += self.n.saturating_sub(1) as u64;
+            let due = due_round(&self.cfg, self.seed, round, from, EVERYONE);
+            self.queue((due, stamp, from, EVERYONE, plan));
+            return;
+        }
+        for to in 0..self.n {
             if to == from {
                 continue;
             }
@@ -86,17 +127,23 @@ impl<M> Bus<M> {
                 continue;
             }
             let due = due_round(&self.cfg, self.seed, round, from, to);
-            let at = self.pending.partition_point(|m| m.0 <= due);
-            self.pending.insert(at, (due, (round, self.seq), from, to, plan.clone()));
+            self.queue((due, stamp, from, to, plan.clone()));
         }
     }
 
     /// Put `from`'s message in every other inbox now, bypassing delay and loss (initial state).
     pub fn seed(&mut self, from: usize, plan: Arc<M>) {
         self.seq += 1;
+        let held = Some(((0, self.seq), plan));
+        if self.broadcast() {
+            if let Some(slot) = self.shared.get_mut(from) {
+                *slot = held;
+            }
+            return;
+        }
         for (to, inbox) in self.latest.iter_mut().enumerate() {
             if to != from {
-                inbox[from] = Some(((0, self.seq), plan.clone()));
+                inbox[from] = held.clone();
             }
         }
     }
@@ -106,41 +153,33 @@ impl<M> Bus<M> {
     pub fn advance(&mut self, round: u64) {
         while self.pending.front().is_some_and(|m| m.0 <= round) {
             if let Some((_, stamp, from, to, plan)) = self.pending.pop_front() {
-                let slot = &mut self.latest[to][from];
+                let (slot, count) = match to {
+                    EVERYONE => (&mut self.shared[from], self.n.saturating_sub(1) as u64),
+                    _ => (&mut self.latest[to][from], 1),
+                };
                 if slot.as_ref().is_none_or(|(held, _)| *held <= stamp) {
                     *slot = Some((stamp, plan));
                 }
-                self.stats.delivered += 1;
+                self.stats.delivered += count;
             }
         }
     }
 
     /// The latest message received by `to` from each other drone.
     pub fn inbox(&self, to: usize) -> Vec<(DroneId, Arc<M>)> {
-        self.latest[to]
-            .iter()
-            .enumerate()
-            .filter_map(|(from, p)| p.as_ref().map(|(_, p)| (DroneId(from as u32), p.clone())))
-            .collect()
+        (0..self.n).filter_map(|j| self.held(to, j).map(|(_, m)| (DroneId(j as u32), m.clone()))).collect()
     }
 
     /// The latest message received by `to` from each of `from` (ascending sender indices).
     pub fn inbox_from(&self, to: usize, from: &[usize]) -> Vec<(DroneId, Arc<M>)> {
-        let held = &self.latest[to];
-        from.iter()
-            .filter_map(|&j| held.get(j).and_then(|m| m.as_ref()).map(|(_, m)| (DroneId(j as u32), m.clone())))
-            .collect()
+        from.iter().filter_map(|&j| self.held(to, j).map(|(_, m)| (DroneId(j as u32), m.clone()))).collect()
     }
 
     /// What every other drone holds from `from`, when the bus neither delays nor loses
     /// messages (then they all hold the same): the message its next drone holds.
     pub fn held_from(&self, from: usize) -> Option<&M> {
-        let n = self.latest.len();
-        let to = (from + 1) % n.max(1);
-        if to == from {
-            return None;
-        }
-        self.latest.get(to)?.get(from)?.as_ref().map(|(_, m)| m.as_ref())
+        let to = (from + 1) % self.n.max(1);
+        self.held(to, from).map(|(_, m)| m.as_ref())
     }
 
     /// Counters so far.
@@ -150,7 +189,7 @@ impl<M> Bus<M> {
 
     /// The latest message received by `to` from each other drone, by sender index.
     pub fn latest(&self, to: usize) -> impl Iterator<Item = (usize, &M)> {
-        self.latest[to].iter().enumerate().filter_map(|(from, m)| m.as_ref().map(|(_, m)| (from, m.as_ref())))
+        (0..self.n).filter_map(move |from| self.held(to, from).map(|(_, m)| (from, m.as_ref())))
     }
 }
 
@@ -308,7 +347,13 @@ mod tests {
 
     #[test]
     fn the_lazy_bus_delivers_what_the_bus_delivers() {
-        let cfg = BusConfig { delay_rounds: 2, drop_prob: 0.4, ..BusConfig::default() };
+        // Lossy (a slot per pair), and lossless (one broadcast slot per sender).
+        for drop_prob in [0.4, 0.0] {
+            lazy_matches(BusConfig { delay_rounds: 2, drop_prob, ..BusConfig::default() });
+        }
+    }
+
+    fn lazy_matches(cfg: BusConfig) {
         let (mut bus, mut lazy) = (Bus::<u64>::new(5, cfg, 9), LazyBus::<u64>::new(5, cfg, 9));
         for round in 0..200 {
             bus.advance(round);
@@ -325,6 +370,8 @@ mod tests {
             }
         }
         assert_eq!(bus.stats().sent, lazy.stats().sent);
+        bus.advance(1000);
+        assert_eq!(bus.stats().delivered + bus.stats().dropped, bus.stats().sent, "every message arrives or is lost");
     }
 
     #[test]
