@@ -5,7 +5,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use skein_mpc::{DmpcController, DmpcParams, Neighbour, Plan, SolverKind, StepInput};
 use skein_types::{DroneId, State, Vec3, s_to_ns};
 
@@ -53,17 +53,21 @@ fn bench(c: &mut Criterion) {
         let (ctrls, plans, states) = swarm_at(rounds, kind);
         let nbs: Vec<Neighbour> =
             plans.iter().enumerate().map(|(i, plan)| Neighbour { id: DroneId(i as u32), plan }).collect();
+        // Each step starts from the same controller state: the copy is made outside the timing.
+        let fresh = || ctrls[0].clone();
         g.bench_function(format!("{name}/poster_10_drones_with_conflicts"), |b| {
-            b.iter(|| {
-                let mut ctrl = ctrls[0].clone();
-                ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &nbs }).unwrap()
-            })
+            b.iter_batched_ref(
+                fresh,
+                |ctrl| ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &nbs }).unwrap(),
+                BatchSize::SmallInput,
+            )
         });
         g.bench_function(format!("{name}/poster_no_neighbours"), |b| {
-            b.iter(|| {
-                let mut ctrl = ctrls[0].clone();
-                ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &[] }).unwrap()
-            })
+            b.iter_batched_ref(
+                fresh,
+                |ctrl| ctrl.step(&StepInput { t_ns: t, measured: states[0], neighbours: &[] }).unwrap(),
+                BatchSize::SmallInput,
+            )
         });
     }
     g.finish();

@@ -70,8 +70,9 @@ impl DenseQp {
         if self.h.len() != n * n || self.g.len() != n || self.a.len() != self.m() * n {
             return Err(QpError::Dimension);
         }
+        // `A` is checked as its nonzeros are counted (`Solver::new`).
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !(finite(&self.h) && finite(&self.g) && finite(&self.a) && finite(&self.b)) {
+        if !(finite(&self.h) && finite(&self.g) && finite(&self.b)) {
             return Err(QpError::NonFinite);
         }
         Ok(())
@@ -175,12 +176,19 @@ struct Solver<'a> {
 impl<'a> Solver<'a> {
     fn new(qp: &'a DenseQp, settings: &'a Settings) -> Result<Self, QpError> {
         let n = qp.n;
+        let (mut nnz, mut finite) = (0, true);
+        for v in &qp.a {
+            nnz += usize::from(*v != 0.0);
+            finite &= v.is_finite();
+        }
+        if !finite {
+            return Err(QpError::NonFinite);
+        }
         let f = Factor::new(&qp.h, n).ok_or(QpError::NotConvex)?;
         // x = -H^-1 g = -J J' g.
         let (mut jg, mut x) = (vec![0.0; n], vec![0.0; n]);
         f.jt_times_into(&qp.g, -1.0, &mut jg);
         f.j_tail_times_into(&jg, 0, &mut x);
-        let nnz = qp.a.iter().filter(|v| **v != 0.0).count();
         let (mut start, mut nz) = (Vec::with_capacity(qp.m() + 1), Vec::with_capacity(nnz));
         let mut inv_norm = Vec::with_capacity(qp.m());
         start.push(0);
