@@ -6,8 +6,9 @@
 //! 1`, and shares its committed plan with every outstanding proposal, stamped with round `k`.
 //! Its QP avoids each neighbour's newest plan, and all of them when that is not enough.
 //! In round `k + L` it commits the proposal of round `k` only if, for every neighbour `j`:
-//! - it has heard `j` in a message sent in round `k` or later, or `j` cannot come near
-//!   whatever it may have done since it was last heard (a reach bound); and
+//! - it has heard `j` in a message sent in round `k` or later (`k - 1` or later if `j` has
+//!   the larger id), or `j` cannot come near whatever it may have done since it was last
+//!   heard (a reach bound); and
 //! - the proposal keeps the pair radius (`r_min + margin / 2`) at every instant, for ever,
 //!   from `j`'s committed plan in that message and from each of `j`'s proposals made before round `k` (and in
 //!   round `k` itself when `j` has the smaller id: ties go to the smaller id).
@@ -253,7 +254,10 @@ impl RobustDmpc {
                         return Err(Rejection::Conflict);
                     }
                 }
-                (Some(q), _) if q.sent_round >= made => {
+                // A message sent in round s holds every proposal made up to round s: one of
+                // round `made - 1` holds all we need from a neighbour with the larger id,
+                // whose proposal of round `made` is its own to check against ours.
+                (Some(q), _) if q.sent_round >= made || (q.sent_round + 1 == made && nb.id > me) => {
                     let before = |(k, _): &&(u64, Plan)| *k < made || (*k == made && nb.id < me);
                     if !clear(nb.plan) || !q.pending.iter().filter(before).all(|(_, plan)| clear(plan)) {
                         return Err(Rejection::Conflict);
@@ -430,7 +434,12 @@ mod tests {
     }
 
     fn drone(robust: RobustParams) -> RobustDmpc {
-        let mut c = RobustDmpc::new(DroneId(0), DmpcParams::default(), Vec3::new(1.5, 0.0, 1.0), robust).unwrap();
+        drone_with_id(0, robust)
+    }
+
+    /// A drone of id `id` (the neighbour of [`fly`] is drone 1).
+    fn drone_with_id(id: u32, robust: RobustParams) -> RobustDmpc {
+        let mut c = RobustDmpc::new(DroneId(id), DmpcParams::default(), Vec3::new(1.5, 0.0, 1.0), robust).unwrap();
         c.seed(hold(Vec3::new(-1.5, 0.0, 1.0)));
         c
     }
@@ -454,14 +463,23 @@ mod tests {
 
     #[test]
     fn a_near_neighbour_not_heard_since_the_proposal_blocks_its_commit() {
-        // Heard once, in round 0, 1 m away: the proposal of round 0 was checked against that
-        // message and commits; every later one could meet what it may have done since.
-        let mut c = drone(PARAMS);
+        // Heard once, in round 0, 1 m away, by drone 2: its proposal of round 0 was checked
+        // against that message and commits; every later one could meet what the neighbour
+        // may have proposed since.
+        let mut c = drone_with_id(2, PARAMS);
         fly(&mut c, 12, |_| heard(Vec3::new(-0.5, 1.0, 1.0), 0));
         let s = c.stats();
         assert_eq!(s.committed, 1, "{s:?}");
         assert!(s.unheard >= 2, "{s:?}");
         assert_eq!(c.plan().unwrap().t0_ns, PARAMS.lead_rounds() * H_NS, "the proposal of round 0");
+        // Drone 0 needs one round less: the neighbour's proposal of round 1 (the larger id)
+        // is the neighbour's to check against drone 0's of round 1, and the message of
+        // round 0 held every earlier one.
+        let mut c = drone_with_id(0, PARAMS);
+        fly(&mut c, 12, |_| heard(Vec3::new(-0.5, 1.0, 1.0), 0));
+        let s = c.stats();
+        assert_eq!(s.committed, 2, "{s:?}");
+        assert_eq!(c.plan().unwrap().t0_ns, (PARAMS.lead_rounds() + 1) * H_NS, "the proposal of round 1");
         // Heard every round: it holds still, out of the way, and every proposal commits.
         let mut c = drone(PARAMS);
         fly(&mut c, 12, |round| heard(Vec3::new(-0.5, 1.0, 1.0), round.saturating_sub(2)));
