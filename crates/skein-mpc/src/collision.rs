@@ -65,10 +65,12 @@ pub(crate) struct Conflict {
 
 /// Samples per round step for the dense conflict check.
 const CHECK_SAMPLES_PER_STEP: usize = 10;
-/// The coarse pass of the check takes every `COARSE_STRIDE`-th sample (it divides
-/// [`CHECK_SAMPLES_PER_STEP`]), so every sample is at most `COARSE_REACH` samples from one.
+/// The coarse pass of the check takes every `COARSE_STRIDE`-th sample (the last one too: it
+/// divides [`CHECK_SAMPLES_PER_STEP`]).
 const COARSE_STRIDE: usize = 5;
-const COARSE_REACH: f64 = 2.0;
+const _: () = assert!(CHECK_SAMPLES_PER_STEP % COARSE_STRIDE == 0);
+/// Every sample is at most this many samples from a coarse one.
+const COARSE_REACH: f64 = (COARSE_STRIDE / 2) as f64;
 
 /// A trajectory known over the horizon, as a function of local time `s` from the round.
 #[derive(Debug, Clone, Copy)]
@@ -179,12 +181,8 @@ pub(crate) fn conflicts(
             let mut hint = 0;
             grid.iter().map(|&s| own_prev.position_from(s, &mut hint)).collect()
         });
-        // A coarse pass first: every grid sample lies within COARSE_REACH samples of a
-        // coarse one, and the distance changes at most as fast as the two speeds together.
         let own_speed = *own_speed.get_or_insert_with(|| own_prev.speed_bound(p.z_scale));
-        let drift = (COARSE_REACH * t_end / n_grid as f64) * (own_speed + theirs.speed_bound(p.z_scale));
-        let coarse = grid_min(&theirs, &grid, own, COARSE_STRIDE, p.z_scale);
-        if coarse - drift > r_detect + 1e-9 {
+        if coarse_lower_bound(&theirs, &grid, own, own_speed, p.z_scale) > r_detect + 1e-9 {
             continue;
         }
         let predicted_min_m = grid_min(&theirs, &grid, own, 1, p.z_scale);
@@ -239,6 +237,18 @@ pub(crate) fn conflicts(
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }
     Ok(out)
+}
+
+/// A lower bound of [`grid_min`] over the whole grid from its coarse pass: every sample lies
+/// within [`COARSE_REACH`] samples of a coarse one, and the distance changes at most as fast
+/// as the two tracks' speed bounds together (`own_speed` ours).
+fn coarse_lower_bound(theirs: &Track<'_>, grid: &[f64], own: &[Vec3], own_speed: f64, z_scale: f64) -> f64 {
+    let dt = match grid {
+        [a, b, ..] => b - a,
+        _ => 0.0,
+    };
+    let drift = COARSE_REACH * dt * (own_speed + theirs.speed_bound(z_scale));
+    grid_min(theirs, grid, own, COARSE_STRIDE, z_scale) - drift
 }
 
 /// Smallest ellipsoidal distance between `theirs` and our samples `own` over every
@@ -441,12 +451,10 @@ mod tests {
             let t_ns = s_to_ns(0.4);
             let (own, theirs) = (Track::of_plan(&a, t_ns), Track::of_plan(&b, t_ns));
             let own_grid: Vec<Vec3> = grid.iter().map(|&s| own.position(s)).collect();
-            let speeds = own.speed_bound(p.z_scale) + theirs.speed_bound(p.z_scale);
-            let drift = COARSE_REACH * t_end / n_grid as f64 * speeds;
-            let coarse = grid_min(&theirs, &grid, &own_grid, COARSE_STRIDE, p.z_scale);
+            let bound = coarse_lower_bound(&theirs, &grid, &own_grid, own.speed_bound(p.z_scale), p.z_scale);
             let fine = grid_min(&theirs, &grid, &own_grid, 1, p.z_scale);
-            assert!(coarse - drift <= fine + 1e-12, "case {case}: {coarse} - {drift} > {fine}");
-            skips += usize::from(coarse - drift > 0.5);
+            assert!(bound <= fine + 1e-12, "case {case}: {bound} > {fine}");
+            skips += usize::from(bound > 0.5);
         }
         assert!(skips > 40, "the coarse pass decides some cases: {skips}");
     }
