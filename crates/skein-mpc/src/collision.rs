@@ -68,7 +68,7 @@ const CHECK_SAMPLES_PER_STEP: usize = 10;
 /// The coarse pass of the check takes every `COARSE_STRIDE`-th sample (the last one too: it
 /// divides [`CHECK_SAMPLES_PER_STEP`]).
 const COARSE_STRIDE: usize = 5;
-const _: () = assert!(CHECK_SAMPLES_PER_STEP % COARSE_STRIDE == 0);
+const _: () = assert!(CHECK_SAMPLES_PER_STEP.is_multiple_of(COARSE_STRIDE));
 /// Every sample is at most this many samples from a coarse one.
 const COARSE_REACH: f64 = (COARSE_STRIDE / 2) as f64;
 
