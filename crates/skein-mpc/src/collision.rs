@@ -21,7 +21,7 @@
 //! trajectory rather than on the midpoint, and we keep the whole `r_plan + obstacle_m` on
 //! our side, so the same convex-hull argument holds with the neighbour's plan fixed.
 
-use skein_spline::{BezierWindow, MAX_DEGREE, SplineError};
+use skein_spline::{BezierRow, BezierWindow, SplineError};
 use skein_types::{DroneId, Vec3, ellipsoidal_distance};
 
 use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon, separation::box_distance};
@@ -29,27 +29,14 @@ use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon, separation::box_dista
 /// One linear collision row: `sum_l e_l (w . P_l) + slack >= rhs`.
 #[derive(Debug, Clone)]
 pub(crate) struct CollisionRow {
-    /// Our first control point the row depends on.
-    pub first: usize,
-    /// Bezier extraction coefficients `e_l` of control points `first..=first + p` (a row of
-    /// a piece's extraction map, where it is non-zero).
-    pub e: [f64; MAX_DEGREE + 1],
+    /// Bezier extraction coefficients `e_l` over our control points (a row of a piece's map).
+    pub e: BezierRow,
     /// Scaled plane normal `diag(1, 1, 1/z_scale) n`.
     pub w: Vec3,
     /// `r_plan / 2 + w . M_m`, `M_m` the matching Bezier point of the midpoint.
     pub rhs: f64,
     /// True for pieces starting within `slack_near_s`: they share the near-term slack.
     pub near: bool,
-}
-
-impl CollisionRow {
-    /// Coefficient `e_l` of our control point `l`.
-    pub fn coef(&self, l: usize) -> f64 {
-        match l.checked_sub(self.first) {
-            Some(r) if r <= MAX_DEGREE => self.e[r],
-            _ => 0.0,
-        }
-    }
 }
 
 /// The constraints against one neighbour in conflict.
@@ -226,13 +213,7 @@ pub(crate) fn conflicts(
             let first = usize::from(q > 0 && last_w == Some(w));
             last_w = Some(w);
             let near = c[0] < p.slack_near_s - 1e-9;
-            rows.extend((first..=p.degree).map(|m| CollisionRow {
-                first: e.first,
-                e: e.e[m],
-                w,
-                rhs: half + mid[m],
-                near,
-            }));
+            rows.extend((first..=p.degree).map(|m| CollisionRow { e: e.row(m), w, rhs: half + mid[m], near }));
         }
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }

@@ -176,11 +176,11 @@ pub(crate) fn solve(
             let s = if row.near { 3 * nf + c } else { 3 * nf + nc + c };
             // sum_l e_l (w . P_l) + s >= rhs  <=>  -sum_free ... - s <= fixed part - rhs
             let fixed_part: f64 =
-                (0..3).map(|d| row.w[d] * (row.coef(0) * fixed[d][0] + row.coef(1) * fixed[d][1])).sum();
-            let window = row.first.max(2)..(row.first + p.degree + 1).min(h.n);
+                (0..3).map(|d| row.w[d] * (row.e.coef(0) * fixed[d][0] + row.e.coef(1) * fixed[d][1])).sum();
+            let window = row.e.first.max(2)..(row.e.first + p.degree + 1).min(h.n);
             let coefs = (0..3)
                 .flat_map(|d| window.clone().map(move |l| (d, l)))
-                .map(|(d, l)| (var(d, l), -row.coef(l) * row.w[d]))
+                .map(|(d, l)| (var(d, l), -row.e.coef(l) * row.w[d]))
                 .filter(|&(_, v)| v.abs() > 1e-12);
             if coefs.clone().next().is_none() {
                 continue; // fixed by the current state: nothing the plan can change

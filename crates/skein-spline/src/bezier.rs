@@ -24,13 +24,35 @@ pub struct BezierWindow {
     pub e: [[f64; MAX_DEGREE + 1]; MAX_DEGREE + 1],
 }
 
-impl BezierWindow {
-    /// Coefficient of control point `l` in Bezier point `m` (zero outside the window).
-    pub fn coef(&self, m: usize, l: usize) -> f64 {
+/// One Bezier point of a piece as a combination of control points:
+/// `sum_r e[r] P_{first + r}`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BezierRow {
+    /// Index of the first control point it depends on.
+    pub first: usize,
+    /// Coefficients, `p + 1` used.
+    pub e: [f64; MAX_DEGREE + 1],
+}
+
+impl BezierRow {
+    /// Coefficient of control point `l` (zero outside the window).
+    pub fn coef(&self, l: usize) -> f64 {
         match l.checked_sub(self.first) {
-            Some(r) if r <= MAX_DEGREE => self.e[m][r],
+            Some(r) if r <= MAX_DEGREE => self.e[r],
             _ => 0.0,
         }
+    }
+}
+
+impl BezierWindow {
+    /// Bezier point `m`.
+    pub fn row(&self, m: usize) -> BezierRow {
+        BezierRow { first: self.first, e: self.e[m] }
+    }
+
+    /// Coefficient of control point `l` in Bezier point `m` (zero outside the window).
+    pub fn coef(&self, m: usize, l: usize) -> f64 {
+        self.row(m).coef(l)
     }
 }
 

@@ -11,7 +11,7 @@ mod curve;
 mod quadrature;
 
 pub use basis::{Knots, MAX_DEGREE, bernstein, derivative_map, gram};
-pub use bezier::{BezierExtractor, BezierWindow, bezier_map};
+pub use bezier::{BezierExtractor, BezierRow, BezierWindow, bezier_map};
 pub use curve::Spline3;
 pub use quadrature::gauss_legendre;
 

@@ -94,7 +94,10 @@ pub(crate) fn robustness(a: &RobustnessArgs<'_>) -> Result<()> {
         spec.deadline_s,
         spec.threads
     );
-    say!("(random transitions flown robust: blocked drones detour after 2 rounds below 0.1 m/s, plans ending at rest)");
+    let (rounds, speed) = skein_station::bench::DETOUR_SOONER;
+    say!(
+        "(random transitions flown robust: blocked drones detour after {rounds} rounds below {speed} m/s, plans ending at rest)"
+    );
     let bar = indicatif::ProgressBar::new(flights);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} flights, {elapsed} elapsed, eta {eta}")

@@ -23,13 +23,7 @@ pub(crate) fn scale(
         bail!("--deadline must be positive");
     }
     let mut template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
-    let feasible = if recursive {
-        let line = skein_station::bench::recursively_feasible(&mut template.mpc)
-            .map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
-        format!("; {line}")
-    } else {
-        String::new()
-    };
+    let feasible = crate::bench_transitions::feasible_if(recursive, &mut template, config)?;
     if let Some(dir) = log_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

@@ -5,7 +5,10 @@
 use std::{collections::BTreeMap, path::Path};
 
 use anyhow::Result;
-use skein_station::bench::{SizeResult, TransitionSpec, run_transitions};
+use skein_station::{
+    bench::{SizeResult, TransitionSpec, run_transitions},
+    config::FlightConfig,
+};
 
 use crate::{shipped, write_json};
 
@@ -18,6 +21,17 @@ pub(crate) enum TransitionPreset {
     LuisVukosavljev,
 }
 
+/// `--recursive-feasibility` of the transition and scale benchmarks: make `template` (loaded
+/// from `config`) recursively feasible if `recursive`; the header's addition ("; ..." or "").
+pub(crate) fn feasible_if(recursive: bool, template: &mut FlightConfig, config: &Path) -> Result<String> {
+    if !recursive {
+        return Ok(String::new());
+    }
+    let line = skein_station::bench::recursively_feasible(&mut template.mpc)
+        .map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
+    Ok(format!("; {line}"))
+}
+
 /// Fly `spec` with the template at `config`, made recursively feasible if asked.
 pub(crate) fn transitions(
     (config, recursive): (&Path, bool),
@@ -28,13 +42,7 @@ pub(crate) fn transitions(
     json: Option<&Path>,
 ) -> Result<()> {
     let mut template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
-    let feasible = if recursive {
-        let line = skein_station::bench::recursively_feasible(&mut template.mpc)
-            .map_err(|e| anyhow::anyhow!("{}: mpc.{e}", config.display()))?;
-        Some(format!("; {line}"))
-    } else {
-        None
-    };
+    let feasible = feasible_if(recursive, &mut template, config)?;
     let mpc = &template.mpc;
     let [x, y, z] = spec.room_m;
     let r_min = spec.r_min_m.unwrap_or(template.mpc.r_min_m);
@@ -42,7 +50,7 @@ pub(crate) fn transitions(
         "room {x} x {y} x {z} m, r_min {r_min} m, {} s deadline, {} m arrival tolerance{}",
         spec.deadline_s,
         spec.goal_tol_m,
-        feasible.as_deref().unwrap_or("")
+        feasible
     );
     let bar = indicatif::ProgressBar::new((agents.len() * trials) as u64);
     bar.set_style(

@@ -222,9 +222,11 @@ pub(crate) fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
 /// plans that end at rest, recursively feasible or robust (2 rounds below 0.1 m/s): they
 /// cannot squeeze past, and waiting longer only jams (`docs/benchmarks.md`).
 pub fn detour_sooner(mpc: &mut skein_mpc::DmpcParams) {
-    mpc.deadlock_rounds = 2;
-    mpc.deadlock_speed_mps = 0.1;
+    (mpc.deadlock_rounds, mpc.deadlock_speed_mps) = DETOUR_SOONER;
 }
+
+/// [`detour_sooner`]'s setting: blocked after this many rounds below this speed (m/s).
+pub const DETOUR_SOONER: (u32, f64) = (2, 0.1);
 
 /// The template flown recursively feasible (`--recursive-feasibility` of the transition and
 /// scale benchmarks): `[mpc] recursive_feasibility`, spans one round long
