@@ -135,6 +135,9 @@ pub(crate) enum BenchCmd {
         /// 0.1 m/s): plans end at rest, no planned collision.
         #[arg(long)]
         recursive_feasibility: bool,
+        /// Deadline of each trial (s) [default: 20].
+        #[arg(long)]
+        deadline: Option<f64>,
     },
     /// Scale: random transitions from 10 to 1000 drones at the density of the 100-agent C++
     /// run (100 in 6 x 6 x 3 m), one flight per size: round compute, real-time factor,
@@ -328,8 +331,8 @@ pub(crate) enum BenchCmd {
 /// Run one benchmark.
 pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
-        BenchCmd::Transitions { preset, agents, trials, seed, json, config, recursive_feasibility } => {
-            let (spec, default_agents, default_trials) = match preset {
+        BenchCmd::Transitions { preset, agents, trials, seed, json, config, recursive_feasibility, deadline } => {
+            let (mut spec, default_agents, default_trials) = match preset {
                 crate::bench_transitions::TransitionPreset::LuisSchoellig => {
                     (TransitionSpec::default(), vec![4, 8, 12, 16, 20, 30], 20)
                 }
@@ -337,6 +340,12 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
                     (TransitionSpec::luis_vukosavljev(), vec![30], 50)
                 }
             };
+            if let Some(deadline_s) = deadline {
+                if !(deadline_s.is_finite() && deadline_s > 0.0) {
+                    bail!("--deadline must be positive");
+                }
+                spec.deadline_s = deadline_s;
+            }
             let agents = agents.unwrap_or(default_agents);
             crate::bench_transitions::transitions(
                 (&config, recursive_feasibility),

@@ -57,8 +57,7 @@ impl Scenario {
         let mut cfg = match self {
             Scenario::Fixed { cfg, .. } => cfg.clone(),
             Scenario::Transitions { template, agents, .. } => {
-                let clearance = template.mpc.margin_m;
-                let spec = TransitionSpec { deadline_s, start_clearance_m: clearance, ..TransitionSpec::default() };
+                let spec = TransitionSpec { deadline_s, ..TransitionSpec::default() };
                 let cfg = bench_config(template, &spec);
                 let drones = random_drones(&cfg, &spec, *agents, trial_seed(seed, *agents, 0))?;
                 cfg.with_drones(drones)?
@@ -272,21 +271,21 @@ mod tests {
     }
 
     #[test]
-    fn transitions_start_the_tracking_margin_outside_r_min_unlike_the_transition_benchmark() {
+    fn transitions_start_the_tracking_margin_outside_r_min_as_the_transition_benchmark() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/bench/transitions.toml");
         let template = FlightConfig::load_template(std::path::Path::new(path)).unwrap();
         let scenario = Scenario::Transitions { name: "t".into(), template: template.clone(), agents: 20 };
-        let (mut ours, mut theirs) = (f64::INFINITY, f64::INFINITY);
+        let mut ours = f64::INFINITY;
         for seed in 1..=10 {
             let cfg = scenario.flight(BusConfig::default(), Sharing::Robust, seed, 60.0).unwrap();
             ours = ours.min(closest_start(&cfg));
             let spec = TransitionSpec::default();
             let bench = bench_config(&template, &spec);
             let drones = random_drones(&bench, &spec, 20, trial_seed(seed, 20, 0)).unwrap();
-            theirs = theirs.min(closest_start(&bench.with_drones(drones).unwrap()));
+            let starts = |d: &[crate::config::DroneConfig]| d.iter().map(|d| d.start_world).collect::<Vec<_>>();
+            assert_eq!(starts(&cfg.drones), starts(&drones), "seed {seed}: the benchmark's first trial");
         }
         let p = &template.mpc;
         assert!(ours > p.r_plan_m(), "closest start {ours} (r_plan {})", p.r_plan_m());
-        assert!(theirs > p.r_min_m && theirs < p.r_plan_m(), "the benchmark's rule: {theirs}");
     }
 }

@@ -1,8 +1,9 @@
 //! `skein bench transitions`: Luis & Schoellig's random point-to-point benchmark (RA-L 2019).
 //!
 //! N drones get random starts and goals in a cube of side 1.5874 m (4 m^3, floor at 0.2 m),
-//! drawn by rejection sampling so that no two are closer than r_min under the downwash
-//! ellipsoid. A trial succeeds when every drone is within 0.01 m of its goal before 20 s,
+//! drawn by rejection sampling so that no two are closer than the planning radius r_min +
+//! margin under the downwash ellipsoid (theirs: r_min). A trial succeeds when every drone is
+//! within 0.01 m of its goal before the deadline (20 s unless asked otherwise),
 //! no pair came closer than r_min, and no drone left the cube; all judged on the SITL
 //! plant's ground truth at 500 Hz, not on the plans. [`TransitionSpec::luis_vukosavljev`] is
 //! the online setting of Luis, Vukosavljev & Schoellig (RA-L 2020) in the same terms.
@@ -36,10 +37,6 @@ pub struct TransitionSpec {
     pub deadline_s: f64,
     /// Arrival tolerance (m).
     pub goal_tol_m: f64,
-    /// Starts are drawn more than r_min plus this apart (m). 0 is Luis & Schoellig's rule;
-    /// the robustness benchmark asks for the tracking margin, as goals have: its controller
-    /// hovers for L rounds before the first commit, and a hover wobbles by millimetres.
-    pub start_clearance_m: f64,
 }
 
 impl Default for TransitionSpec {
@@ -51,7 +48,6 @@ impl Default for TransitionSpec {
             wall_clearance_m: 0.05,
             deadline_s: 20.0,
             goal_tol_m: 0.01,
-            start_clearance_m: 0.0,
         }
     }
 }
@@ -257,10 +253,10 @@ pub(crate) fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> Fl
     cfg
 }
 
-/// `n` drones with random starts and goals: starts pairwise more than r_min plus the spec's
-/// start clearance apart (the benchmark's rule: no clearance), goals more than the planning
-/// radius r_min + margin (closer goals could only be reached by giving up the margin that
-/// absorbs tracking error).
+/// `n` drones with random starts and goals, both pairwise more than the planning radius
+/// r_min + margin apart (Luis & Schoellig ask r_min only: a hover started inside the margin
+/// that absorbs tracking error wobbles into r_min, and closer goals could only be reached by
+/// giving up that margin).
 pub fn random_drones(
     cfg: &FlightConfig,
     spec: &TransitionSpec,
@@ -272,7 +268,7 @@ pub fn random_drones(
         cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m),
         cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m),
     );
-    let starts = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_min_m + spec.start_clearance_m.max(0.0))?;
+    let starts = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_plan_m())?;
     let goals = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_plan_m())?;
     Ok((0..n)
         .map(|i| DroneConfig {
@@ -320,4 +316,37 @@ fn mean_std(v: &[f64]) -> (Option<f64>, Option<f64>) {
     let mean = v.iter().sum::<f64>() / v.len() as f64;
     let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
     (Some(mean), Some(var.sqrt()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn starts_and_goals_keep_the_planning_radius_inside_the_clearance() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/bench/transitions.toml");
+        let template = FlightConfig::load_template(std::path::Path::new(path)).unwrap();
+        let spec = TransitionSpec::default();
+        let cfg = bench_config(&template, &spec);
+        let r_plan = cfg.mpc.r_plan_m();
+        let (lo, hi) = (
+            cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m),
+            cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m),
+        );
+        for trial in 0..5 {
+            let drones = random_drones(&cfg, &spec, 30, trial_seed(1, 30, trial)).unwrap();
+            for pick in [|d: &DroneConfig| d.start_world, |d: &DroneConfig| d.goal_world] {
+                let pts: Vec<Vec3> = drones.iter().map(pick).collect();
+                for (i, p) in pts.iter().enumerate() {
+                    assert!((0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]), "{p:?} outside");
+                    for q in &pts[i + 1..] {
+                        assert!(
+                            ellipsoidal_distance(&(p - q), cfg.mpc.z_scale) > r_plan,
+                            "{p:?} and {q:?} within r_plan"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
