@@ -217,14 +217,18 @@ fn bench_transitions_writes_its_json() {
         assert!(four.get(k).is_some(), "{k} missing in {v}");
     }
     assert!(four["qp"]["median_us"].as_f64().unwrap() > 0.0);
-    // The online setting of Luis, Vukosavljev & Schoellig: its room and r_min.
+    assert_eq!(v["setting"]["deadline_s"], 20.0, "{v}");
+    // The online setting of Luis, Vukosavljev & Schoellig: its room and r_min; another deadline.
     let args = ["bench", "transitions", "--preset", "luis-vukosavljev", "--agents", "4", "--trials", "1"];
-    let out = skein(&[&args[..], &["--json", path.to_str().unwrap()]].concat());
+    let out = skein(&[&args[..], &["--deadline", "12", "--json", path.to_str().unwrap()]].concat());
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("room 3 x 3 x 2 m, r_min 0.3 m"));
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("room 3 x 3 x 2 m, r_min 0.3 m, 12 s deadline"));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     assert_eq!(v["setting"]["room_m"], serde_json::json!([3.0, 3.0, 2.0]), "{v}");
     assert_eq!(v["setting"]["r_min_m"], 0.3);
+    assert_eq!(v["setting"]["deadline_s"], 12.0, "{v}");
+    let out = skein(&[&args[..], &["--deadline", "0"]].concat());
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--deadline must be positive"));
     assert_eq!(v["agents"]["4"]["trials"], 1);
 }
 
