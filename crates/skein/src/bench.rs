@@ -328,6 +328,14 @@ pub(crate) enum BenchCmd {
     },
 }
 
+/// `--deadline` of the benchmarks that take one: `deadline_s` if it is a positive time (s).
+pub(crate) fn positive_deadline(deadline_s: f64) -> Result<f64> {
+    if !(deadline_s.is_finite() && deadline_s > 0.0) {
+        bail!("--deadline must be positive");
+    }
+    Ok(deadline_s)
+}
+
 /// Run one benchmark.
 pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
@@ -341,10 +349,7 @@ pub(crate) fn run(cmd: BenchCmd) -> Result<()> {
                 }
             };
             if let Some(deadline_s) = deadline {
-                if !(deadline_s.is_finite() && deadline_s > 0.0) {
-                    bail!("--deadline must be positive");
-                }
-                spec.deadline_s = deadline_s;
+                spec.deadline_s = positive_deadline(deadline_s)?;
             }
             let agents = agents.unwrap_or(default_agents);
             crate::bench_transitions::transitions(

@@ -64,8 +64,9 @@ fn spec(a: &RobustnessArgs<'_>) -> Result<RobustnessSpec> {
         a.controllers,
         &[("robust", Sharing::Robust), ("synchronous", Sharing::Synchronous)],
     )?;
-    if a.seeds == 0 || !(a.deadline_s > 0.0 && a.deadline_s.is_finite()) {
-        bail!("--seeds must be at least 1 and --deadline positive");
+    crate::bench::positive_deadline(a.deadline_s)?;
+    if a.seeds == 0 {
+        bail!("--seeds must be at least 1");
     }
     if let Some(l) = a.losses.iter().find(|l| !(0.0..1.0).contains(*l)) {
         bail!("--loss: {l} is not a probability below 1");

@@ -19,9 +19,7 @@ pub(crate) fn scale(
     if agents.is_empty() || agents.contains(&0) {
         bail!("--agents must name positive swarm sizes");
     }
-    if !(deadline_s.is_finite() && deadline_s > 0.0) {
-        bail!("--deadline must be positive");
-    }
+    crate::bench::positive_deadline(deadline_s)?;
     let mut template = shipped::load_template(config).map_err(anyhow::Error::msg)?;
     let feasible = crate::bench_transitions::feasible_if(recursive, &mut template, config)?;
     if let Some(dir) = log_dir {

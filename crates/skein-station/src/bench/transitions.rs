@@ -139,8 +139,8 @@ pub enum BenchError {
     /// A flight failed to run.
     #[error(transparent)]
     Sim(#[from] SimError),
-    /// The cube cannot hold that many drones r_min apart.
-    #[error("could not place {0} drones r_min apart in the cube")]
+    /// The cube cannot hold that many drones r_plan (r_min + margin) apart.
+    #[error("could not place {0} drones r_min + margin apart in the cube")]
     Crowded(usize),
     /// Goals could not be given out.
     #[error("assignment: {0}")]
