@@ -2,7 +2,9 @@
 //!
 //! For each neighbour, our previous plan and the neighbour's latest shared plan are compared
 //! on a dense grid over the horizon. Only a neighbour predicted to come closer than
-//! `r_plan + detect_margin` gets constraints. The horizon is cut at every knot of the three
+//! [`DmpcParams::r_detect_at_m`] (`r_plan + detect_margin`; growing over the horizon with
+//! recursive feasibility, and then only on the pieces where it is that close) gets
+//! constraints. The horizon is cut at every knot of the three
 //! trajectories involved (our new plan, our previous plan, the neighbour's plan), so that on
 //! each piece all are single polynomials. On each piece the two drones are split by a plane
 //! that moves with the midpoint of their previous predictions, with normal `n` along their
@@ -51,7 +53,7 @@ pub(crate) struct Conflict {
 }
 
 /// Samples per round step for the dense conflict check.
-const CHECK_SAMPLES_PER_STEP: usize = 10;
+pub(crate) const CHECK_SAMPLES_PER_STEP: usize = 10;
 /// The coarse pass of the check takes every `COARSE_STRIDE`-th sample (the last one too: it
 /// divides [`CHECK_SAMPLES_PER_STEP`]).
 const COARSE_STRIDE: usize = 5;
@@ -140,7 +142,7 @@ pub(crate) fn conflicts(
     let t_end = p.horizon_s();
     let n_grid = CHECK_SAMPLES_PER_STEP * p.horizon_steps;
     let grid: Vec<f64> = (0..=n_grid).map(|i| t_end * i as f64 / n_grid as f64).collect();
-    let r_detect = p.r_plan_m() + p.detect_margin_m;
+    let r_detect = p.r_detect_m();
     // Relative positions change by at most 2 v_max T over the horizon.
     let reach = 2.0 * t_end * p.vel_max_mps.norm() * (1.0 / p.z_scale).max(1.0);
     let mut out = Vec::new();
@@ -173,7 +175,14 @@ pub(crate) fn conflicts(
             continue;
         }
         let predicted_min_m = grid_min(&theirs, &grid, own, 1, p.z_scale);
-        if predicted_min_m >= r_detect {
+        // Recursive feasibility: the radius grows over the horizon with how far plans can
+        // move in a round, and only the pieces with a sample inside it get rows.
+        let close = if p.recursive_feasibility && obstacle.is_none() {
+            close_samples(p, &theirs, &grid, own)
+        } else {
+            vec![predicted_min_m < r_detect; grid.len()]
+        };
+        if !close.contains(&true) {
             continue;
         }
         let now = own[0] - theirs.position(0.0);
@@ -186,6 +195,11 @@ pub(crate) fn conflicts(
         let mut last_w = None;
         for (q, c) in cuts.windows(2).enumerate() {
             sep = piece_separation(p, r_need, (c[0], c[1]), own_prev, &theirs, sep);
+            let on_piece = |(s, _): &(&f64, &bool)| **s >= c[0] - 1e-9 && **s <= c[1] + 1e-9;
+            if !grid.iter().zip(&close).filter(on_piece).any(|(_, &near)| near) {
+                last_w = None;
+                continue;
+            }
             let mut normal = separating_normal(p, r_need, (me, nb.id), sep);
             if p.recursive_feasibility && obstacle.is_none() {
                 normal = feasible_normal(h, p, r_need, (c[0], c[1]), (own_prev, &theirs), normal);
@@ -230,6 +244,16 @@ fn coarse_lower_bound(theirs: &Track<'_>, grid: &[f64], own: &[Vec3], own_speed:
     };
     let drift = COARSE_REACH * dt * (own_speed + theirs.speed_bound(z_scale));
     grid_min(theirs, grid, own, COARSE_STRIDE, z_scale) - drift
+}
+
+/// Per sample of `grid`: whether `theirs` comes closer to our sample there than the
+/// recursively feasible radius at that time ([`DmpcParams::r_detect_at_m`]).
+fn close_samples(p: &DmpcParams, theirs: &Track<'_>, grid: &[f64], own: &[Vec3]) -> Vec<bool> {
+    let mut hint = 0;
+    grid.iter()
+        .zip(own)
+        .map(|(&s, o)| ellipsoidal_distance(&(o - theirs.position_from(s, &mut hint)), p.z_scale) < p.r_detect_at_m(s))
+        .collect()
 }
 
 /// Smallest ellipsoidal distance between `theirs` and our samples `own` over every
@@ -457,6 +481,38 @@ mod tests {
         assert_eq!(c[0].rows.len(), 8);
         assert!(c[0].rows[..4].iter().all(|r| r.near) && c[0].rows[4..].iter().all(|r| !r.near));
         assert_ne!(c[0].rows[0].w, c[0].rows[4].w);
+    }
+
+    #[test]
+    fn recursively_feasible_radius_grows_over_the_horizon_and_rows_follow_it() {
+        // The transition benchmark's cube: r_plan 0.38 m, z scale 2, 1 m/s, 0.5 m/s^2 per round.
+        let rf = DmpcParams {
+            recursive_feasibility: true,
+            n_ctrl: 8,
+            r_min_m: 0.35,
+            margin_m: 0.03,
+            detect_margin_m: 0.35,
+            z_scale: 2.0,
+            vel_max_mps: Vec3::repeat(1.0),
+            ..DmpcParams::default()
+        };
+        // 0.38 + max(0.35, 1.5 * 0.5 * (1.0)^2 + 2 * 1.5 * 0.01) at the end; the floor early on.
+        assert!((rf.r_detect_m() - (0.38 + 0.75 + 0.03)).abs() < 1e-12, "{}", rf.r_detect_m());
+        assert!((rf.r_detect_at_m(0.0) - 0.73).abs() < 1e-12);
+        let h = Horizon::new(&rf).unwrap();
+        // Two drones at rest 1 m apart: beyond 0.73 m, within reach by the end of the horizon.
+        let own = Track::ConstVel { pos_world: Vec3::new(0.0, 0.0, 1.0), vel_world: Vec3::zeros() };
+        let other = line(0, Vec3::new(1.0, 0.0, 1.0), Vec3::zeros());
+        let nbs = [Neighbour { id: DroneId(1), plan: &other }];
+        let c = conflicts(&h, &rf, DroneId(0), 0, &own, &nbs).unwrap();
+        // Only the last span (0.8-1 s), where the radius passes 1 m, gets its 4 rows.
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].rows.len(), 4, "{:?}", c[0].rows.iter().map(|r| r.e.first).collect::<Vec<_>>());
+        assert!(c[0].rows.iter().all(|r| !r.near && r.e.first == h.n - 1 - rf.degree));
+        // Without recursive feasibility the radius stays r_plan + detect_margin: no conflict.
+        let plain = DmpcParams { recursive_feasibility: false, n_ctrl: 5, ..rf };
+        let h = Horizon::new(&plain).unwrap();
+        assert!(conflicts(&h, &plain, DroneId(0), 0, &own, &nbs).unwrap().is_empty());
     }
 
     #[test]

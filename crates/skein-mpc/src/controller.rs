@@ -11,7 +11,7 @@ use crate::{
     horizon::Horizon,
     neighbourhood::in_neighbourhood,
     plan::Intent,
-    qp::{self, QpStatus, Walls},
+    qp::{self, QpStatus, Softness},
 };
 
 /// A neighbour's latest plan as received over the bus.
@@ -205,12 +205,9 @@ impl DmpcController {
         let stuck = self.deadlock.stuck();
         let target =
             self.give_way.target(&self.params, t, (self.id, x0.pos_world), (self.goal_world, target), stuck, &near);
-        let mut sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Hard);
-        let mut qps: Vec<skein_qp::DenseQp> = sol.qp.take().into_iter().collect();
-        if sol.status == QpStatus::Infeasible {
-            sol = qp::solve(&self.horizon, &self.params, &x0, &target, &conflicts, Walls::Soft);
-            qps.extend(sol.qp.take());
-        }
+        // Recursive feasibility: the previous plan's accelerations bound the new plan's.
+        let acc_ref = (self.params.recursive_feasibility && !reset).then(|| self.horizon.acc_of(&own_prev));
+        let (sol, qps) = self.solve((&x0, acc_ref.as_ref()), &target, &conflicts);
         let max_slack_m = sol.slacks.iter().copied().fold(0.0, f64::max);
         let constraints = conflicts
             .iter()
@@ -244,6 +241,35 @@ impl DmpcController {
             reset,
             qps,
         })
+    }
+
+    /// Solve the round's QP, relaxing it step by step while it is infeasible: soft walls
+    /// after hard ones, and, for recursively feasible plans, which meet every collision row
+    /// unless the claim's premise fails (`docs/dmpc.md`), soft collision rows after hard ones
+    /// (the exact penalty gives the same plan when the hard QP is feasible). Returns the last
+    /// solution and every QP solved, when recorded.
+    fn solve(
+        &self,
+        start: (&State, Option<&[Vec<f64>; 3]>),
+        target: &Vec3,
+        conflicts: &[collision::Conflict],
+    ) -> (qp::QpSolution, Vec<skein_qp::DenseQp>) {
+        let tries: &[Softness] = if self.params.recursive_feasibility {
+            &[Softness::HARD, Softness::COLLISIONS, Softness::ALL]
+        } else {
+            &[Softness::COLLISIONS, Softness::ALL]
+        };
+        let mut qps = Vec::new();
+        let mut sol = qp::solve(&self.horizon, &self.params, start, target, conflicts, tries[0]);
+        qps.extend(sol.qp.take());
+        for &soft in &tries[1..] {
+            if sol.status != QpStatus::Infeasible {
+                break;
+            }
+            sol = qp::solve(&self.horizon, &self.params, start, target, conflicts, soft);
+            qps.extend(sol.qp.take());
+        }
+        (sol, qps)
     }
 
     /// Start from the previous plan while the drone tracks it; otherwise from the estimate.
@@ -339,9 +365,9 @@ mod tests {
                 _ => Track::ConstVel { pos_world: x0.pos_world, vel_world: x0.vel_world },
             };
             let conf = collision::conflicts(&c.horizon, &c.params, c.id, input.t_ns, &own, input.neighbours).unwrap();
-            let tuned = qp::solve(&c.horizon, &c.params, &x0, &c.goal_world, &conf, Walls::Soft);
+            let tuned = qp::solve(&c.horizon, &c.params, (&x0, None), &c.goal_world, &conf, Softness::ALL);
             let reference_params = DmpcParams { solver: SolverParams::reference(), ..c.params.clone() };
-            let reference = qp::solve(&c.horizon, &reference_params, &x0, &c.goal_world, &conf, Walls::Soft);
+            let reference = qp::solve(&c.horizon, &reference_params, (&x0, None), &c.goal_world, &conf, Softness::ALL);
             assert_eq!(reference.status, QpStatus::Solved);
             assert!(tuned.status.is_usable(), "tuned settings failed: {:?}", tuned.status);
             for d in 0..3 {

@@ -3,7 +3,9 @@
 use nalgebra::DMatrix;
 use skein_spline::{BezierExtractor, Knots, SplineError, bernstein, derivative_map, gram};
 
-use crate::DmpcParams;
+use skein_types::Vec3;
+
+use crate::{DmpcParams, collision::Track};
 
 /// Precomputed B-spline maps over one horizon `[0, T]` (local time, s).
 #[derive(Debug, Clone)]
@@ -37,6 +39,9 @@ pub(crate) struct Horizon {
     pub colloc_inv: DMatrix<f64>,
     /// Bezier extraction of a piece of our plan (collision rows).
     pub bezier: BezierExtractor,
+    /// Acceleration control points of the plan through given positions at the Greville
+    /// abscissae (`(n-2) x n`: `M_2^T B^-1`, `B` the collocation matrix there).
+    pub acc_of_samples: DMatrix<f64>,
 }
 
 impl Horizon {
@@ -62,6 +67,12 @@ impl Horizon {
             }
         }
         let Reach { greville, pos_reach, vel_reach } = reach(&knots, &m1, &m2)?;
+        // Schoenberg-Whitney: collocation at the Greville abscissae is never singular.
+        let colloc_greville = DMatrix::from_fn(n, n, |m, l| knots.basis(greville[m])[l]);
+        let acc_of_samples = m2.transpose()
+            * colloc_greville
+                .try_inverse()
+                .ok_or_else(|| SplineError::InvalidArgument("singular Greville collocation".into()))?;
         let c = m1.column(m1.ncols() - 1);
         let vel_end_outer = c * c.transpose();
         let deg = p.degree;
@@ -84,6 +95,18 @@ impl Horizon {
             vel_reach,
             colloc_inv,
             bezier: BezierExtractor::new(deg)?,
+            acc_of_samples,
+        })
+    }
+
+    /// Acceleration control points, per axis, of `track` over this horizon, exact when it is
+    /// a spline on this horizon's knots (a recursively feasible plan shifted by a round).
+    pub(crate) fn acc_of(&self, track: &Track<'_>) -> [Vec<f64>; 3] {
+        let samples: Vec<Vec3> = self.greville.iter().map(|&s| track.position(s)).collect();
+        std::array::from_fn(|d| {
+            (0..self.acc_of_samples.nrows())
+                .map(|j| (0..self.n).map(|m| self.acc_of_samples[(j, m)] * samples[m][d]).sum())
+                .collect()
         })
     }
 

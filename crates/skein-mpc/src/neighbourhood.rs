@@ -2,8 +2,8 @@
 //! going through the whole swarm.
 //!
 //! A round uses a neighbour's plan only if it can come near the drone's own over the
-//! horizon: the conflict check skips a neighbour whose track box lies `r_plan +
-//! detect_margin` (plus its obstacle extra) away, and the give-way rule looks at most
+//! horizon: the conflict check skips a neighbour whose track box lies
+//! [`DmpcParams::r_detect_m`] (plus its obstacle extra) away, and the give-way rule looks at most
 //! [`NEIGHBOURHOOD_MARGIN_M`] beyond that. [`crate::DmpcController::step`] drops every plan
 //! outside that neighbourhood itself, so a runtime may leave them out, for instance through
 //! a [`NeighbourGrid`], without changing a single plan: the cost of a drone's round then
@@ -31,7 +31,7 @@ pub fn reach_box(plan: &Plan, t_ns: u64, horizon_s: f64) -> (Vec3, Vec3) {
 /// The box distance (ellipsoidal metric, m) within which a neighbour sharing a plan with
 /// obstacle extra `extra_m` is in the neighbourhood.
 pub fn neighbourhood_radius_m(p: &DmpcParams, extra_m: f64) -> f64 {
-    p.r_plan_m() + p.detect_margin_m + extra_m.max(0.0) + NEIGHBOURHOOD_MARGIN_M
+    p.r_detect_m() + extra_m.max(0.0) + NEIGHBOURHOOD_MARGIN_M
 }
 
 /// Whether a neighbour's `plan` is in the neighbourhood of a drone whose own track lies in

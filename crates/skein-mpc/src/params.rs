@@ -97,6 +97,11 @@ pub struct DmpcParams {
     /// and each collision plane is one the previous plans already meet, so the previous plan,
     /// shifted by a round and held at its end, always meets every row (`docs/dmpc.md`).
     pub recursive_feasibility: bool,
+    /// Recursive feasibility: how far each acceleration control point of a new plan may lie
+    /// from the previous plan's, shifted by a round (m/s^2, per axis). It bounds how far a
+    /// plan moves in a round, so the conflict check's radius ([`Self::r_detect_m`]) provably
+    /// catches every pair whose new plans could come within r_plan (`docs/dmpc.md`).
+    pub acc_change_max_mps2: f64,
     /// Every plan ends at rest (its end velocity within 1e-6 m/s): set by the robust
     /// controller, whose plans must be safe to hold for ever; not settable from a config.
     #[serde(skip)]
@@ -225,6 +230,7 @@ impl Default for DmpcParams {
             solver: SolverParams::default(),
             robust: RobustConfig::default(),
             recursive_feasibility: false,
+            acc_change_max_mps2: 0.5,
             end_at_rest: false,
         }
     }
@@ -263,6 +269,36 @@ impl DmpcParams {
     /// Radius the constraints plan for: r_min + margin (m).
     pub fn r_plan_m(&self) -> f64 {
         self.r_min_m + self.margin_m
+    }
+
+    /// How much closer two drones' new plans can come than their previous ones by local time
+    /// `s` of the horizon, with recursive feasibility (m, ellipsoidal metric): each plan
+    /// starts from its previous one's state and its acceleration stays within
+    /// `acc_change_max_mps2` of it per axis, so by time s it has moved at most
+    /// `acc_change_max_mps2 s^2 / 2` per axis; twice that for the pair.
+    pub fn plan_change_m(&self, s: f64) -> f64 {
+        Vec3::new(1.0, 1.0, 1.0 / self.z_scale).norm() * self.acc_change_max_mps2 * s * s
+    }
+
+    /// The conflict check's radius at local time `s` of the horizon (m, ellipsoidal metric): a
+    /// neighbour whose predicted distance at a sample of the check's grid falls below it gets
+    /// constraints. `r_plan + detect_margin_m`; with recursive feasibility at least `r_plan +`
+    /// [`Self::plan_change_m`] at the end of the sample's half-interval, plus how much the
+    /// distance can dip between samples at both drones' speed bounds.
+    pub fn r_detect_at_m(&self, s: f64) -> f64 {
+        if !self.recursive_feasibility {
+            return self.r_plan_m() + self.detect_margin_m;
+        }
+        let half_sample_s = 0.5 * self.h_s / crate::collision::CHECK_SAMPLES_PER_STEP as f64;
+        let speed = self.vel_max_mps.component_mul(&Vec3::new(1.0, 1.0, 1.0 / self.z_scale)).norm();
+        let s = (s + half_sample_s).min(self.horizon_s());
+        self.r_plan_m() + self.detect_margin_m.max(self.plan_change_m(s) + 2.0 * speed * half_sample_s)
+    }
+
+    /// The conflict check's largest radius over the horizon (m): [`Self::r_detect_at_m`] at
+    /// its end.
+    pub fn r_detect_m(&self) -> f64 {
+        self.r_detect_at_m(self.horizon_s())
     }
 
     /// Check every parameter; the first problem found is returned.
@@ -307,6 +343,7 @@ impl DmpcParams {
         c.range("give_way_near_m", self.give_way_near_m, 0.0, 100.0);
         c.above("replan_pos_m", self.replan_pos_m, 0.0, 10.0);
         c.above("replan_vel_mps", self.replan_vel_mps, 0.0, 10.0);
+        c.above("acc_change_max_mps2", self.acc_change_max_mps2, 0.0, 50.0);
         let aligned = self.n_ctrl == self.horizon_steps + self.degree;
         let why = format!(
             "needs spans one round long: n_ctrl = horizon_steps + degree = {}, got {}",

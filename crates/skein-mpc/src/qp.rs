@@ -9,7 +9,7 @@
 //! and the collision rows (soft). The workspace box is hard, unless that makes the problem
 //! infeasible: a box on control points is stricter than one on the curve, and a drone pushed
 //! towards a wall by its neighbours can have a stoppable curve whose control points poke
-//! out. The controller then solves again with the workspace slack free ([`Walls::Soft`]).
+//! out. The controller then solves again with the workspace slack free ([`Softness::ALL`]).
 //!
 //! The QP goes to skein-qp's dense dual active-set solver ([`SolverKind::ActiveSet`], the
 //! default) or to clarabel ([`SolverKind::Clarabel`], the reference): the same problem, the
@@ -131,26 +131,39 @@ fn to_csc(n_rows: usize, cols: Vec<Vec<(usize, f64)>>) -> CscMatrix<f64> {
     CscMatrix::new(n_rows, cols.len(), colptr, rowval, nzval)
 }
 
-/// How the workspace box enters the QP.
+/// Which constraints of the QP a slack may relax.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Walls {
-    /// Hard: the workspace slack is pinned to zero.
-    Hard,
-    /// Soft: the slack is free, penalised like a collision slack.
-    Soft,
+pub(crate) struct Softness {
+    /// Collision rows share a near and a far slack per neighbour; hard otherwise (no slack
+    /// variables at all).
+    pub collisions: bool,
+    /// The workspace slack is free, penalised like a collision slack; pinned to zero otherwise.
+    pub walls: bool,
 }
 
-/// Build and solve the QP for initial state `x0` and goal `goal`.
+impl Softness {
+    /// Every row hard: a recursively feasible round's first try.
+    pub const HARD: Self = Self { collisions: false, walls: false };
+    /// Soft collision rows, hard walls: the usual QP.
+    pub const COLLISIONS: Self = Self { collisions: true, walls: false };
+    /// Soft collision rows and walls: when hard walls make the QP infeasible.
+    pub const ALL: Self = Self { collisions: true, walls: true };
+}
+
+/// Build and solve the QP for initial state `x0` and goal `goal`; `acc_ref`, per axis, the
+/// acceleration control points the new plan's may move at most `acc_change_max_mps2` from
+/// (recursive feasibility: the previous plan's, shifted), if any.
 pub(crate) fn solve(
     h: &Horizon,
     p: &DmpcParams,
-    x0: &State,
+    (x0, acc_ref): (&State, Option<&[Vec<f64>; 3]>),
     goal: &Vec3,
     conflicts: &[Conflict],
-    walls: Walls,
+    soft: Softness,
 ) -> QpSolution {
     let nf = h.n_free();
-    let nc = conflicts.len();
+    // Slack variables per kind (near, far): one per conflict, none when collisions are hard.
+    let nc = if soft.collisions { conflicts.len() } else { 0 };
     // Variables: free control points, near slacks, far slacks, workspace slack.
     let wall = 3 * nf + 2 * nc;
     let var = |d: usize, l: usize| d * nf + (l - 2);
@@ -161,8 +174,9 @@ pub(crate) fn solve(
     for d in 0..3 {
         fixed[d] = [x0.pos_world[d], x0.pos_world[d] + h.p1_gain * x0.vel_world[d]];
         // Hard walls: the workspace rows leave the slack out, and its own cost holds it at 0.
-        let wall_col = (walls == Walls::Soft).then_some(wall);
-        axis_terms(h, p, d, (&fixed[d], x0.vel_world[d]), goal[d], (&var, wall_col), &mut bld);
+        let wall_col = soft.walls.then_some(wall);
+        let start = (&fixed[d], x0.vel_world[d], acc_ref.map(|r| &r[d][..]));
+        axis_terms(h, p, d, start, goal[d], (&var, wall_col), &mut bld);
     }
     for s in 3 * nf..=wall {
         let far = s >= 3 * nf + nc && s < wall;
@@ -173,7 +187,7 @@ pub(crate) fn solve(
     }
     for (c, conflict) in conflicts.iter().enumerate() {
         for row in &conflict.rows {
-            let s = if row.near { 3 * nf + c } else { 3 * nf + nc + c };
+            let s = soft.collisions.then(|| if row.near { 3 * nf + c } else { 3 * nf + nc + c });
             // sum_l e_l (w . P_l) + s >= rhs  <=>  -sum_free ... - s <= fixed part - rhs
             let fixed_part: f64 =
                 (0..3).map(|d| row.w[d] * (row.e.coef(0) * fixed[d][0] + row.e.coef(1) * fixed[d][1])).sum();
@@ -185,7 +199,7 @@ pub(crate) fn solve(
             if coefs.clone().next().is_none() {
                 continue; // fixed by the current state: nothing the plan can change
             }
-            bld.row(coefs.chain([(s, -1.0)]), fixed_part - row.rhs);
+            bld.row(coefs.chain(s.map(|s| (s, -1.0))), fixed_part - row.rhs);
         }
     }
     let qp = bld.into_dense();
@@ -199,17 +213,20 @@ pub(crate) fn solve(
     if sol.slacks.len() == 2 * nc {
         sol.far_slacks = sol.slacks.split_off(nc);
     }
+    if !soft.collisions && sol.status.is_usable() {
+        (sol.slacks, sol.far_slacks) = (vec![0.0; conflicts.len()], vec![0.0; conflicts.len()]);
+    }
     sol
 }
 
-/// Cost and box constraints of one axis; `(fixed, v0)` are the pinned control points and the
-/// initial velocity, `(var, wall)` the variable index map and the workspace slack (`None`:
+/// Cost and box constraints of one axis; `(fixed, v0, acc_ref)` are the pinned control points,
+/// the initial velocity and the reference acceleration control points, `(var, wall)` the variable index map and the workspace slack (`None`:
 /// hard walls).
 fn axis_terms(
     h: &Horizon,
     p: &DmpcParams,
     d: usize,
-    (fixed, v0): (&[f64; 2], f64),
+    (fixed, v0, acc_ref): (&[f64; 2], f64, Option<&[f64]>),
     goal: f64,
     (var, wall): (&dyn Fn(usize, usize) -> usize, Option<usize>),
     bld: &mut Builder,
@@ -236,7 +253,12 @@ fn axis_terms(
     for j in 0..h.m2.ncols() {
         let (coefs, c0) = split(&h.m2, j);
         let bound = if p.recursive_feasibility && j == last_acc { END_REST_MPS2 } else { a_max };
-        bld.boxed(&coefs, c0, -bound, bound);
+        // Bounded change: the reference met its own bounds, so the interval is never empty.
+        let (lo, hi) = match acc_ref.and_then(|r| r.get(j)) {
+            Some(&a) => ((a - p.acc_change_max_mps2).max(-bound), (a + p.acc_change_max_mps2).min(bound)),
+            None => (-bound, bound),
+        };
+        bld.boxed(&coefs, c0, lo, hi);
     }
     // Velocity control point 0 is v0 itself; tolerate an initial overspeed while braking.
     // Rows the input bounds already imply are left out: they cannot bind.
@@ -407,7 +429,7 @@ mod tests {
         let (h, p) = setup();
         let x0 = State { pos_world: Vec3::new(0.1, -0.2, 1.0), vel_world: Vec3::new(0.02, 0.0, -0.01) };
         let goal = Vec3::new(0.14, -0.23, 1.02);
-        let sol = solve(&h, &p, &x0, &goal, &[], Walls::Hard);
+        let sol = solve(&h, &p, (&x0, None), &goal, &[], Softness::COLLISIONS);
         assert_eq!(sol.status, QpStatus::Solved);
         for d in 0..3 {
             // Minimise P W P^T - 2 Q g sum_k b_k^T P over the free control points.
@@ -437,7 +459,7 @@ mod tests {
         let (h, p) = setup();
         // Near the +x wall and moving towards it, with a goal far beyond it in y and below.
         let x0 = State { pos_world: Vec3::new(1.8, 0.0, 1.0), vel_world: Vec3::new(0.5, 0.0, 0.0) };
-        let sol = solve(&h, &p, &x0, &Vec3::new(5.0, -9.0, -3.0), &[], Walls::Hard);
+        let sol = solve(&h, &p, (&x0, None), &Vec3::new(5.0, -9.0, -3.0), &[], Softness::COLLISIONS);
         assert!(sol.status.is_usable(), "{:?}", sol.status);
         let tol = 1e-5;
         for d in 0..3 {
@@ -457,8 +479,11 @@ mod tests {
         let (h, p) = setup();
         // Control points cannot all stay inside, so the soft workspace box must bend.
         let x0 = State { pos_world: Vec3::new(1.8, 0.0, 1.0), vel_world: Vec3::new(0.8, 0.0, 0.0) };
-        assert_eq!(solve(&h, &p, &x0, &Vec3::new(1.9, 0.0, 1.0), &[], Walls::Hard).status, QpStatus::Infeasible);
-        let sol = solve(&h, &p, &x0, &Vec3::new(1.9, 0.0, 1.0), &[], Walls::Soft);
+        assert_eq!(
+            solve(&h, &p, (&x0, None), &Vec3::new(1.9, 0.0, 1.0), &[], Softness::COLLISIONS).status,
+            QpStatus::Infeasible
+        );
+        let sol = solve(&h, &p, (&x0, None), &Vec3::new(1.9, 0.0, 1.0), &[], Softness::ALL);
         assert!(sol.status.is_usable(), "{:?}", sol.status);
         assert!(sol.wall_slack > 0.0 && sol.wall_slack < 0.1, "wall slack {}", sol.wall_slack);
         let k = skein_spline::Knots::clamped_uniform(3, 5, p.horizon_s()).unwrap();

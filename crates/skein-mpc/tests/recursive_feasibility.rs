@@ -45,8 +45,10 @@ fn points(seed: &mut u64, p: &DmpcParams, n: usize, sep: f64) -> Vec<Vec3> {
 }
 
 /// Fly `n` drones for `rounds` rounds, each starting where its plan said; returns the
-/// largest collision slack of any step and the closest sampled approach of flown plans.
-fn fly(p: &DmpcParams, n: usize, rounds: u64, seed: u64) -> (f64, f64) {
+/// largest collision slack of any step, the closest sampled approach of flown plans, and
+/// how far any new plan moved from the previous one beyond the bound of `docs/dmpc.md`
+/// (`acc_change_max_mps2 s^2 / 2` per axis at local time s; at most 0 when it holds).
+fn fly(p: &DmpcParams, n: usize, rounds: u64, seed: u64) -> (f64, f64, f64) {
     let mut seed = seed;
     let starts = points(&mut seed, p, n, p.r_plan_m() + 0.01);
     let goals = points(&mut seed, p, n, p.r_plan_m() + 0.01);
@@ -55,7 +57,11 @@ fn fly(p: &DmpcParams, n: usize, rounds: u64, seed: u64) -> (f64, f64) {
     let mut states: Vec<State> = starts.iter().map(|s| State::at_rest(*s)).collect();
     let h_ns = s_to_ns(p.h_s);
     let mut plans: Vec<Plan> = starts.iter().map(|s| Plan::brake(0, *s, Vec3::zeros(), p.acc_max_mps2)).collect();
-    let (mut slack, mut closest) = (0.0f64, f64::INFINITY);
+    // As the runtime does: every drone starts from its hold, shared with the others too.
+    for (c, plan) in ctrls.iter_mut().zip(&plans) {
+        c.seed(plan.clone());
+    }
+    let (mut slack, mut closest, mut excess) = (0.0f64, f64::INFINITY, f64::NEG_INFINITY);
     for k in 0..rounds {
         let t = k * h_ns;
         let nbs: Vec<Neighbour> =
@@ -65,6 +71,14 @@ fn fly(p: &DmpcParams, n: usize, rounds: u64, seed: u64) -> (f64, f64) {
             .zip(&states)
             .map(|(c, s)| c.step(&StepInput { t_ns: t, measured: *s, neighbours: &nbs }).unwrap())
             .collect();
+        for (old, new) in plans.iter().zip(outs.iter().map(|o| &o.plan)) {
+            for i in 0..=40u64 {
+                let s = p.horizon_s() * i as f64 / 40.0;
+                let at = t + s_to_ns(s);
+                let moved = (new.sample(at).pos_world - old.sample(at).pos_world).abs().max();
+                excess = excess.max(moved - 0.5 * p.acc_change_max_mps2 * s * s);
+            }
+        }
         plans = outs.iter().map(|o| o.plan.clone()).collect();
         slack = outs.iter().map(|o| o.max_slack_m).fold(slack, f64::max);
         for i in 0..=20u64 {
@@ -83,7 +97,7 @@ fn fly(p: &DmpcParams, n: usize, rounds: u64, seed: u64) -> (f64, f64) {
             })
             .collect();
     }
-    (slack, closest)
+    (slack, closest, excess)
 }
 
 #[test]
@@ -91,8 +105,10 @@ fn a_recursively_feasible_swarm_never_needs_slack() {
     let p = cube_params(true);
     p.validate().unwrap();
     for seed in 1..=3 {
-        let (slack, closest) = fly(&p, 20, 100, seed);
+        let (slack, closest, excess) = fly(&p, 20, 100, seed);
         assert!(slack < 1e-5, "seed {seed}: slack {slack} m");
+        // So a pair the conflict check lets go cannot come within r_plan in one round.
+        assert!(excess < 1e-6, "seed {seed}: a plan moved {excess} m beyond its bound");
         assert!(closest >= p.r_plan_m() - 1e-4, "seed {seed}: closest {closest} m (r_plan {})", p.r_plan_m());
     }
 }
@@ -101,7 +117,7 @@ fn a_recursively_feasible_swarm_never_needs_slack() {
 fn without_it_the_same_swarm_plans_into_the_radius() {
     let p = cube_params(false);
     // Measured: slack 12.6 and 23.5 mm; the second pair comes 0.370 m close (r_plan 0.38 m).
-    let [(s4, _), (s5, c5)] = [4, 5].map(|seed| fly(&p, 20, 100, seed));
+    let [(s4, ..), (s5, c5, _)] = [4, 5].map(|seed| fly(&p, 20, 100, seed));
     assert!(s4.max(s5) > 0.01, "largest slack {} m", s4.max(s5));
     assert!(c5 < p.r_plan_m() - 0.005, "closest {c5} m");
 }
