@@ -84,6 +84,15 @@ impl Factor {
         }
     }
 
+    /// `out = scale J' v` for a sparse `v` (its nonzeros `(index, value)`, ascending): the
+    /// same sums as [`Self::jt_times_into`] without the zero terms.
+    pub(crate) fn jt_times_sparse_into(&self, v: &[(usize, f64)], scale: f64, out: &mut [f64]) {
+        for (k, o) in out.iter_mut().enumerate() {
+            let col = self.col(k);
+            *o = scale * v.iter().map(|&(i, x)| col[i] * x).sum::<f64>();
+        }
+    }
+
     /// `out = sum_{k >= q} J[:, k] w_k`: the step in the null space of the `q` active normals.
     pub(crate) fn j_tail_times_into(&self, w: &[f64], q: usize, out: &mut [f64]) {
         out.fill(0.0);

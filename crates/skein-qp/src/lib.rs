@@ -163,8 +163,9 @@ struct Solver<'a> {
     /// `A` by rows, nonzeros only: row `i` is `nz[start[i]..start[i + 1]]` (column, value).
     start: Vec<usize>,
     nz: Vec<(usize, f64)>,
-    /// Active rows and their multipliers.
+    /// Active rows and their multipliers; `is_active` marks the rows of `active`.
     active: Vec<usize>,
+    is_active: Vec<bool>,
     u: Vec<f64>,
     iterations: u32,
     /// Scratch: `J' a_p`, the primal and dual directions.
@@ -207,6 +208,7 @@ impl<'a> Solver<'a> {
             start,
             nz,
             active: Vec::with_capacity(n),
+            is_active: vec![false; qp.m()],
             u: Vec::with_capacity(n),
             iterations: 0,
             d: vec![0.0; n],
@@ -225,24 +227,25 @@ impl<'a> Solver<'a> {
     /// (`(a' x - b) / |a|`: rows of every scale compete fairly), if any row is violated beyond
     /// the tolerance.
     fn most_violated(&self) -> Option<usize> {
-        let mut worst: Option<(usize, f64)> = None;
+        // Branch-free on which rows are violated (their pattern is not predictable): a row
+        // that does not compete gets an infinite distance; the first smallest one wins.
+        let tol = self.settings.tol;
+        let (mut best, mut best_dist) = (None, f64::INFINITY);
         for i in 0..self.qp.m() {
             let s = self.slack(i);
-            if s >= -self.settings.tol {
-                continue;
-            }
-            let dist = s * self.inv_norm[i];
-            if worst.is_none_or(|(_, w)| dist < w) && !self.active.contains(&i) {
-                worst = Some((i, dist));
+            let dist = if s < -tol && !self.is_active[i] { s * self.inv_norm[i] } else { f64::INFINITY };
+            if dist < best_dist {
+                (best, best_dist) = (Some(i), dist);
             }
         }
-        worst.map(|(i, _)| i)
+        best
     }
 
     /// Directions for adding row `p` (written as `-a_p' x >= -b_p`): primal `z`, dual `r`.
     fn directions(&mut self, p: usize) {
         let q = self.active.len();
-        self.f.jt_times_into(self.qp.row(p), -1.0, &mut self.d);
+        let row = &self.nz[self.start[p]..self.start[p + 1]];
+        self.f.jt_times_sparse_into(row, -1.0, &mut self.d);
         self.f.j_tail_times_into(&self.d, q, &mut self.z);
         self.f.r_solve_into(&self.d, q, &mut self.r);
     }
@@ -273,7 +276,7 @@ impl<'a> Solver<'a> {
             // Full step: the one that makes row p hold with equality.
             let zz = dot(&self.z, &self.z);
             let s_p = self.slack(p);
-            let zn: f64 = -dot(&self.z, self.qp.row(p));
+            let zn: f64 = -self.nz[self.start[p]..self.start[p + 1]].iter().map(|&(j, v)| self.z[j] * v).sum::<f64>();
             let t2 = if zz <= 1e-30 || zn <= 0.0 { f64::INFINITY } else { (-s_p / zn).max(0.0) };
             let t = t1.min(t2);
             if !t.is_finite() {
@@ -296,6 +299,7 @@ impl<'a> Solver<'a> {
                     return Err(QpError::Numerical);
                 }
                 self.active.push(p);
+                self.is_active[p] = true;
                 self.u.push(u_p);
                 return Ok(true);
             }
@@ -309,7 +313,7 @@ impl<'a> Solver<'a> {
     }
 
     fn drop_row(&mut self, j: usize) {
-        self.active.remove(j);
+        self.is_active[self.active.remove(j)] = false;
         self.u.remove(j);
         self.f.delete_column(j, self.active.len() + 1);
     }
@@ -317,7 +321,7 @@ impl<'a> Solver<'a> {
     /// Add guessed row `p` if it is violated or tight and adding it needs no drop (`add`
     /// in warm mode changes nothing unless it adds the row).
     fn try_warm(&mut self, p: usize) -> Result<(), QpError> {
-        if self.active.contains(&p) || self.slack(p) > self.settings.tol {
+        if self.is_active[p] || self.slack(p) > self.settings.tol {
             return Ok(());
         }
         self.add(p, true).map(drop)
