@@ -494,6 +494,7 @@ mod tests {
             detect_margin_m: 0.35,
             z_scale: 2.0,
             vel_max_mps: Vec3::repeat(1.0),
+            acc_change_max_mps2: Vec3::repeat(0.5),
             ..DmpcParams::default()
         };
         // 0.38 + max(0.35, 1.5 * 0.5 * (1.0)^2 + 2 * 1.5 * 0.01) at the end; the floor early on.

@@ -101,7 +101,8 @@ pub struct DmpcParams {
     /// from the previous plan's, shifted by a round (m/s^2, per axis). It bounds how far a
     /// plan moves in a round, so the conflict check's radius ([`Self::r_detect_m`]) provably
     /// catches every pair whose new plans could come within r_plan (`docs/dmpc.md`).
-    pub acc_change_max_mps2: f64,
+    #[serde(with = "vec3")]
+    pub acc_change_max_mps2: Vec3,
     /// Every plan ends at rest (its end velocity within 1e-6 m/s): set by the robust
     /// controller, whose plans must be safe to hold for ever; not settable from a config.
     #[serde(skip)]
@@ -230,7 +231,7 @@ impl Default for DmpcParams {
             solver: SolverParams::default(),
             robust: RobustConfig::default(),
             recursive_feasibility: false,
-            acc_change_max_mps2: 0.5,
+            acc_change_max_mps2: Vec3::new(1.0, 1.0, 0.5),
             end_at_rest: false,
         }
     }
@@ -277,7 +278,7 @@ impl DmpcParams {
     /// `acc_change_max_mps2` of it per axis, so by time s it has moved at most
     /// `acc_change_max_mps2 s^2 / 2` per axis; twice that for the pair.
     pub fn plan_change_m(&self, s: f64) -> f64 {
-        Vec3::new(1.0, 1.0, 1.0 / self.z_scale).norm() * self.acc_change_max_mps2 * s * s
+        self.acc_change_max_mps2.component_mul(&Vec3::new(1.0, 1.0, 1.0 / self.z_scale)).norm() * s * s
     }
 
     /// The conflict check's radius at local time `s` of the horizon (m, ellipsoidal metric): a
@@ -343,7 +344,7 @@ impl DmpcParams {
         c.range("give_way_near_m", self.give_way_near_m, 0.0, 100.0);
         c.above("replan_pos_m", self.replan_pos_m, 0.0, 10.0);
         c.above("replan_vel_mps", self.replan_vel_mps, 0.0, 10.0);
-        c.above("acc_change_max_mps2", self.acc_change_max_mps2, 0.0, 50.0);
+        c.above3("acc_change_max_mps2", self.acc_change_max_mps2.into(), 0.0, 50.0);
         let aligned = self.n_ctrl == self.horizon_steps + self.degree;
         let why = format!(
             "needs spans one round long: n_ctrl = horizon_steps + degree = {}, got {}",

@@ -255,7 +255,7 @@ fn axis_terms(
         let bound = if p.recursive_feasibility && j == last_acc { END_REST_MPS2 } else { a_max };
         // Bounded change: the reference met its own bounds, so the interval is never empty.
         let (lo, hi) = match acc_ref.and_then(|r| r.get(j)) {
-            Some(&a) => ((a - p.acc_change_max_mps2).max(-bound), (a + p.acc_change_max_mps2).min(bound)),
+            Some(&a) => ((a - p.acc_change_max_mps2[d]).max(-bound), (a + p.acc_change_max_mps2[d]).min(bound)),
             None => (-bound, bound),
         };
         bld.boxed(&coefs, c0, lo, hi);

@@ -17,6 +17,7 @@ fn cube_params(recursive: bool) -> DmpcParams {
         margin_m: 0.03,
         detect_margin_m: 0.35,
         right_hand_deg: 0.0,
+        acc_change_max_mps2: Vec3::repeat(0.5),
         deadlock_speed_mps: 0.2,
         deadlock_rounds: 3,
         workspace_min: Vec3::new(-0.7937, -0.7937, 0.2),
@@ -75,8 +76,9 @@ fn fly(p: &DmpcParams, n: usize, rounds: u64, seed: u64) -> (f64, f64, f64) {
             for i in 0..=40u64 {
                 let s = p.horizon_s() * i as f64 / 40.0;
                 let at = t + s_to_ns(s);
-                let moved = (new.sample(at).pos_world - old.sample(at).pos_world).abs().max();
-                excess = excess.max(moved - 0.5 * p.acc_change_max_mps2 * s * s);
+                let moved = (new.sample(at).pos_world - old.sample(at).pos_world).abs();
+                let bound = p.acc_change_max_mps2 * (0.5 * s * s);
+                excess = excess.max((moved - bound).max());
             }
         }
         plans = outs.iter().map(|o| o.plan.clone()).collect();
