@@ -26,7 +26,7 @@
 use skein_spline::{BezierRow, BezierWindow, SplineError};
 use skein_types::{DroneId, Vec3, ellipsoidal_distance};
 
-use crate::{DmpcParams, Neighbour, Plan, horizon::Horizon, separation::box_distance};
+use crate::{DmpcParams, Neighbour, Plan, feasible::PieceHull, horizon::Horizon, separation::box_distance};
 
 /// One linear collision row: `sum_l e_l (w . P_l) + slack >= rhs`.
 #[derive(Debug, Clone)]
@@ -53,7 +53,7 @@ pub(crate) struct Conflict {
 }
 
 /// Samples per round step for the dense conflict check.
-pub(crate) const CHECK_SAMPLES_PER_STEP: usize = 10;
+const CHECK_SAMPLES_PER_STEP: usize = 10;
 /// The coarse pass of the check takes every `COARSE_STRIDE`-th sample (the last one too: it
 /// divides [`CHECK_SAMPLES_PER_STEP`]).
 const COARSE_STRIDE: usize = 5;
@@ -171,67 +171,106 @@ pub(crate) fn conflicts(
             grid.iter().map(|&s| own_prev.position_from(s, &mut hint)).collect()
         });
         let own_speed = *own_speed.get_or_insert_with(|| own_prev.speed_bound(p.z_scale));
-        if coarse_lower_bound(&theirs, &grid, own, own_speed, p.z_scale) > r_detect + 1e-9 {
+        // Recursive feasibility decides piece by piece, on Bezier hulls (samples alone cannot
+        // rule a piece out there); otherwise on the grid, for the whole horizon.
+        let rf = p.recursive_feasibility && obstacle.is_none();
+        // A quadratic or cubic piece's inner Bezier points lie within 1/degree of the piece's
+        // time (at most a round here) at the speed bound of its ends, and the curve within
+        // half a sample of the grid: the coarse bound less both bounds the hulls too.
+        let speed = own_speed + theirs.speed_bound(p.z_scale);
+        let hull_reach = match (rf, p.degree) {
+            (false, _) => Some(0.0),
+            (true, 2 | 3) => Some((p.h_s / p.degree as f64 + 0.5 * (grid[1] - grid[0])) * speed),
+            (true, _) => None,
+        };
+        let coarse = coarse_lower_bound(&theirs, &grid, own, own_speed, p.z_scale);
+        if hull_reach.is_some_and(|reach| coarse - reach > r_detect + 1e-9) {
             continue;
         }
         let predicted_min_m = grid_min(&theirs, &grid, own, 1, p.z_scale);
-        // Recursive feasibility: the radius grows over the horizon with how far plans can
-        // move in a round, and only the pieces with a sample inside it get rows.
-        let close = if p.recursive_feasibility && obstacle.is_none() {
-            close_samples(p, &theirs, &grid, own)
-        } else {
-            vec![predicted_min_m < r_detect; grid.len()]
-        };
-        if !close.contains(&true) {
+        if !rf && predicted_min_m >= r_detect {
             continue;
         }
-        let now = own[0] - theirs.position(0.0);
         let cuts = piece_bounds(h, t_end, theirs.breakpoints().into_iter().chain(own_prev.breakpoints()));
-        let mut rows = Vec::with_capacity(cuts.len() * (p.degree + 1));
-        // Cooperative: each keeps half of r_plan from the midpoint. Obstacle: we keep it all.
-        let r_need = p.r_plan_m() + extra;
-        let half = if obstacle.is_some() { r_need } else { 0.5 * r_need };
-        let mut sep = now;
-        let mut last_w = None;
-        for (q, c) in cuts.windows(2).enumerate() {
-            sep = piece_separation(p, r_need, (c[0], c[1]), own_prev, &theirs, sep);
-            let on_piece = |(s, _): &(&f64, &bool)| **s >= c[0] - 1e-9 && **s <= c[1] + 1e-9;
-            if !grid.iter().zip(&close).filter(on_piece).any(|(_, &near)| near) {
-                last_w = None;
-                continue;
-            }
-            let mut normal = separating_normal(p, r_need, (me, nb.id), sep);
-            if p.recursive_feasibility && obstacle.is_none() {
-                normal = feasible_normal(h, p, r_need, (c[0], c[1]), (own_prev, &theirs), normal);
-            }
-            let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
-            let key = (c[0].to_bits(), c[1].to_bits());
-            let e = match maps.iter().position(|(k, _)| *k == key) {
-                Some(i) => maps[i].1,
-                None => {
-                    let e = h.bezier.window(&h.knots, c[0], c[1])?;
-                    maps.push((key, e));
-                    e
-                }
-            };
-            let mid = match obstacle {
-                Some(_) => anchor_bezier(h, p.degree, w, (c[0], c[1]), UNCLAMPED, |s| theirs.position(s)),
-                None => {
-                    let range = anchor_range(p, w, half);
-                    let midpoint = |s| (own_prev.position(s) + theirs.position(s)) * 0.5;
-                    anchor_bezier(h, p.degree, w, (c[0], c[1]), range, midpoint)
-                }
-            };
-            // Both curves are continuous, so with the same plane a piece's first Bezier
-            // point repeats the previous piece's last one: skip it.
-            let first = usize::from(q > 0 && last_w == Some(w));
-            last_w = Some(w);
-            let near = c[0] < p.slack_near_s - 1e-9;
-            rows.extend((first..=p.degree).map(|m| CollisionRow { e: e.row(m), w, rhs: half + mid[m], near }));
+        let hulls: Option<Vec<PieceHull>> =
+            rf.then(|| cuts.windows(2).map(|c| PieceHull::of(h, p, (c[0], c[1]), (own_prev, &theirs))).collect());
+        let need: Vec<bool> = match &hulls {
+            Some(hulls) => hulls.iter().zip(cuts.windows(2)).map(|(hull, c)| hull.needs_rows(p, c[1])).collect(),
+            None => vec![true; cuts.len().saturating_sub(1)],
+        };
+        if !need.contains(&true) {
+            continue;
         }
+        let pair = Pair { ids: (me, nb.id), own: own_prev, theirs: &theirs, obstacle };
+        let rows = pair_rows(h, p, &pair, (&cuts, &need, hulls.as_deref()), &mut maps)?;
         out.push(Conflict { id: nb.id, predicted_min_m, rows });
     }
     Ok(out)
+}
+
+/// A drone and a neighbour in conflict, as their rows see them.
+struct Pair<'a> {
+    /// Our id and the neighbour's.
+    ids: (DroneId, DroneId),
+    /// Our previous plan and the neighbour's latest.
+    own: &'a Track<'a>,
+    theirs: &'a Track<'a>,
+    /// The neighbour's obstacle extra (m), if it will not move aside.
+    obstacle: Option<f64>,
+}
+
+/// The rows against `pair` on the pieces between `cuts` that `need` them, with recursive
+/// feasibility's `hulls` of those pieces if any; `maps` caches Bezier windows by piece.
+fn pair_rows(
+    h: &Horizon,
+    p: &DmpcParams,
+    pair: &Pair<'_>,
+    (cuts, need, hulls): (&[f64], &[bool], Option<&[PieceHull]>),
+    maps: &mut Vec<((u64, u64), BezierWindow)>,
+) -> Result<Vec<CollisionRow>, SplineError> {
+    let (own, theirs) = (pair.own, pair.theirs);
+    let mut rows = Vec::with_capacity(cuts.len() * (p.degree + 1));
+    // Cooperative: each keeps half of r_plan from the midpoint. Obstacle: we keep it all.
+    let r_need = p.r_plan_m() + pair.obstacle.unwrap_or(0.0);
+    let half = if pair.obstacle.is_some() { r_need } else { 0.5 * r_need };
+    let mut sep = own.position(0.0) - theirs.position(0.0);
+    let mut last_w = None;
+    for (q, c) in cuts.windows(2).enumerate() {
+        sep = piece_separation(p, r_need, (c[0], c[1]), own, theirs, sep);
+        if !need[q] {
+            last_w = None;
+            continue;
+        }
+        let mut normal = separating_normal(p, r_need, pair.ids, sep);
+        if let Some(hulls) = hulls {
+            normal = hulls[q].feasible_normal(r_need, normal);
+        }
+        let w = Vec3::new(normal.x, normal.y, normal.z / p.z_scale);
+        let key = (c[0].to_bits(), c[1].to_bits());
+        let e = match maps.iter().position(|(k, _)| *k == key) {
+            Some(i) => maps[i].1,
+            None => {
+                let e = h.bezier.window(&h.knots, c[0], c[1])?;
+                maps.push((key, e));
+                e
+            }
+        };
+        let mid = match pair.obstacle {
+            Some(_) => anchor_bezier(h, p.degree, w, (c[0], c[1]), UNCLAMPED, |s| theirs.position(s)),
+            None => {
+                let range = anchor_range(p, w, half);
+                let midpoint = |s| (own.position(s) + theirs.position(s)) * 0.5;
+                anchor_bezier(h, p.degree, w, (c[0], c[1]), range, midpoint)
+            }
+        };
+        // Both curves are continuous, so with the same plane a piece's first Bezier
+        // point repeats the previous piece's last one: skip it.
+        let first = usize::from(q > 0 && last_w == Some(w));
+        last_w = Some(w);
+        let near = c[0] < p.slack_near_s - 1e-9;
+        rows.extend((first..=p.degree).map(|m| CollisionRow { e: e.row(m), w, rhs: half + mid[m], near }));
+    }
+    Ok(rows)
 }
 
 /// A lower bound of [`grid_min`] over the whole grid from its coarse pass: every sample lies
@@ -244,16 +283,6 @@ fn coarse_lower_bound(theirs: &Track<'_>, grid: &[f64], own: &[Vec3], own_speed:
     };
     let drift = COARSE_REACH * dt * (own_speed + theirs.speed_bound(z_scale));
     grid_min(theirs, grid, own, COARSE_STRIDE, z_scale) - drift
-}
-
-/// Per sample of `grid`: whether `theirs` comes closer to our sample there than the
-/// recursively feasible radius at that time ([`DmpcParams::r_detect_at_m`]).
-fn close_samples(p: &DmpcParams, theirs: &Track<'_>, grid: &[f64], own: &[Vec3]) -> Vec<bool> {
-    let mut hint = 0;
-    grid.iter()
-        .zip(own)
-        .map(|(&s, o)| ellipsoidal_distance(&(o - theirs.position_from(s, &mut hint)), p.z_scale) < p.r_detect_at_m(s))
-        .collect()
 }
 
 /// Smallest ellipsoidal distance between `theirs` and our samples `own` over every
@@ -292,39 +321,6 @@ fn piece_separation(
     let (ds, ps) = (scale(d), scale(prev));
     let turn_ok = ds.dot(&ps) >= p.normal_turn_max_deg.to_radians().cos() * ds.norm() * ps.norm();
     if ds.norm() >= r && turn_ok { d } else { prev }
-}
-
-/// Recursive feasibility: `normal` if the previous plans already meet the piece's plane
-/// with it (every Bezier point of their difference at least `r` along it, scaled space),
-/// otherwise the normal that leaves them the most room (the direction of the point of the
-/// difference's Bezier hull nearest the origin), which both drones compute alike. With
-/// spans one round long the previous plans, shifted by a round, are single polynomials on
-/// each piece, so the previous plan meets its rows whenever the pair's plans were `r` apart
-/// in this sense: the QP stays feasible without slack.
-fn feasible_normal(
-    h: &Horizon,
-    p: &DmpcParams,
-    r: f64,
-    (a, b): (f64, f64),
-    (own, theirs): (&Track<'_>, &Track<'_>),
-    normal: Vec3,
-) -> Vec3 {
-    let deg = p.degree;
-    let samples: Vec<Vec3> = (0..=deg)
-        .map(|m| a + (b - a) * m as f64 / deg as f64)
-        .map(|s| {
-            let d = own.position(s) - theirs.position(s);
-            Vec3::new(d.x, d.y, d.z / p.z_scale)
-        })
-        .collect();
-    let bezier: Vec<Vec3> = (0..=deg).map(|m| (0..=deg).map(|q| samples[q] * h.colloc_inv[(m, q)]).sum()).collect();
-    if bezier.iter().all(|d| normal.dot(d) >= r) {
-        return normal;
-    }
-    match crate::hull::nearest_to_origin(&bezier) {
-        Some(x) => x / x.norm(),
-        None => normal,
-    }
 }
 
 /// Sorted, de-duplicated cut points in `[0, t_end]`: our knots and the neighbour's.
@@ -497,8 +493,8 @@ mod tests {
             acc_change_max_mps2: Vec3::repeat(0.5),
             ..DmpcParams::default()
         };
-        // 0.38 + max(0.35, 1.5 * 0.5 * (1.0)^2 + 2 * 1.5 * 0.01) at the end; the floor early on.
-        assert!((rf.r_detect_m() - (0.38 + 0.75 + 0.03)).abs() < 1e-12, "{}", rf.r_detect_m());
+        // 0.38 + max(0.35, 1.5 * 0.5 * (1.0)^2) at the end; the floor early on.
+        assert!((rf.r_detect_m() - (0.38 + 0.75)).abs() < 1e-12, "{}", rf.r_detect_m());
         assert!((rf.r_detect_at_m(0.0) - 0.73).abs() < 1e-12);
         let h = Horizon::new(&rf).unwrap();
         // Two drones at rest 1 m apart: beyond 0.73 m, within reach by the end of the horizon.
@@ -506,7 +502,7 @@ mod tests {
         let other = line(0, Vec3::new(1.0, 0.0, 1.0), Vec3::zeros());
         let nbs = [Neighbour { id: DroneId(1), plan: &other }];
         let c = conflicts(&h, &rf, DroneId(0), 0, &own, &nbs).unwrap();
-        // Only the last span (0.8-1 s), where the radius passes 1 m, gets its 4 rows.
+        // Only the last span (0.8-1 s), whose radius at its end passes 1 m, gets its 4 rows.
         assert_eq!(c.len(), 1);
         assert_eq!(c[0].rows.len(), 4, "{:?}", c[0].rows.iter().map(|r| r.e.first).collect::<Vec<_>>());
         assert!(c[0].rows.iter().all(|r| !r.near && r.e.first == h.n - 1 - rf.degree));
@@ -514,27 +510,6 @@ mod tests {
         let plain = DmpcParams { recursive_feasibility: false, n_ctrl: 5, ..rf };
         let h = Horizon::new(&plain).unwrap();
         assert!(conflicts(&h, &plain, DroneId(0), 0, &own, &nbs).unwrap().is_empty());
-    }
-
-    #[test]
-    fn a_plane_the_previous_plans_miss_gives_way_to_the_widest_one() {
-        let p = DmpcParams { recursive_feasibility: true, n_ctrl: 8, ..DmpcParams::default() };
-        let h = Horizon::new(&p).unwrap();
-        let r = 0.38;
-        // They pass us 0.5 m to the side: d(s) = (0.5 - s, 0.5, 0).
-        let own = Track::ConstVel { pos_world: Vec3::new(0.0, 0.0, 1.0), vel_world: Vec3::zeros() };
-        let theirs = Track::ConstVel { pos_world: Vec3::new(-0.5, -0.5, 1.0), vel_world: Vec3::x() };
-        let now = Vec3::new(1.0, 1.0, 0.0).normalize();
-        // Early on the current separation still clears r: kept.
-        assert_eq!(feasible_normal(&h, &p, r, (0.0, 0.2), (&own, &theirs), now), now);
-        // Abreast, it clears only 0.28 m: replaced by the widest plane, straight across.
-        let n = feasible_normal(&h, &p, r, (0.4, 0.6), (&own, &theirs), now);
-        assert!((n - Vec3::y()).norm() < 1e-9, "{n}");
-        // The neighbour, looking from the other side, gets exactly the opposite plane.
-        assert_eq!(feasible_normal(&h, &p, r, (0.4, 0.6), (&theirs, &own), -now), -n);
-        // Plans through each other leave no plane to find: the given one is kept.
-        let through = Track::ConstVel { pos_world: Vec3::new(-0.5, 0.0, 1.0), vel_world: Vec3::x() };
-        assert_eq!(feasible_normal(&h, &p, r, (0.4, 0.6), (&own, &through), now), now);
     }
 
     #[test]

@@ -243,31 +243,33 @@ impl DmpcController {
         })
     }
 
-    /// Solve the round's QP, relaxing it step by step while it is infeasible: soft walls
-    /// after hard ones, and, for recursively feasible plans, which meet every collision row
-    /// unless the claim's premise fails (`docs/dmpc.md`), soft collision rows after hard ones
-    /// (the exact penalty gives the same plan when the hard QP is feasible). Returns the last
-    /// solution and every QP solved, when recorded.
+    /// Solve the round's QP, relaxing it step by step: soft walls after hard ones when
+    /// infeasible, and, for recursively feasible plans, which meet every collision row unless
+    /// the claim's premise fails (`docs/dmpc.md`), hard collision rows first, then soft ones
+    /// on any failure (the exact penalty gives the same plan when the hard QP is feasible and
+    /// its multipliers are below the slack's linear weight). Returns the last solution and
+    /// every QP solved, when recorded.
     fn solve(
         &self,
         start: (&State, Option<&[Vec<f64>; 3]>),
         target: &Vec3,
         conflicts: &[collision::Conflict],
     ) -> (qp::QpSolution, Vec<skein_qp::DenseQp>) {
-        let tries: &[Softness] = if self.params.recursive_feasibility {
-            &[Softness::HARD, Softness::COLLISIONS, Softness::ALL]
-        } else {
-            &[Softness::COLLISIONS, Softness::ALL]
-        };
+        // Hard collision rows only where there are any (else the same QP as the next try).
+        let hard_first = self.params.recursive_feasibility && !conflicts.is_empty();
         let mut qps = Vec::new();
-        let mut sol = qp::solve(&self.horizon, &self.params, start, target, conflicts, tries[0]);
-        qps.extend(sol.qp.take());
-        for &soft in &tries[1..] {
-            if sol.status != QpStatus::Infeasible {
-                break;
-            }
-            sol = qp::solve(&self.horizon, &self.params, start, target, conflicts, soft);
+        let mut solve = |soft| {
+            let mut sol = qp::solve(&self.horizon, &self.params, start, target, conflicts, soft);
             qps.extend(sol.qp.take());
+            sol
+        };
+        let mut sol = if hard_first { solve(Softness::HARD) } else { solve(Softness::COLLISIONS) };
+        // A barely feasible hard QP may also end in numerical trouble: relax on any failure.
+        if hard_first && !sol.status.is_usable() {
+            sol = solve(Softness::COLLISIONS);
+        }
+        if sol.status == QpStatus::Infeasible {
+            sol = solve(Softness::ALL);
         }
         (sol, qps)
     }

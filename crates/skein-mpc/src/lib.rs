@@ -10,6 +10,7 @@
 mod collision;
 mod controller;
 mod deadlock;
+mod feasible;
 mod give_way;
 mod horizon;
 mod hull;

@@ -273,27 +273,25 @@ impl DmpcParams {
     }
 
     /// How much closer two drones' new plans can come than their previous ones by local time
-    /// `s` of the horizon, with recursive feasibility (m, ellipsoidal metric): each plan
+    /// `t_s` of the horizon, with recursive feasibility (m, ellipsoidal metric): each plan
     /// starts from its previous one's state and its acceleration stays within
-    /// `acc_change_max_mps2` of it per axis, so by time s it has moved at most
-    /// `acc_change_max_mps2 s^2 / 2` per axis; twice that for the pair.
-    pub fn plan_change_m(&self, s: f64) -> f64 {
-        self.acc_change_max_mps2.component_mul(&Vec3::new(1.0, 1.0, 1.0 / self.z_scale)).norm() * s * s
+    /// `acc_change_max_mps2` of it per axis, so by then each Bezier point of its pieces has
+    /// moved at most `acc_change_max_mps2 t_s^2 / 2` per axis; twice that for the pair.
+    pub fn pair_approach_m(&self, t_s: f64) -> f64 {
+        self.acc_change_max_mps2.component_mul(&Vec3::new(1.0, 1.0, 1.0 / self.z_scale)).norm() * t_s * t_s
     }
 
-    /// The conflict check's radius at local time `s` of the horizon (m, ellipsoidal metric): a
-    /// neighbour whose predicted distance at a sample of the check's grid falls below it gets
-    /// constraints. `r_plan + detect_margin_m`; with recursive feasibility at least `r_plan +`
-    /// [`Self::plan_change_m`] at the end of the sample's half-interval, plus how much the
-    /// distance can dip between samples at both drones' speed bounds.
-    pub fn r_detect_at_m(&self, s: f64) -> f64 {
-        if !self.recursive_feasibility {
-            return self.r_plan_m() + self.detect_margin_m;
-        }
-        let half_sample_s = 0.5 * self.h_s / crate::collision::CHECK_SAMPLES_PER_STEP as f64;
-        let speed = self.vel_max_mps.component_mul(&Vec3::new(1.0, 1.0, 1.0 / self.z_scale)).norm();
-        let s = (s + half_sample_s).min(self.horizon_s());
-        self.r_plan_m() + self.detect_margin_m.max(self.plan_change_m(s) + 2.0 * speed * half_sample_s)
+    /// The conflict check's radius for a piece of the horizon ending at local time `t_s` (m,
+    /// ellipsoidal metric): a neighbour closer there gets constraints. `r_plan +
+    /// detect_margin_m`; with recursive feasibility at least `r_plan +`
+    /// [`Self::pair_approach_m`], measured on the piece's Bezier hull (`docs/dmpc.md`).
+    pub fn r_detect_at_m(&self, t_s: f64) -> f64 {
+        let margin = if self.recursive_feasibility {
+            self.detect_margin_m.max(self.pair_approach_m(t_s.min(self.horizon_s())))
+        } else {
+            self.detect_margin_m
+        };
+        self.r_plan_m() + margin
     }
 
     /// The conflict check's largest radius over the horizon (m): [`Self::r_detect_at_m`] at

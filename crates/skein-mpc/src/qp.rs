@@ -219,9 +219,9 @@ pub(crate) fn solve(
     sol
 }
 
-/// Cost and box constraints of one axis; `(fixed, v0, acc_ref)` are the pinned control points,
-/// the initial velocity and the reference acceleration control points, `(var, wall)` the variable index map and the workspace slack (`None`:
-/// hard walls).
+/// Cost and box constraints of one axis; `(fixed, v0, acc_ref)` are the pinned control
+/// points, the initial velocity and the reference acceleration control points, `(var, wall)`
+/// the variable index map and the workspace slack (`None`: hard walls).
 fn axis_terms(
     h: &Horizon,
     p: &DmpcParams,
@@ -253,9 +253,14 @@ fn axis_terms(
     for j in 0..h.m2.ncols() {
         let (coefs, c0) = split(&h.m2, j);
         let bound = if p.recursive_feasibility && j == last_acc { END_REST_MPS2 } else { a_max };
-        // Bounded change: the reference met its own bounds, so the interval is never empty.
+        // Bounded change round the reference, clamped into the bounds first: a reference that
+        // is only a projection (after a brake) may overshoot them, and the interval must
+        // never be empty.
         let (lo, hi) = match acc_ref.and_then(|r| r.get(j)) {
-            Some(&a) => ((a - p.acc_change_max_mps2[d]).max(-bound), (a + p.acc_change_max_mps2[d]).min(bound)),
+            Some(&a) => {
+                let (a, da) = (a.clamp(-bound, bound), p.acc_change_max_mps2[d]);
+                ((a - da).max(-bound), (a + da).min(bound))
+            }
             None => (-bound, bound),
         };
         bld.boxed(&coefs, c0, lo, hi);
