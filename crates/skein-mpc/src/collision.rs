@@ -174,13 +174,15 @@ pub(crate) fn conflicts(
         // Recursive feasibility decides piece by piece, on Bezier hulls (samples alone cannot
         // rule a piece out there); otherwise on the grid, for the whole horizon.
         let rf = p.recursive_feasibility && obstacle.is_none();
-        // A quadratic or cubic piece's inner Bezier points lie within 1/degree of the piece's
-        // time (at most a round here) at the speed bound of its ends, and the curve within
-        // half a sample of the grid: the coarse bound less both bounds the hulls too.
+        // On a quadratic or cubic piece of duration L (at most a round here), every Bezier
+        // point of the pair's difference lies within (1 + 1/degree) L V of any point of the
+        // curve there (V the pair's speed bound: the inner points lie L/degree V from the
+        // ends), and the curve within half a sample of the grid: the coarse bound less both
+        // bounds the hulls too. Sound, if loose; a tighter skip would need the pieces.
         let speed = own_speed + theirs.speed_bound(p.z_scale);
         let hull_reach = match (rf, p.degree) {
             (false, _) => Some(0.0),
-            (true, 2 | 3) => Some((p.h_s / p.degree as f64 + 0.5 * (grid[1] - grid[0])) * speed),
+            (true, 2 | 3) => Some(((1.0 + 1.0 / p.degree as f64) * p.h_s + 0.5 * (grid[1] - grid[0])) * speed),
             (true, _) => None,
         };
         let coarse = coarse_lower_bound(&theirs, &grid, own, own_speed, p.z_scale);
