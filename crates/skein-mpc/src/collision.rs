@@ -258,11 +258,11 @@ fn pair_rows(
             }
         };
         let mid = match pair.obstacle {
-            Some(_) => anchor_bezier(h, p.degree, w, (c[0], c[1]), UNCLAMPED, |s| theirs.position(s)),
+            Some(_) => anchor_bezier(h, w, (c[0], c[1]), UNCLAMPED, |s| theirs.position(s)),
             None => {
                 let range = anchor_range(p, w, half);
                 let midpoint = |s| (own.position(s) + theirs.position(s)) * 0.5;
-                anchor_bezier(h, p.degree, w, (c[0], c[1]), range, midpoint)
+                anchor_bezier(h, w, (c[0], c[1]), range, midpoint)
             }
         };
         // Both curves are continuous, so with the same plane a piece's first Bezier
@@ -342,15 +342,12 @@ const UNCLAMPED: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
 /// crosses no knot of either), its samples clamped into `[lo, hi]` (see [`anchor_range`]).
 fn anchor_bezier(
     h: &Horizon,
-    deg: usize,
     w: Vec3,
-    (a, b): (f64, f64),
+    span: (f64, f64),
     (lo, hi): (f64, f64),
     anchor: impl Fn(f64) -> Vec3,
 ) -> Vec<f64> {
-    let samples: Vec<f64> =
-        (0..=deg).map(|m| a + (b - a) * m as f64 / deg as f64).map(|s| w.dot(&anchor(s)).clamp(lo, hi)).collect();
-    (0..=deg).map(|m| (0..=deg).map(|r| h.colloc_inv[(m, r)] * samples[r]).sum()).collect()
+    h.bezier_through(span, |s| w.dot(&anchor(s)).clamp(lo, hi))
 }
 
 /// Range of `w . M` that leaves both drones room inside the workspace (shrunk by its

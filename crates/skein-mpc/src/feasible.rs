@@ -22,16 +22,11 @@ pub(crate) struct PieceHull {
 
 impl PieceHull {
     /// The hull of `own - theirs` on local times `[a, b]`.
-    pub fn of(h: &Horizon, p: &DmpcParams, (a, b): (f64, f64), (own, theirs): (&Track<'_>, &Track<'_>)) -> Self {
-        let deg = p.degree;
-        let samples: Vec<Vec3> = (0..=deg)
-            .map(|m| a + (b - a) * m as f64 / deg as f64)
-            .map(|s| {
-                let d = own.position(s) - theirs.position(s);
-                Vec3::new(d.x, d.y, d.z / p.z_scale)
-            })
-            .collect();
-        let bezier: Vec<Vec3> = (0..=deg).map(|m| (0..=deg).map(|q| samples[q] * h.colloc_inv[(m, q)]).sum()).collect();
+    pub fn of(h: &Horizon, p: &DmpcParams, span: (f64, f64), (own, theirs): (&Track<'_>, &Track<'_>)) -> Self {
+        let bezier = h.bezier_through(span, |s| {
+            let d = own.position(s) - theirs.position(s);
+            Vec3::new(d.x, d.y, d.z / p.z_scale)
+        });
         Self { bezier, nearest: std::cell::OnceCell::new() }
     }
 

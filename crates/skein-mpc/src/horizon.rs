@@ -99,6 +99,17 @@ impl Horizon {
         })
     }
 
+    /// Bezier points of a polynomial of the plans' degree on `[a, b]`, from `f` at the
+    /// collocation times `a + (b - a) m / degree`.
+    pub(crate) fn bezier_through<T>(&self, (a, b): (f64, f64), f: impl Fn(f64) -> T) -> Vec<T>
+    where
+        T: Copy + std::ops::Mul<f64, Output = T> + std::iter::Sum,
+    {
+        let deg = self.colloc_inv.nrows() - 1;
+        let samples: Vec<T> = (0..=deg).map(|m| f(a + (b - a) * m as f64 / deg as f64)).collect();
+        (0..=deg).map(|m| (0..=deg).map(|q| samples[q] * self.colloc_inv[(m, q)]).sum()).collect()
+    }
+
     /// Acceleration control points, per axis, of `track` over this horizon, exact when it is
     /// a spline on this horizon's knots (a recursively feasible plan shifted by a round).
     pub(crate) fn acc_of(&self, track: &Track<'_>) -> [Vec<f64>; 3] {

@@ -6,7 +6,8 @@
 //! q_a R_d P_d^(2) G P_d^(2)T`, plus `w (eta s^2 + slack_linear s)` per slack, w =
 //! `slack_near_weight` for near-term and workspace slacks and 1 for far ones. Constraints: input and velocity
 //! boxes (hard) and workspace box on control points, hence on the whole continuous curve,
-//! and the collision rows (soft). The workspace box is hard, unless that makes the problem
+//! and the collision rows (soft; hard, without slack variables, in a recursively feasible
+//! round's first try, [`Softness::HARD`]). The workspace box is hard, unless that makes the problem
 //! infeasible: a box on control points is stricter than one on the curve, and a drone pushed
 //! towards a wall by its neighbours can have a stoppable curve whose control points poke
 //! out. The controller then solves again with the workspace slack free ([`Softness::ALL`]).

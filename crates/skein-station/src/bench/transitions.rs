@@ -253,6 +253,11 @@ pub(crate) fn bench_config(template: &FlightConfig, spec: &TransitionSpec) -> Fl
     cfg
 }
 
+/// The box starts and goals are drawn in: the workspace less the spec's wall clearance (m).
+fn clear_box(cfg: &FlightConfig, spec: &TransitionSpec) -> (Vec3, Vec3) {
+    (cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m), cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m))
+}
+
 /// `n` drones with random starts and goals, both pairwise more than the planning radius
 /// r_min + margin apart (Luis & Schoellig ask r_min only: a hover started inside the margin
 /// that absorbs tracking error wobbles into r_min, and closer goals could only be reached by
@@ -264,10 +269,7 @@ pub fn random_drones(
     seed: u64,
 ) -> Result<Vec<DroneConfig>, BenchError> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let (lo, hi) = (
-        cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m),
-        cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m),
-    );
+    let (lo, hi) = clear_box(cfg, spec);
     let starts = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_plan_m())?;
     let goals = sample_points(&mut rng, cfg, (lo, hi), n, cfg.mpc.r_plan_m())?;
     Ok((0..n)
@@ -329,10 +331,7 @@ mod tests {
         let spec = TransitionSpec::default();
         let cfg = bench_config(&template, &spec);
         let r_plan = cfg.mpc.r_plan_m();
-        let (lo, hi) = (
-            cfg.mpc.workspace_min.add_scalar(spec.wall_clearance_m),
-            cfg.mpc.workspace_max.add_scalar(-spec.wall_clearance_m),
-        );
+        let (lo, hi) = clear_box(&cfg, &spec);
         for trial in 0..5 {
             let drones = random_drones(&cfg, &spec, 30, trial_seed(1, 30, trial)).unwrap();
             for pick in [|d: &DroneConfig| d.start_world, |d: &DroneConfig| d.goal_world] {
