@@ -127,9 +127,22 @@ impl Factor {
     /// Append the column whose `J' a` is `d` as the `q`-th active one: zero `d[q+1..]` by
     /// rotations (applied to `J`), then `R[..=q, q] = d[..=q]`. False if it depends on the
     /// active columns.
+    ///
+    /// Entries of `d` that are already zero need no rotation, and when `d[q..]` starts with
+    /// zeros its first nonzero is swapped into place (a permutation of the null-space
+    /// columns, which any order spans): a bound on a variable that `H` does not couple, whose
+    /// `d` has a single nonzero, is added in `O(n)` instead of `O(n^2)`.
     pub(crate) fn add_column(&mut self, d: &mut [f64], q: usize) -> bool {
         let n = self.n;
+        if let Some(f) = (q..n).find(|&k| d[k] != 0.0).filter(|&f| f > q) {
+            d.swap(q, f);
+            let (head, tail) = self.j.split_at_mut(f * n);
+            head[q * n..(q + 1) * n].swap_with_slice(&mut tail[..n]);
+        }
         for k in (q + 1..n).rev() {
+            if d[k] == 0.0 {
+                continue;
+            }
             let Some((c, s, h)) = givens(d[k - 1], d[k]) else { continue };
             d[k - 1] = h;
             d[k] = 0.0;

@@ -15,7 +15,9 @@
 //!
 //! [`solve_warm`] starts from a guessed active set (the previous round's): each guessed row is
 //! added first, in order, as long as it keeps the multipliers non-negative; the method then goes
-//! on as from a cold start, so the answer is the same QP optimum either way.
+//! on as from a cold start, so the answer is the same QP optimum either way. Both first add,
+//! the same way, the violated bounds on variables that `H` does not couple (the MPC's slacks):
+//! each costs `O(n)` and no scan of the rows.
 
 mod factor;
 #[cfg(test)]
@@ -145,6 +147,9 @@ pub fn solve(qp: &DenseQp, settings: &Settings) -> Result<Solution, QpError> {
 pub fn solve_warm(qp: &DenseQp, guess: &[usize], settings: &Settings) -> Result<Solution, QpError> {
     qp.check()?;
     let mut s = Solver::new(qp, settings)?;
+    for p in s.decoupled_bounds() {
+        s.try_warm(p)?;
+    }
     for &p in guess.iter().filter(|&&p| p < qp.m()) {
         s.try_warm(p)?;
     }
@@ -215,6 +220,20 @@ impl<'a> Solver<'a> {
             z: vec![0.0; n],
             r: vec![0.0; n],
         })
+    }
+
+    /// Rows that bound a single variable which `H` does not couple to any other: at the
+    /// unconstrained minimum only that variable moves when such a row is added, and its
+    /// direction has a single nonzero, so adding it is cheap (see `Factor::add_column`).
+    fn decoupled_bounds(&self) -> Vec<usize> {
+        let n = self.qp.n;
+        let coupled = |c: usize| (0..n).any(|k| k != c && self.qp.h[c * n + k] != 0.0);
+        (0..self.qp.m())
+            .filter(|&i| match &self.nz[self.start[i]..self.start[i + 1]] {
+                [(c, _)] => !coupled(*c),
+                _ => false,
+            })
+            .collect()
     }
 
     /// Slack of row `i` at `x`: `b_i - a_i' x` (negative: violated).

@@ -79,8 +79,61 @@ fn qp_strategy() -> impl Strategy<Value = (DenseQp, Vec<f64>, Vec<bool>)> {
     })
 }
 
+/// The MPC's shape: `nc` coupled variables, then `ns` that `H` does not couple (slacks), the
+/// general rows using all of them and a bound `-s <= 0` on each slack, some of them active.
+fn slack_qp_strategy() -> impl Strategy<Value = (DenseQp, Vec<f64>, Vec<bool>)> {
+    (1usize..8, 1usize..6, 1usize..20).prop_flat_map(|(nc, ns, mg)| {
+        let (n, m) = (nc + ns, mg + ns);
+        (
+            prop::collection::vec(-1.0..1.0f64, mg * n),
+            prop::collection::vec(prop::bool::weighted(0.4), m),
+            prop::collection::vec(0.1..5.0f64, m),
+            prop::collection::vec(0.01..2.0f64, m),
+            prop::collection::vec(-3.0..3.0f64, n),
+            prop::collection::vec(-1.0..1.0f64, n * n),
+        )
+            .prop_map(move |(mut rows, mut active, lambda, gap, mut x, mut mm)| {
+                for s in nc..n {
+                    mm[s * n..(s + 1) * n].fill(0.0);
+                    let mut bound = vec![0.0; n];
+                    bound[s] = -1.0;
+                    rows.extend(bound);
+                }
+                let mut count = 0;
+                for (r, a) in active.iter_mut().enumerate() {
+                    if *a {
+                        count += 1;
+                        *a = count <= n;
+                    }
+                    // An active slack bound puts its slack at 0; an inactive one above 0.
+                    if r >= mg {
+                        x[nc + r - mg] = if *a { 0.0 } else { x[nc + r - mg].abs() + 0.1 };
+                    }
+                }
+                (known(n, &rows, &active, &lambda, &gap, &x, &mm), x, active)
+            })
+    })
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    #[test]
+    fn slack_shaped_qps_reach_their_known_optimum((qp, x_star, active) in slack_qp_strategy()) {
+        // The slacks' bounds go in first, at O(n) each (`Solver::decoupled_bounds`).
+        let s = solve(&qp, &Settings::default()).unwrap();
+        let err = s.x.iter().zip(&x_star).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        prop_assert!(err < 1e-6, "x off by {err}");
+        prop_assert!(qp.violation(&s.x) < 1e-8);
+        let mut want: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
+        let mut got = s.active.clone();
+        want.sort_unstable();
+        got.sort_unstable();
+        prop_assert_eq!(got, want);
+        let c = clarabel_solve(&qp);
+        let (fa, fc) = (qp.objective(&s.x), qp.objective(&c));
+        prop_assert!((fa - fc).abs() <= 1e-6 * fc.abs().max(1.0), "{fa} vs {fc}");
+    }
 
     #[test]
     fn random_qps_reach_their_known_optimum((qp, x_star, active) in qp_strategy()) {
