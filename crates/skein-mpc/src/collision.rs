@@ -237,8 +237,9 @@ fn pair_rows(
     let half = if pair.obstacle.is_some() { r_need } else { 0.5 * r_need };
     let mut sep = own.position(0.0) - theirs.position(0.0);
     let mut last_w = None;
+    let cos_turn_max = p.normal_turn_max_deg.to_radians().cos();
     for (q, c) in cuts.windows(2).enumerate() {
-        sep = piece_separation(p, r_need, (c[0], c[1]), own, theirs, sep);
+        sep = piece_separation(p, (r_need, cos_turn_max), (c[0], c[1]), (own, theirs), sep);
         if !need[q] {
             last_w = None;
             continue;
@@ -306,22 +307,21 @@ fn grid_min(theirs: &Track<'_>, grid: &[f64], own: &[Vec3], stride: usize, z_sca
 /// The separation (world frame, from them to us) whose direction gives a piece its plane
 /// normal: the predicted separation at the middle of the piece, if the predictions are at
 /// least `r` (the radius planned for) apart there and it turns by at most
-/// `normal_turn_max_deg` from the previous piece's (`prev`, the current separation for the
+/// `normal_turn_max_deg` (its cosine `cos_turn_max`) from the previous piece's (`prev`, the current separation for the
 /// first piece); `prev` otherwise. Planes then follow the drones round each other over the
 /// horizon, smoothly enough to be feasible, and never flip where predictions cross.
 fn piece_separation(
     p: &DmpcParams,
-    r: f64,
+    (r, cos_turn_max): (f64, f64),
     (a, b): (f64, f64),
-    own: &Track<'_>,
-    theirs: &Track<'_>,
+    (own, theirs): (&Track<'_>, &Track<'_>),
     prev: Vec3,
 ) -> Vec3 {
     let t = 0.5 * (a + b);
     let d = own.position(t) - theirs.position(t);
     let scale = |v: Vec3| Vec3::new(v.x, v.y, v.z / p.z_scale);
     let (ds, ps) = (scale(d), scale(prev));
-    let turn_ok = ds.dot(&ps) >= p.normal_turn_max_deg.to_radians().cos() * ds.norm() * ps.norm();
+    let turn_ok = ds.dot(&ps) >= cos_turn_max * ds.norm() * ps.norm();
     if ds.norm() >= r && turn_ok { d } else { prev }
 }
 
@@ -383,6 +383,9 @@ fn separating_normal(p: &DmpcParams, r: f64, (me, them): (DroneId, DroneId), d_w
         // Coincident drones: a fixed, antisymmetric choice so both agree.
         Vec3::new(if me < them { 1.0 } else { -1.0 }, 0.0, 0.0)
     };
+    if p.right_hand_deg == 0.0 {
+        return n;
+    }
     // Turning about z by t changes n . d by the factor cos(t) only in the horizontal part.
     let horiz = (n.x * n.x + n.y * n.y).sqrt();
     let max_turn = if dist * horiz > 1e-9 {

@@ -1,7 +1,7 @@
 //! Matrices of the horizon that do not change from round to round.
 
 use nalgebra::DMatrix;
-use skein_spline::{BezierExtractor, Knots, SplineError, bernstein, derivative_map, gram};
+use skein_spline::{BezierExtractor, Knots, MAX_DEGREE, SplineError, bernstein, derivative_map, gram};
 
 use skein_types::Vec3;
 
@@ -106,8 +106,11 @@ impl Horizon {
         T: Copy + std::ops::Mul<f64, Output = T> + std::iter::Sum,
     {
         let deg = self.colloc_inv.nrows() - 1;
-        let samples: Vec<T> = (0..=deg).map(|m| f(a + (b - a) * m as f64 / deg as f64)).collect();
-        (0..=deg).map(|m| (0..=deg).map(|q| samples[q] * self.colloc_inv[(m, q)]).sum()).collect()
+        let samples: [Option<T>; MAX_DEGREE + 1] =
+            std::array::from_fn(|m| (m <= deg).then(|| f(a + (b - a) * m as f64 / deg as f64)));
+        (0..=deg)
+            .map(|m| samples.iter().flatten().enumerate().map(|(q, &v)| v * self.colloc_inv[(m, q)]).sum())
+            .collect()
     }
 
     /// Acceleration control points, per axis, of `track` over this horizon, exact when it is
