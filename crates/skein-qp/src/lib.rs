@@ -182,10 +182,22 @@ struct Solver<'a> {
 impl<'a> Solver<'a> {
     fn new(qp: &'a DenseQp, settings: &'a Settings) -> Result<Self, QpError> {
         let n = qp.n;
-        let (mut nnz, mut finite) = (0, true);
-        for v in &qp.a {
-            nnz += usize::from(*v != 0.0);
-            finite &= v.is_finite();
+        // A by rows, nonzeros only, checked finite on the way (one pass over A).
+        let (mut start, mut nz) = (Vec::with_capacity(qp.m() + 1), Vec::with_capacity(8 * qp.m()));
+        let mut inv_norm = Vec::with_capacity(qp.m());
+        let mut finite = true;
+        start.push(0);
+        for i in 0..qp.m() {
+            let mut norm2 = 0.0;
+            for (j, &v) in qp.row(i).iter().enumerate() {
+                finite &= v.is_finite();
+                if v != 0.0 {
+                    nz.push((j, v));
+                    norm2 += v * v;
+                }
+            }
+            inv_norm.push(if norm2 > 0.0 { 1.0 / norm2.sqrt() } else { 0.0 });
+            start.push(nz.len());
         }
         if !finite {
             return Err(QpError::NonFinite);
@@ -195,15 +207,6 @@ impl<'a> Solver<'a> {
         let (mut jg, mut x) = (vec![0.0; n], vec![0.0; n]);
         f.jt_times_into(&qp.g, -1.0, &mut jg);
         f.j_tail_times_into(&jg, 0, &mut x);
-        let (mut start, mut nz) = (Vec::with_capacity(qp.m() + 1), Vec::with_capacity(nnz));
-        let mut inv_norm = Vec::with_capacity(qp.m());
-        start.push(0);
-        for i in 0..qp.m() {
-            nz.extend(qp.row(i).iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(j, v)| (j, *v)));
-            let norm = nz[start[i]..].iter().map(|(_, v)| v * v).sum::<f64>().sqrt();
-            inv_norm.push(if norm > 0.0 { 1.0 / norm } else { 0.0 });
-            start.push(nz.len());
-        }
         Ok(Self {
             qp,
             settings,
@@ -266,7 +269,13 @@ impl<'a> Solver<'a> {
         let row = &self.nz[self.start[p]..self.start[p + 1]];
         self.f.jt_times_sparse_into(row, -1.0, &mut self.d);
         self.f.j_tail_times_into(&self.d, q, &mut self.z);
-        self.f.r_solve_into(&self.d, q, &mut self.r);
+        // A row the active ones do not touch through `J` (a bound on a variable `H` does not
+        // couple) leaves their multipliers alone.
+        if self.d[..q].iter().all(|&v| v == 0.0) {
+            self.r[..q].fill(0.0);
+        } else {
+            self.f.r_solve_into(&self.d, q, &mut self.r);
+        }
     }
 
     /// Bring row `p` into the active set, stepping as Goldfarb-Idnani's step 2 does until it
