@@ -59,7 +59,7 @@ const CHECK_SAMPLES_PER_STEP: usize = 10;
 const COARSE_STRIDE: usize = 5;
 const _: () = assert!(CHECK_SAMPLES_PER_STEP.is_multiple_of(COARSE_STRIDE));
 /// Every sample is at most this many samples from a coarse one.
-const COARSE_REACH: f64 = (COARSE_STRIDE / 2) as f64;
+const COARSE_REACH: usize = COARSE_STRIDE / 2;
 
 /// A trajectory known over the horizon, as a function of local time `s` from the round.
 #[derive(Debug, Clone, Copy)]
@@ -185,11 +185,16 @@ pub(crate) fn conflicts(
             (true, 2 | 3) => Some(((1.0 + 1.0 / p.degree as f64) * p.h_s + 0.5 * (grid[1] - grid[0])) * speed),
             (true, _) => None,
         };
-        let coarse = coarse_lower_bound(&theirs, &grid, own, own_speed, p.z_scale);
-        if hull_reach.is_some_and(|reach| coarse - reach > r_detect + 1e-9) {
+        let coarse = Coarse::of(&theirs, &grid, own, own_speed, p.z_scale);
+        if hull_reach.is_some_and(|reach| coarse.lower_bound() - reach > r_detect + 1e-9) {
             continue;
         }
-        let predicted_min_m = grid_min(&theirs, &grid, own, 1, p.z_scale);
+        // Beyond the skip only a conflict's closest approach matters (it is logged); the
+        // recursively feasible mode judges pieces on hulls and logs the whole grid's.
+        let predicted_min_m = match rf {
+            true => grid_min(&theirs, &grid, own, 1, p.z_scale),
+            false => coarse.grid_min_below(&theirs, &grid, own, r_detect, p.z_scale),
+        };
         if !rf && predicted_min_m >= r_detect {
             continue;
         }
@@ -276,16 +281,61 @@ fn pair_rows(
     Ok(rows)
 }
 
-/// A lower bound of [`grid_min`] over the whole grid from its coarse pass: every sample lies
-/// within [`COARSE_REACH`] samples of a coarse one, and the distance changes at most as fast
-/// as the two tracks' speed bounds together (`own_speed` ours).
-fn coarse_lower_bound(theirs: &Track<'_>, grid: &[f64], own: &[Vec3], own_speed: f64, z_scale: f64) -> f64 {
-    let dt = match grid {
-        [a, b, ..] => b - a,
-        _ => 0.0,
-    };
-    let drift = COARSE_REACH * dt * (own_speed + theirs.speed_bound(z_scale));
-    grid_min(theirs, grid, own, COARSE_STRIDE, z_scale) - drift
+/// The coarse pass of the check: the squared distance at every [`COARSE_STRIDE`]-th
+/// sample, and how far any sample can lie below its nearest coarse one.
+struct Coarse {
+    sq: Vec<f64>,
+    /// Every sample lies within [`COARSE_REACH`] samples of a coarse one, and the distance
+    /// changes at most as fast as the two tracks' speed bounds together.
+    drift: f64,
+}
+
+impl Coarse {
+    /// The coarse pass of `theirs` against our samples `own` (`own_speed` our speed bound).
+    fn of(theirs: &Track<'_>, grid: &[f64], own: &[Vec3], own_speed: f64, z_scale: f64) -> Self {
+        let dt = match grid {
+            [a, b, ..] => b - a,
+            _ => 0.0,
+        };
+        let drift = COARSE_REACH as f64 * dt * (own_speed + theirs.speed_bound(z_scale));
+        let (inv_z2, mut hint) = (1.0 / (z_scale * z_scale), 0);
+        let sq = grid
+            .iter()
+            .zip(own)
+            .step_by(COARSE_STRIDE)
+            .map(|(&s, o)| {
+                let d = o - theirs.position_from(s, &mut hint);
+                d.x * d.x + d.y * d.y + d.z * d.z * inv_z2
+            })
+            .collect();
+        Self { sq, drift }
+    }
+
+    /// A lower bound of [`grid_min`] over the whole grid.
+    fn lower_bound(&self) -> f64 {
+        self.sq.iter().copied().fold(f64::INFINITY, f64::min).sqrt() - self.drift
+    }
+
+    /// [`grid_min`] where that is below `r`, and at least `r` otherwise: the other samples
+    /// are evaluated only near coarse ones whose bound lets them fall below `r`.
+    fn grid_min_below(&self, theirs: &Track<'_>, grid: &[f64], own: &[Vec3], r: f64, z_scale: f64) -> f64 {
+        let inv_z2 = 1.0 / (z_scale * z_scale);
+        let (mut best, mut hint, mut next) = (f64::INFINITY, 0, 0);
+        for (c, &sq) in self.sq.iter().enumerate() {
+            best = best.min(sq);
+            if sq.sqrt() - self.drift >= r {
+                continue;
+            }
+            let i = c * COARSE_STRIDE;
+            let to = (i + COARSE_REACH).min(grid.len() - 1);
+            for k in i.saturating_sub(COARSE_REACH).max(next)..=to {
+                let d = own[k] - theirs.position_from(grid[k], &mut hint);
+                best = best.min(d.x * d.x + d.y * d.y + d.z * d.z * inv_z2);
+            }
+            next = to + 1;
+        }
+        best.sqrt()
+    }
 }
 
 /// Smallest ellipsoidal distance between `theirs` and our samples `own` over every
@@ -427,7 +477,7 @@ mod tests {
     }
 
     #[test]
-    fn the_coarse_pass_never_overestimates_the_grid_minimum() {
+    fn the_coarse_pass_never_overestimates_the_grid_minimum_and_finds_it_below_a_radius() {
         // The skip is safe if the coarse minimum less the drift bound is a lower bound of
         // the full grid's: random plans (fast, slow, offset, braking) against each other.
         let p = DmpcParams::default();
@@ -454,9 +504,17 @@ mod tests {
             let t_ns = s_to_ns(0.4);
             let (own, theirs) = (Track::of_plan(&a, t_ns), Track::of_plan(&b, t_ns));
             let own_grid: Vec<Vec3> = grid.iter().map(|&s| own.position(s)).collect();
-            let bound = coarse_lower_bound(&theirs, &grid, &own_grid, own.speed_bound(p.z_scale), p.z_scale);
-            let fine = grid_min(&theirs, &grid, &own_grid, 1, p.z_scale);
+            let coarse = Coarse::of(&theirs, &grid, &own_grid, own.speed_bound(p.z_scale), p.z_scale);
+            let (bound, fine) = (coarse.lower_bound(), grid_min(&theirs, &grid, &own_grid, 1, p.z_scale));
             assert!(bound <= fine + 1e-12, "case {case}: {bound} > {fine}");
+            // The windowed fine pass finds the grid's minimum wherever it is below r.
+            for r in [0.2, 0.5, 1.0, 2.0] {
+                let below = coarse.grid_min_below(&theirs, &grid, &own_grid, r, p.z_scale);
+                match fine < r {
+                    true => assert_eq!(below, fine, "case {case}, r {r}"),
+                    false => assert!(below >= r, "case {case}: {below} < {r} <= {fine}"),
+                }
+            }
             skips += usize::from(bound > 0.5);
         }
         assert!(skips > 40, "the coarse pass decides some cases: {skips}");
