@@ -88,10 +88,13 @@ pub struct RobustDmpc {
 }
 
 impl RobustDmpc {
-    /// Controller for drone `id` flying to `goal_world`; its plans always end at rest.
+    /// Controller for drone `id` flying to `goal_world`; its plans always end at rest, and a
+    /// blocked drone does not detour: a detour would aim `L` rounds late and pull against the
+    /// give-way rule, which the deadlock rule still feeds (`docs/dmpc.md`).
     pub fn new(id: DroneId, params: DmpcParams, goal_world: Vec3, robust: RobustParams) -> Result<Self, StepError> {
         let params = DmpcParams {
             end_at_rest: true,
+            deadlock_offset_m: 0.0,
             recursive_feasibility: false,
             horizon_steps: robust.horizon_steps,
             n_ctrl: robust.n_ctrl,

@@ -95,9 +95,9 @@ pub(crate) fn robustness(a: &RobustnessArgs<'_>) -> Result<()> {
         spec.deadline_s,
         spec.threads
     );
-    let (rounds, speed) = skein_station::bench::DETOUR_SOONER;
+    let (rounds, speed) = skein_station::bench::ROBUST_BLOCKED;
     say!(
-        "(random transitions flown robust: blocked drones detour after {rounds} rounds below {speed} m/s, plans ending at rest)"
+        "(random transitions flown robust: drones count as blocked after {rounds} rounds below {speed} m/s, plans ending at rest)"
     );
     let bar = indicatif::ProgressBar::new(flights);
     bar.set_style(

@@ -17,8 +17,8 @@ pub mod scale;
 pub mod transitions;
 
 pub use transitions::{
-    BenchError, DETOUR_SOONER, Failures, SizeResult, TransitionSpec, detour_sooner, random_drones,
-    recursively_feasible, run_transitions,
+    BenchError, DETOUR_SOONER, Failures, ROBUST_BLOCKED, SizeResult, TransitionSpec, detour_sooner, random_drones,
+    recursively_feasible, robust_blocked, run_transitions,
 };
 pub(crate) use transitions::{bench_config, trial_seed};
 

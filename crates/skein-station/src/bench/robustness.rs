@@ -64,7 +64,7 @@ impl Scenario {
             }
         };
         if matches!(self, Scenario::Transitions { .. }) && sharing != Sharing::Synchronous {
-            super::detour_sooner(&mut cfg.mpc);
+            super::robust_blocked(&mut cfg.mpc);
         }
         cfg.bus = bus;
         cfg.mpc.robust.sharing = sharing;

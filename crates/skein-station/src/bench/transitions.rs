@@ -224,6 +224,16 @@ pub fn detour_sooner(mpc: &mut skein_mpc::DmpcParams) {
 /// [`detour_sooner`]'s setting: blocked after this many rounds below this speed (m/s).
 pub const DETOUR_SOONER: (u32, f64) = (2, 0.1);
 
+/// The robust controller's deadlock tuning in the benchmarks, measured like
+/// [`DETOUR_SOONER`]: blocked after this many rounds below this speed (m/s). Its drones do not
+/// detour (`RobustDmpc`), so the rule only says who is stuck, for the give-way rule.
+pub const ROBUST_BLOCKED: (u32, f64) = (4, 0.1);
+
+/// Set [`ROBUST_BLOCKED`] (robust flights of the transition scenario).
+pub fn robust_blocked(mpc: &mut skein_mpc::DmpcParams) {
+    (mpc.deadlock_rounds, mpc.deadlock_speed_mps) = ROBUST_BLOCKED;
+}
+
 /// The template flown recursively feasible (`--recursive-feasibility` of the transition and
 /// scale benchmarks): `[mpc] recursive_feasibility`, spans one round long
 /// (`n_ctrl = horizon_steps + degree`) and [`detour_sooner`], validated. Returns a line
