@@ -228,7 +228,8 @@ impl DmpcController {
         };
         let plan = plan.with_intent(Intent { goal_world: self.goal_world, stuck, obstacle_m: None });
         self.prev = Some(plan.clone());
-        let detouring = self.deadlock.detouring();
+        // With no offset (the robust controller) a blocked drone only says it is stuck.
+        let detouring = self.deadlock.detouring() && self.params.deadlock_offset_m > 0.0;
         Ok(StepOutput {
             plan,
             outcome,
