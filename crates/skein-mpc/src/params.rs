@@ -74,7 +74,8 @@ pub struct DmpcParams {
     pub deadlock_dist_m: f64,
     /// ... and constrained for this many rounds detours (0 disables) ...
     pub deadlock_rounds: u32,
-    /// ... towards a point this far to the right of its goal (m).
+    /// ... towards a point this far to the right of its goal (m). The robust controller sets
+    /// it to 0: its blocked drones only say they are stuck, for the give-way rule.
     pub deadlock_offset_m: f64,
     /// Give way: a drone within `give_way_near_m` of its goal steps out of the straight path
     /// of a neighbour seen stuck within this time (s); 0 disables.

@@ -38,7 +38,8 @@ pub struct Proposals {
 pub struct Intent {
     /// The drone's goal (m).
     pub goal_world: Vec3,
-    /// True while the drone is blocked far from its goal (or detouring round a deadlock).
+    /// True while the drone is blocked far from its goal, and for the deadlock rule's hold
+    /// after it (its detour, where it has one).
     pub stuck: bool,
     /// `Some(extra_m)`: the drone will not move aside for anyone (it is taking off, landing,
     /// holding or lost). Neighbours then keep the whole `r_plan + extra_m` from this plan

@@ -72,7 +72,7 @@ impl DenseQp {
         if self.h.len() != n * n || self.g.len() != n || self.a.len() != self.m() * n {
             return Err(QpError::Dimension);
         }
-        // `A` is checked as its nonzeros are counted (`Solver::new`).
+        // `A` is checked as its nonzeros are collected (`Solver::new`).
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         if !(finite(&self.h) && finite(&self.g) && finite(&self.b)) {
             return Err(QpError::NonFinite);
@@ -183,7 +183,8 @@ impl<'a> Solver<'a> {
     fn new(qp: &'a DenseQp, settings: &'a Settings) -> Result<Self, QpError> {
         let n = qp.n;
         // A by rows, nonzeros only, checked finite on the way (one pass over A).
-        let (mut start, mut nz) = (Vec::with_capacity(qp.m() + 1), Vec::with_capacity(8 * qp.m()));
+        // The MPC's rows have up to 8 nonzeros or so; `nz` grows if a problem has more.
+        let (mut start, mut nz) = (Vec::with_capacity(qp.m() + 1), Vec::with_capacity((8 * qp.m()).min(qp.a.len())));
         let mut inv_norm = Vec::with_capacity(qp.m());
         let mut finite = true;
         start.push(0);

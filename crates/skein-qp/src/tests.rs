@@ -80,7 +80,8 @@ fn qp_strategy() -> impl Strategy<Value = (DenseQp, Vec<f64>, Vec<bool>)> {
 }
 
 /// The MPC's shape: `nc` coupled variables, then `ns` that `H` does not couple (slacks), the
-/// general rows using all of them and a bound `-s <= 0` on each slack, some of them active.
+/// general rows using all of them and a lower bound on each slack (`-s <= 0` where active,
+/// `-s <= gap - s*` below the optimum `s*` elsewhere).
 fn slack_qp_strategy() -> impl Strategy<Value = (DenseQp, Vec<f64>, Vec<bool>)> {
     (1usize..8, 1usize..6, 1usize..20).prop_flat_map(|(nc, ns, mg)| {
         let (n, m) = (nc + ns, mg + ns);
@@ -130,6 +131,13 @@ proptest! {
         want.sort_unstable();
         got.sort_unstable();
         prop_assert_eq!(got, want);
+        prop_assert!(s.multipliers.iter().all(|&u| u >= -1e-12));
+        // The bounds first and then a guess, right or wrong: the same optimum.
+        for guess in [s.active.clone(), (0..qp.m()).collect::<Vec<_>>()] {
+            let w = solve_warm(&qp, &guess, &Settings::default()).unwrap();
+            let d = w.x.iter().zip(&s.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            prop_assert!(d < 1e-8, "warm start off by {d}");
+        }
         let c = clarabel_solve(&qp);
         let (fa, fc) = (qp.objective(&s.x), qp.objective(&c));
         prop_assert!((fa - fc).abs() <= 1e-6 * fc.abs().max(1.0), "{fa} vs {fc}");
@@ -158,6 +166,13 @@ proptest! {
     #[test]
     fn random_qps_agree_with_clarabel((qp, _x, _a) in qp_strategy()) {
         let s = solve(&qp, &Settings::default()).unwrap();
+        prop_assert!(s.multipliers.iter().all(|&u| u >= -1e-12));
+        // The bounds first and then a guess, right or wrong: the same optimum.
+        for guess in [s.active.clone(), (0..qp.m()).collect::<Vec<_>>()] {
+            let w = solve_warm(&qp, &guess, &Settings::default()).unwrap();
+            let d = w.x.iter().zip(&s.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            prop_assert!(d < 1e-8, "warm start off by {d}");
+        }
         let c = clarabel_solve(&qp);
         let (fa, fc) = (qp.objective(&s.x), qp.objective(&c));
         prop_assert!((fa - fc).abs() <= 1e-6 * fc.abs().max(1.0), "{fa} vs {fc}");

@@ -215,8 +215,9 @@ pub(crate) fn trial_seed(seed: u64, n: usize, trial: usize) -> u64 {
 
 /// Replace the transition template's deadlock tuning (a drone counts as blocked after 3
 /// rounds below 0.2 m/s: drones jostle past each other on slack) by the one measured for
-/// plans that end at rest, recursively feasible or robust (2 rounds below 0.1 m/s): they
-/// cannot squeeze past, and waiting longer only jams (`docs/benchmarks.md`).
+/// recursively feasible plans, which end at rest (2 rounds below 0.1 m/s): they cannot
+/// squeeze past, and waiting longer only jams (`docs/benchmarks.md`). Robust flights use
+/// [`robust_blocked`].
 pub fn detour_sooner(mpc: &mut skein_mpc::DmpcParams) {
     (mpc.deadlock_rounds, mpc.deadlock_speed_mps) = DETOUR_SOONER;
 }
