@@ -116,66 +116,57 @@ fn slack_qp_strategy() -> impl Strategy<Value = (DenseQp, Vec<f64>, Vec<bool>)> 
     })
 }
 
+/// Solve `qp` and check it against its known optimum `x_star` and active set: `x`, the rows
+/// held, the multipliers' signs, and the same optimum warm-started from the right set or from
+/// every row. Returns the solution.
+fn reaches_known_optimum(qp: &DenseQp, x_star: &[f64], active: &[bool]) -> Result<Solution, TestCaseError> {
+    let s = solve(qp, &Settings::default()).unwrap();
+    let err = s.x.iter().zip(x_star).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    prop_assert!(err < 1e-6, "x off by {err}");
+    prop_assert!(qp.violation(&s.x) < 1e-8);
+    let mut want: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
+    let mut got = s.active.clone();
+    want.sort_unstable();
+    got.sort_unstable();
+    prop_assert_eq!(got, want);
+    prop_assert!(s.multipliers.iter().all(|&u| u >= -1e-12));
+    for guess in [s.active.clone(), (0..qp.m()).collect::<Vec<_>>()] {
+        let w = solve_warm(qp, &guess, &Settings::default()).unwrap();
+        let d = w.x.iter().zip(&s.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        prop_assert!(d < 1e-8, "warm start off by {d}");
+    }
+    Ok(s)
+}
+
+/// `s`'s objective equals clarabel's on `qp` to 1e-6 (relative).
+fn agrees_with_clarabel(qp: &DenseQp, s: &Solution) -> Result<(), TestCaseError> {
+    let c = clarabel_solve(qp);
+    let (fa, fc) = (qp.objective(&s.x), qp.objective(&c));
+    prop_assert!((fa - fc).abs() <= 1e-6 * fc.abs().max(1.0), "{fa} vs {fc}");
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
 
     #[test]
     fn slack_shaped_qps_reach_their_known_optimum((qp, x_star, active) in slack_qp_strategy()) {
-        // The slacks' bounds go in first, at O(n) each (`Solver::decoupled_bounds`).
-        let s = solve(&qp, &Settings::default()).unwrap();
-        let err = s.x.iter().zip(&x_star).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        prop_assert!(err < 1e-6, "x off by {err}");
-        prop_assert!(qp.violation(&s.x) < 1e-8);
-        let mut want: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
-        let mut got = s.active.clone();
-        want.sort_unstable();
-        got.sort_unstable();
-        prop_assert_eq!(got, want);
-        prop_assert!(s.multipliers.iter().all(|&u| u >= -1e-12));
-        // The bounds first and then a guess, right or wrong: the same optimum.
-        for guess in [s.active.clone(), (0..qp.m()).collect::<Vec<_>>()] {
-            let w = solve_warm(&qp, &guess, &Settings::default()).unwrap();
-            let d = w.x.iter().zip(&s.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            prop_assert!(d < 1e-8, "warm start off by {d}");
-        }
-        let c = clarabel_solve(&qp);
-        let (fa, fc) = (qp.objective(&s.x), qp.objective(&c));
-        prop_assert!((fa - fc).abs() <= 1e-6 * fc.abs().max(1.0), "{fa} vs {fc}");
+        // The slacks' bounds go in first, at O(n) each (`Solver::decoupled_bounds`), before
+        // any guess.
+        let s = reaches_known_optimum(&qp, &x_star, &active)?;
+        agrees_with_clarabel(&qp, &s)?;
     }
 
     #[test]
     fn random_qps_reach_their_known_optimum((qp, x_star, active) in qp_strategy()) {
-        let s = solve(&qp, &Settings::default()).unwrap();
-        let err = s.x.iter().zip(&x_star).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        prop_assert!(err < 1e-6, "x off by {err}");
-        prop_assert!(qp.violation(&s.x) < 1e-8);
-        let mut want: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
-        let mut got = s.active.clone();
-        want.sort_unstable();
-        got.sort_unstable();
-        prop_assert_eq!(got, want);
-        prop_assert!(s.multipliers.iter().all(|&u| u >= -1e-12));
-        // A warm start from the optimal set, or from a wrong one, ends at the same optimum.
-        for guess in [s.active.clone(), (0..qp.m()).collect::<Vec<_>>()] {
-            let w = solve_warm(&qp, &guess, &Settings::default()).unwrap();
-            let d = w.x.iter().zip(&s.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            prop_assert!(d < 1e-8, "warm start off by {d}");
-        }
+        reaches_known_optimum(&qp, &x_star, &active)?;
     }
 
     #[test]
     fn random_qps_agree_with_clarabel((qp, _x, _a) in qp_strategy()) {
         let s = solve(&qp, &Settings::default()).unwrap();
         prop_assert!(s.multipliers.iter().all(|&u| u >= -1e-12));
-        // The bounds first and then a guess, right or wrong: the same optimum.
-        for guess in [s.active.clone(), (0..qp.m()).collect::<Vec<_>>()] {
-            let w = solve_warm(&qp, &guess, &Settings::default()).unwrap();
-            let d = w.x.iter().zip(&s.x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            prop_assert!(d < 1e-8, "warm start off by {d}");
-        }
-        let c = clarabel_solve(&qp);
-        let (fa, fc) = (qp.objective(&s.x), qp.objective(&c));
-        prop_assert!((fa - fc).abs() <= 1e-6 * fc.abs().max(1.0), "{fa} vs {fc}");
+        agrees_with_clarabel(&qp, &s)?;
     }
 }
 
